@@ -1,0 +1,73 @@
+# Builds the generated C of every model in generated/ into libraries that C and
+# C++ programs link, and installs them as a CMake package:
+#     find_package(hapgen REQUIRED)
+#     target_link_libraries(app PRIVATE hapgen::torus)
+# Per model M: hapgen::M (our generated C) and hapgen::M_casadi (CasADi's C).
+cmake_minimum_required(VERSION 3.16)
+project(hapgen VERSION 0.1.0 LANGUAGES C CXX)
+
+option(BUILD_SHARED_LIBS "Build shared libraries (the Python handle needs them)" ON)
+option(HAPGEN_BUILD_EXAMPLES "Build the programs in runtime/examples" ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+include(${CMAKE_CURRENT_SOURCE_DIR}/generated/models.cmake)
+
+find_library(MATH_LIBRARY m)
+set(HAPGEN_TARGETS)
+foreach(model IN LISTS HAPGEN_MODELS)
+  set(dir ${CMAKE_CURRENT_SOURCE_DIR}/generated/${model})
+  foreach(variant IN ITEMS "" "_casadi")
+    set(target hapgen_${model}${variant})
+    if(variant STREQUAL "")
+      add_library(${target} ${dir}/${model}.c)
+      set(include_dir ${dir})
+      set(header ${dir}/${model}.h)
+      target_compile_options(${target} PRIVATE
+        $<$<C_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic>)
+    else()
+      add_library(${target} ${dir}/casadi/${model}_casadi.c)
+      set(include_dir ${dir}/casadi)
+      set(header ${dir}/casadi/${model}_casadi.h)
+    endif()
+    target_include_directories(${target} PUBLIC
+      $<BUILD_INTERFACE:${include_dir}>
+      $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/hapgen>)
+    if(MATH_LIBRARY)
+      target_link_libraries(${target} PUBLIC ${MATH_LIBRARY})
+    endif()
+    set_target_properties(${target} PROPERTIES
+      C_STANDARD 99 C_STANDARD_REQUIRED ON
+      POSITION_INDEPENDENT_CODE ON
+      EXPORT_NAME ${model}${variant}
+      PUBLIC_HEADER ${header})
+    add_library(hapgen::${model}${variant} ALIAS ${target})
+    list(APPEND HAPGEN_TARGETS ${target})
+  endforeach()
+endforeach()
+
+install(TARGETS ${HAPGEN_TARGETS} EXPORT hapgenTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
+  PUBLIC_HEADER DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/hapgen)
+install(EXPORT hapgenTargets NAMESPACE hapgen::
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hapgen)
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/hapgenConfig.cmake
+  "include(\"\${CMAKE_CURRENT_LIST_DIR}/hapgenTargets.cmake\")\n")
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/hapgenConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/hapgenConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/hapgenConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hapgen)
+
+if(HAPGEN_BUILD_EXAMPLES AND "torus" IN_LIST HAPGEN_MODELS)
+  add_executable(torus_demo runtime/examples/torus_demo.c)
+  target_link_libraries(torus_demo PRIVATE hapgen::torus)
+  add_executable(torus_demo_cpp runtime/examples/torus_demo.cpp)
+  target_link_libraries(torus_demo_cpp PRIVATE hapgen::torus)
+  set_target_properties(torus_demo_cpp PROPERTIES CXX_STANDARD 17)
+endif()

@@ -1,0 +1,104 @@
+"""C backend: renders a model spec into ``<model>.h`` and ``<model>.c``.
+
+All decisions are made here, in Python; the templates only lay out what this
+module hands them (lists of statements and documentation strings).
+
+Each function becomes
+
+    int <model>_<function>(const <model>_params *p, const double *in..., double *out...);
+
+with inputs and outputs as flat row-major arrays.  The body is straight-line
+code after common-subexpression elimination over all outputs and guards of the
+function; guards are tested before any output is written.
+"""
+from __future__ import annotations
+
+import sympy as sp
+from jinja2 import Environment, FileSystemLoader, StrictUndefined
+from sympy.printing.c import C99CodePrinter
+
+from derivations.spec import ModelSpec
+
+from . import GENERATOR, __version__
+from .paths import TEMPLATES
+
+
+class _Printer(C99CodePrinter):
+    """C99 printer that writes small integer powers as products (exact and faster than pow)."""
+
+    def _print_Pow(self, expr):
+        base, exp = expr.args
+        if exp.is_Integer and 2 <= abs(int(exp)) <= 4:
+            b = self.parenthesize(base, 100)  # atoms only are left bare
+            prod = "*".join([b] * abs(int(exp)))
+            return f"({prod})" if exp > 0 else f"(1.0/({prod}))"
+        if exp == -1:
+            return f"(1.0/{self.parenthesize(base, 100)})"
+        if exp == sp.Rational(1, 2):
+            return f"sqrt({self._print(base)})"
+        if exp == -sp.Rational(1, 2):
+            return f"(1.0/sqrt({self._print(base)}))"
+        return super()._print_Pow(expr)
+
+
+def _symbol_map(spec: ModelSpec, function) -> dict:
+    names = {p.symbol: sp.Symbol(f"p->{p.name}") for p in spec.params}
+    for arg in function.inputs:
+        for i, s in enumerate(arg.symbols):
+            names[s] = sp.Symbol(f"{arg.name}[{i}]")
+    return names
+
+
+def _function_context(spec: ModelSpec, function) -> dict:
+    printer = _Printer()
+    names = _symbol_map(spec, function)
+    exprs = [g.expr for g in function.guards] + [e for o in function.outputs for e in o.exprs]
+    exprs = [sp.sympify(e).xreplace(names) for e in exprs]
+    temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
+    n_guards = len(function.guards)
+    guard_exprs, output_exprs = reduced[:n_guards], reduced[n_guards:]
+
+    outputs, k = [], 0
+    for o in function.outputs:
+        assigns = []
+        for i in range(len(o.exprs)):
+            assigns.append({"lhs": f"{o.name}[{i}]", "rhs": printer.doprint(output_exprs[k])})
+            k += 1
+        outputs.append({"name": o.name, "shape": "x".join(map(str, o.shape)),
+                        "size": len(o.exprs), "unit": o.unit, "doc": o.doc, "assigns": assigns})
+    return {
+        "name": f"{spec.name}_{function.name}",
+        "doc": function.doc,
+        "equations": function.equations,
+        "inputs": [{"name": a.name, "shape": "x".join(map(str, a.shape)), "size": a.size,
+                    "unit": a.unit, "doc": a.doc} for a in function.inputs],
+        "outputs": outputs,
+        "temps": [{"name": str(t), "rhs": printer.doprint(e)} for t, e in temps],
+        "guards": [{"status": f"{spec.name.upper()}_{g.name}", "expr": printer.doprint(ge),
+                    "message": g.message} for g, ge in zip(function.guards, guard_exprs)],
+        "n_ops": int(sum(sp.count_ops(e) for e in reduced) + sum(sp.count_ops(e) for _, e in temps)),
+    }
+
+
+def render(spec: ModelSpec, spec_hash: str, spec_file: str) -> dict[str, str]:
+    """Return {file name: text} for the model's header and source."""
+    env = Environment(loader=FileSystemLoader(str(TEMPLATES)), undefined=StrictUndefined,
+                      keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True)
+    statuses = {}
+    for f in spec.functions:
+        for g in f.guards:
+            statuses[g.code] = {"name": f"{spec.name.upper()}_{g.name}", "code": g.code,
+                                "message": g.message}
+    context = {
+        "generator": GENERATOR, "version": __version__, "spec_hash": spec_hash,
+        "spec_file": spec_file, "model": spec.name, "MODEL": spec.name.upper(),
+        "doc": spec.doc, "source": spec.source,
+        "params": [{"name": p.name, "unit": p.unit, "doc": p.doc, "default": repr(float(p.default))}
+                   for p in spec.params],
+        "statuses": [statuses[c] for c in sorted(statuses)],
+        "functions": [_function_context(spec, f) for f in spec.functions],
+    }
+    return {
+        f"{spec.name}.h": env.get_template("model.h.j2").render(context),
+        f"{spec.name}.c": env.get_template("model.c.j2").render(context),
+    }

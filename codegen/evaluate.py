@@ -1,0 +1,175 @@
+"""Call a model's functions through any backend, with one interface.
+
+``ev.call(function, *inputs, params=None)`` returns a list of numpy arrays with
+the spec's output shapes and raises :class:`DomainError` where a guard fails.
+Backends:
+
+* ``SympyEvaluator``   - the spec's expressions through ``sympy.lambdify`` (numpy);
+* ``ReferenceEvaluator`` - the spec's expressions in mpmath at 50 digits (slow, the
+  high-precision reference);
+* ``CEvaluator``       - our compiled generated C, through ctypes;
+* ``CasadiEvaluator``  - the saved CasADi Functions (``Function.load``) or CasADi's
+  generated C compiled into a shared library (``casadi.external``).
+"""
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from derivations.spec import ModelSpec, input_symbols, param_symbols
+
+
+class DomainError(ValueError):
+    """A guard of the function failed: the input has no (unique) answer."""
+
+    def __init__(self, function: str, code: int, message: str):
+        super().__init__(f"{function}: {message} (status {code})")
+        self.function, self.code, self.message = function, code, message
+
+
+class _Base:
+    def __init__(self, spec: ModelSpec):
+        self.spec = spec
+
+    def param_vector(self, params: dict | None) -> np.ndarray:
+        params = dict(params or {})
+        unknown = set(params) - {p.name for p in self.spec.params}
+        if unknown:
+            raise KeyError(f"unknown parameter(s) {sorted(unknown)} for model "
+                           f"{self.spec.name!r}; expected {[p.name for p in self.spec.params]}")
+        return np.array([float(params.get(p.name, p.default)) for p in self.spec.params])
+
+    def _inputs(self, f, inputs) -> list[np.ndarray]:
+        if len(inputs) != len(f.inputs):
+            raise TypeError(f"{f.name} takes {len(f.inputs)} input(s) "
+                            f"({', '.join(a.name for a in f.inputs)}), got {len(inputs)}")
+        out = []
+        for a, x in zip(f.inputs, inputs):
+            x = np.asarray(x, dtype=float).reshape(-1)
+            if x.size != a.size:
+                raise ValueError(f"{f.name}: input {a.name!r} must have {a.size} elements "
+                                 f"(shape {a.shape}, [{a.unit}]), got {x.size}")
+            out.append(x)
+        return out
+
+    def _raise_guard(self, f, guard_values):
+        for g, v in zip(f.guards, guard_values):
+            if not (v > 0):
+                raise DomainError(f.name, g.code, g.message)
+
+
+class SympyEvaluator(_Base):
+    name = "sympy->numpy"
+
+    def __init__(self, spec: ModelSpec):
+        super().__init__(spec)
+        self._fns = {}
+        for f in spec.functions:
+            args = input_symbols(f) + param_symbols(spec.params)
+            outs = [sp.lambdify(args, list(o.exprs), "numpy") for o in f.outputs]
+            guards = sp.lambdify(args, [g.expr for g in f.guards], "numpy")
+            self._fns[f.name] = (outs, guards)
+
+    def call(self, function: str, *inputs, params=None):
+        f = self.spec.function(function)
+        args = [*np.concatenate(self._inputs(f, inputs)), *self.param_vector(params)]
+        outs, guards = self._fns[function]
+        with np.errstate(all="ignore"):
+            self._raise_guard(f, guards(*args))
+            return [np.array(fn(*args), dtype=float).reshape(o.shape)
+                    for fn, o in zip(outs, f.outputs)]
+
+
+class ReferenceEvaluator(_Base):
+    """The spec's expressions evaluated by mpmath with ``digits`` significant digits."""
+    name = "mpmath"
+
+    def __init__(self, spec: ModelSpec, digits: int = 50):
+        super().__init__(spec)
+        self.digits = digits
+
+    def call(self, function: str, *inputs, params=None):
+        f = self.spec.function(function)
+        values = dict(zip(input_symbols(f), np.concatenate(self._inputs(f, inputs))))
+        values.update(zip(param_symbols(self.spec.params), self.param_vector(params)))
+        subs = {s: sp.Float(repr(float(v)), self.digits + 10) for s, v in values.items()}
+
+        def ev(e):
+            return sp.sympify(e).evalf(self.digits, subs=subs)
+        self._raise_guard(f, [ev(g.expr) for g in f.guards])
+        return [np.array([float(ev(e)) for e in o.exprs]).reshape(o.shape) for o in f.outputs]
+
+
+class CEvaluator(_Base):
+    """Our generated C, compiled into lib<hapgen_model>.so, called through ctypes."""
+    name = "generated C"
+
+    def __init__(self, spec: ModelSpec, library: Path):
+        super().__init__(spec)
+        self.lib = ctypes.CDLL(str(library))
+        getattr(self.lib, f"{spec.name}_spec_sha256").restype = ctypes.c_char_p
+        built = getattr(self.lib, f"{spec.name}_spec_sha256")().decode()
+        if built != spec.hash():
+            raise RuntimeError(f"{library} was built from spec {built[:12]}..., but the spec "
+                               f"is {spec.hash()[:12]}...: rebuild with `hapgen build`")
+        getattr(self.lib, f"{spec.name}_status_message").restype = ctypes.c_char_p
+        self._Params = type(f"{spec.name}_params", (ctypes.Structure,),
+                            {"_fields_": [(p.name, ctypes.c_double) for p in spec.params]})
+        self._fns = {}
+        dp = ctypes.POINTER(ctypes.c_double)
+        for f in spec.functions:
+            fn = getattr(self.lib, f"{spec.name}_{f.name}")
+            fn.restype = ctypes.c_int
+            fn.argtypes = [ctypes.POINTER(self._Params)] + [dp] * (len(f.inputs) + len(f.outputs))
+            self._fns[f.name] = fn
+
+    def params_struct(self, params=None):
+        return self._Params(*self.param_vector(params))
+
+    def call(self, function: str, *inputs, params=None):
+        f = self.spec.function(function)
+        ins = [np.ascontiguousarray(x) for x in self._inputs(f, inputs)]
+        outs = [np.full(len(o.exprs), np.nan) for o in f.outputs]
+        dp = ctypes.POINTER(ctypes.c_double)
+        status = self._fns[function](ctypes.byref(self.params_struct(params)),
+                                     *[a.ctypes.data_as(dp) for a in ins + outs])
+        if status != 0:
+            message = getattr(self.lib, f"{self.spec.name}_status_message")(status).decode()
+            raise DomainError(f.name, status, message)
+        return [x.reshape(o.shape) for x, o in zip(outs, f.outputs)]
+
+
+class CasadiEvaluator(_Base):
+    """CasADi Functions: ``route='load'`` reads the saved .casadi files; ``route='c'``
+    calls CasADi's generated C compiled into ``library`` via ``casadi.external``."""
+
+    def __init__(self, spec: ModelSpec, casadi_dir: Path, route: str = "load",
+                 library: Path | None = None):
+        import casadi as ca
+
+        super().__init__(spec)
+        self.name = "CasADi Function.load" if route == "load" else "CasADi generated C"
+        self._fns = {}
+        for f in spec.functions:
+            fname = f"{spec.name}_{f.name}_ca"
+            if route == "load":
+                self._fns[f.name] = ca.Function.load(str(Path(casadi_dir) / f"{fname}.casadi"))
+            elif route == "c":
+                if library is None:
+                    raise ValueError("route='c' needs the compiled CasADi library path")
+                self._fns[f.name] = ca.external(fname, str(library))
+            else:
+                raise ValueError(f"route must be 'load' or 'c', got {route!r}")
+
+    def call(self, function: str, *inputs, params=None):
+        f = self.spec.function(function)
+        res = self._fns[function](*self._inputs(f, inputs), self.param_vector(params))
+        res = res if isinstance(res, (list, tuple)) else [res]
+        res = [np.array(r.full()) for r in res]
+        if f.guards:
+            self._raise_guard(f, res[-1].reshape(-1))
+            res = res[:-1]
+        return [r.reshape(o.shape) for r, o in zip(res, f.outputs)]

@@ -1,0 +1,232 @@
+"""Regeneration and the staleness check.
+
+``regenerate`` derives each model, gates it on its identity checks, writes the
+spec, renders C and CasADi from the spec JSON (never from live sympy objects),
+and records everything in ``generated/MANIFEST.json``: the generator version,
+the toolchain versions, the sha256 of every source file the model depends on,
+the spec hash and the sha256 of every generated file.
+
+``check`` compares a ``generated/`` tree with the manifest and the current
+sources without re-deriving; ``check(deep=True)`` also regenerates into a
+temporary directory and compares byte for byte.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import json
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from jinja2 import Environment, FileSystemLoader, StrictUndefined
+
+from derivations.spec import ModelSpec, canonical_json
+
+from . import GENERATOR, __version__, c_backend, casadi_backend, models
+from .paths import GENERATED, ROOT, TEMPLATES
+
+MANIFEST = "MANIFEST.json"
+
+
+def sha256_file(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def toolchain_versions() -> dict:
+    return {name: importlib.metadata.version(name) for name in ("sympy", "casadi", "jinja2")}
+
+
+def _env() -> Environment:
+    return Environment(loader=FileSystemLoader(str(TEMPLATES)), undefined=StrictUndefined,
+                       keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True)
+
+
+def provenance(spec_file: str, spec_hash: str, comment=("/*", " *", " */")) -> str:
+    return _env().get_template("provenance.j2").render(
+        comment_open=comment[0], comment_line=comment[1], comment_close=comment[2],
+        generator=GENERATOR, version=__version__, spec_file=spec_file, spec_hash=spec_hash)
+
+
+def spec_document(spec: ModelSpec) -> str:
+    """The spec file: provenance fields beside the spec itself (only the latter is hashed)."""
+    return canonical_json({
+        "generated_by": f"{GENERATOR} {__version__}",
+        "note": "GENERATED FILE - DO NOT EDIT. Written by `hapgen regenerate` from the "
+                "derivation; the C and CasADi code is rendered from the 'spec' field.",
+        "spec_sha256": spec.hash(),
+        "spec": spec.to_dict(),
+    })
+
+
+def load_spec(path: Path) -> ModelSpec:
+    doc = json.loads(path.read_text())
+    spec = ModelSpec.from_dict(doc["spec"])
+    if spec.hash() != doc["spec_sha256"]:
+        raise ValueError(f"{path}: spec_sha256 does not match the spec it holds")
+    return spec
+
+
+@dataclass
+class ModelReport:
+    name: str
+    spec_hash: str
+    seconds: float
+    files: list[str]
+
+
+def _emit_model(entry: models.ModelEntry, out: Path, verify: bool) -> ModelReport:
+    t0 = time.perf_counter()
+    spec = entry.derive()
+    if verify:
+        from derivations import identities
+        failures = [r for r in identities.check_model(entry.name, spec, backend="sympy")
+                    if not r.passed]
+        if failures:
+            lines = "\n".join(f"  {r.identity}: residual {r.residual:.3e} > {r.tolerance:.1e}"
+                              for r in failures)
+            raise SystemExit(f"model {entry.name}: identity checks failed, nothing emitted:\n"
+                             f"{lines}")
+    mdir = out / entry.name
+    mdir.mkdir(parents=True)
+    spec_rel = f"generated/{entry.name}/{entry.name}.spec.json"
+    spec_path = mdir / f"{entry.name}.spec.json"
+    spec_path.write_text(spec_document(spec))
+
+    # Everything below reads the spec file, not the live derivation.
+    spec = load_spec(spec_path)
+    h = spec.hash()
+    for fname, text in c_backend.render(spec, h, spec_rel).items():
+        (mdir / fname).write_text(text)
+
+    cadir = mdir / "casadi"
+    cadir.mkdir()
+    functions = casadi_backend.build_functions(spec)
+    for fn in functions:
+        fn.save(str(cadir / f"{fn.name()}.casadi"))
+    with tempfile.TemporaryDirectory() as tmp:
+        base = f"{entry.name}_casadi"
+        casadi_backend.generate_c(functions, base, tmp)
+        for ext in ("c", "h"):
+            body = (Path(tmp) / f"{base}.{ext}").read_text()
+            (cadir / f"{base}.{ext}").write_text(provenance(spec_rel, h) + body)
+    files = sorted(str(p.relative_to(out)) for p in mdir.rglob("*") if p.is_file())
+    return ModelReport(entry.name, h, time.perf_counter() - t0, files)
+
+
+def _source_hashes(entry: models.ModelEntry) -> dict:
+    return {src: sha256_file(ROOT / src) for src in entry.all_sources()}
+
+
+def regenerate(names: list[str] | None = None, target: Path = GENERATED,
+               verify: bool = True) -> list[ModelReport]:
+    """Regenerate the named models (default: all) into ``target`` and rewrite its manifest."""
+    names = names or list(models.MODELS)
+    target = Path(target)
+    manifest = _read_manifest(target) or {"models": {}}
+    reports = []
+    with tempfile.TemporaryDirectory() as tmp:
+        staging = Path(tmp)
+        for name in names:
+            entry = models.get(name)
+            report = _emit_model(entry, staging, verify)
+            reports.append(report)
+            manifest["models"][name] = {
+                "spec_sha256": report.spec_hash,
+                "sources": _source_hashes(entry),
+                "files": {f: sha256_file(staging / f) for f in report.files},
+            }
+        target.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            shutil.rmtree(target / name, ignore_errors=True)
+            shutil.copytree(staging / name, target / name)
+    cmake = _env().get_template("models.cmake.j2").render(
+        provenance=provenance("generated/MANIFEST.json", "(see MANIFEST.json)", ("#", "#", "#")),
+        models=sorted(manifest["models"]))
+    (target / "models.cmake").write_text(cmake)
+    manifest.update({
+        "generator": GENERATOR,
+        "generator_version": __version__,
+        "toolchain": toolchain_versions(),
+        "note": "GENERATED FILE - DO NOT EDIT. Written by `hapgen regenerate`; read by "
+                "`hapgen check`. Binary CasADi files (*.casadi) carry their provenance here.",
+        "files": {"models.cmake": sha256_file(target / "models.cmake")},
+    })
+    (target / MANIFEST).write_text(canonical_json(manifest))
+    return reports
+
+
+def _read_manifest(target: Path) -> dict | None:
+    path = Path(target) / MANIFEST
+    if not path.exists():
+        return None
+    return json.loads(path.read_text())
+
+
+@dataclass
+class Problem:
+    file: str
+    reason: str
+
+    def __str__(self):
+        return f"{self.file}: {self.reason}"
+
+
+def check(target: Path = GENERATED, deep: bool = False) -> list[Problem]:
+    """List every reason ``target`` is stale; empty means up to date."""
+    target = Path(target)
+    rel = _rel(target)
+    manifest = _read_manifest(target)
+    if manifest is None:
+        return [Problem(f"{rel}/{MANIFEST}", "missing: run `hapgen regenerate`")]
+    problems = []
+    if manifest.get("generator_version") != __version__:
+        problems.append(Problem("codegen/__init__.py",
+                                f"generator version is {__version__}, generated/ was made by "
+                                f"{manifest.get('generator_version')}"))
+    listed = {MANIFEST} | set(manifest.get("files", {}))
+    for name, entry in models.MODELS.items():
+        m = manifest["models"].get(name)
+        if m is None:
+            problems.append(Problem(f"{rel}/{name}", "model missing from the manifest"))
+            continue
+        now = _source_hashes(entry)
+        for src in sorted(set(now) | set(m["sources"])):
+            if now.get(src) != m["sources"].get(src):
+                problems.append(Problem(src, f"changed since {name} was generated"))
+        listed |= set(m["files"])
+    for f, digest in sorted(_all_listed_files(manifest).items()):
+        path = target / f
+        if not path.exists():
+            problems.append(Problem(f"{rel}/{f}", "listed in the manifest but missing"))
+        elif sha256_file(path) != digest:
+            problems.append(Problem(f"{rel}/{f}", "differs from what was generated "
+                                    "(edited by hand?)"))
+    for path in sorted(p for p in target.rglob("*") if p.is_file()):
+        f = str(path.relative_to(target))
+        if f not in listed and "__pycache__" not in f:
+            problems.append(Problem(f"{rel}/{f}", "not produced by the generator"))
+    if deep and not problems:
+        with tempfile.TemporaryDirectory() as tmp:
+            fresh = Path(tmp) / "generated"
+            regenerate(target=fresh, verify=False)
+            for f in sorted(_all_listed_files(_read_manifest(fresh))):
+                if not (target / f).exists() or (fresh / f).read_bytes() != (target / f).read_bytes():
+                    problems.append(Problem(f"{rel}/{f}", "differs from a fresh regeneration"))
+    return problems
+
+
+def _all_listed_files(manifest: dict) -> dict:
+    files = dict(manifest.get("files", {}))
+    for m in manifest["models"].values():
+        files.update(m["files"])
+    return files
+
+
+def _rel(path: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)

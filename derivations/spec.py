@@ -1,0 +1,202 @@
+"""The plain, serialisable specification that every derivation produces.
+
+A derivation (one module per model) builds a :class:`ModelSpec`: the model's
+parameters and, for each function, its inputs, outputs (sympy expressions),
+units, meaning and domain guards.  The spec is written to JSON; every backend
+in ``codegen/`` renders from that JSON and from nothing else, and the hash of
+the canonical JSON decides whether generated code is stale.
+
+Conventions
+-----------
+* Matrices are flattened row-major; ``shape`` gives (rows, cols).
+* Each input element is a sympy Symbol whose name is listed in
+  ``Argument.symbols`` (row-major); each parameter is a Symbol named like the
+  parameter.
+* A guard is an expression ``g``: the inputs are valid only where ``g > 0``.
+  Backends return the guard's code (and do not write outputs) otherwise, which
+  also catches NaN inputs because ``NaN > 0`` is false.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import sympy as sp
+
+SPEC_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    unit: str
+    doc: str
+    default: float
+
+    @property
+    def symbol(self) -> sp.Symbol:
+        return sp.Symbol(self.name, real=True)
+
+
+@dataclass(frozen=True)
+class Argument:
+    """An input array of a function."""
+    name: str
+    shape: tuple[int, ...]
+    unit: str
+    doc: str
+
+    @property
+    def size(self) -> int:
+        n = 1
+        for s in self.shape:
+            n *= s
+        return n
+
+    @property
+    def symbols(self) -> list[sp.Symbol]:
+        return [sp.Symbol(f"{self.name}_{i}", real=True) for i in range(self.size)]
+
+
+@dataclass
+class Output:
+    name: str
+    shape: tuple[int, ...]
+    unit: str
+    doc: str
+    exprs: list[sp.Expr]
+
+    def __post_init__(self):
+        n = 1
+        for s in self.shape:
+            n *= s
+        if len(self.exprs) != n:
+            raise ValueError(f"output {self.name!r}: shape {self.shape} needs {n} "
+                             f"expressions, got {len(self.exprs)}")
+
+    @classmethod
+    def from_matrix(cls, name, matrix, unit, doc):
+        m = sp.Matrix(matrix)
+        shape = (m.rows,) if m.cols == 1 else (m.rows, m.cols)
+        return cls(name, shape, unit, doc, [sp.sympify(e) for e in m])  # row-major
+
+    def matrix(self) -> sp.Matrix:
+        rows = self.shape[0]
+        cols = self.shape[1] if len(self.shape) > 1 else 1
+        return sp.Matrix(rows, cols, self.exprs)
+
+
+@dataclass
+class Guard:
+    name: str        # upper-case identifier, used as the C status name
+    code: int        # non-zero status returned when the guard fails
+    expr: sp.Expr    # valid where expr > 0
+    message: str
+
+
+@dataclass
+class FunctionSpec:
+    name: str
+    doc: str
+    equations: str   # where in the thesis this comes from, e.g. "(3.115)"
+    inputs: list[Argument]
+    outputs: list[Output]
+    guards: list[Guard] = field(default_factory=list)
+
+
+@dataclass
+class ModelSpec:
+    name: str
+    doc: str
+    source: str
+    params: list[Param]
+    functions: list[FunctionSpec]
+
+    def function(self, name: str) -> FunctionSpec:
+        for f in self.functions:
+            if f.name == name:
+                return f
+        raise KeyError(f"model {self.name!r} has no function {name!r}; "
+                       f"it has {[f.name for f in self.functions]}")
+
+    # -- serialisation -------------------------------------------------
+    def to_dict(self) -> dict:
+        return {
+            "format": SPEC_FORMAT,
+            "name": self.name,
+            "doc": self.doc,
+            "source": self.source,
+            "params": [vars(p) for p in self.params],
+            "functions": [
+                {
+                    "name": f.name,
+                    "doc": f.doc,
+                    "equations": f.equations,
+                    "inputs": [{"name": a.name, "shape": list(a.shape), "unit": a.unit,
+                                "doc": a.doc} for a in f.inputs],
+                    "outputs": [{"name": o.name, "shape": list(o.shape), "unit": o.unit,
+                                 "doc": o.doc, "exprs": [sp.srepr(e) for e in o.exprs]}
+                                for o in f.outputs],
+                    "guards": [{"name": g.name, "code": g.code, "expr": sp.srepr(g.expr),
+                                "message": g.message} for g in f.guards],
+                }
+                for f in self.functions
+            ],
+        }
+
+    def to_json(self) -> str:
+        return canonical_json(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ModelSpec":
+        if d.get("format") != SPEC_FORMAT:
+            raise ValueError(f"spec format {d.get('format')!r} is not supported "
+                             f"(expected {SPEC_FORMAT})")
+        parse = _parse_expr
+        return cls(
+            name=d["name"], doc=d["doc"], source=d["source"],
+            params=[Param(**p) for p in d["params"]],
+            functions=[
+                FunctionSpec(
+                    name=f["name"], doc=f["doc"], equations=f["equations"],
+                    inputs=[Argument(a["name"], tuple(a["shape"]), a["unit"], a["doc"])
+                            for a in f["inputs"]],
+                    outputs=[Output(o["name"], tuple(o["shape"]), o["unit"], o["doc"],
+                                    [parse(e) for e in o["exprs"]]) for o in f["outputs"]],
+                    guards=[Guard(g["name"], g["code"], parse(g["expr"]), g["message"])
+                            for g in f["guards"]],
+                )
+                for f in d["functions"]
+            ],
+        )
+
+    @classmethod
+    def from_json(cls, text: str) -> "ModelSpec":
+        return cls.from_dict(json.loads(text))
+
+    def hash(self) -> str:
+        return sha256_text(self.to_json())
+
+
+def _parse_expr(text: str) -> sp.Expr:
+    # srepr output is a Python expression over sympy constructors only.
+    namespace = {name: getattr(sp, name) for name in dir(sp) if not name.startswith("_")}
+    return eval(text, {"__builtins__": {}}, namespace)  # noqa: S307 - our own files
+
+
+def canonical_json(obj) -> str:
+    return json.dumps(obj, sort_keys=True, indent=1, ensure_ascii=True) + "\n"
+
+
+def sha256_text(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def input_symbols(function: FunctionSpec) -> list[sp.Symbol]:
+    return [s for a in function.inputs for s in a.symbols]
+
+
+def param_symbols(params: Sequence[Param]) -> list[sp.Symbol]:
+    return [p.symbol for p in params]
