@@ -1,0 +1,109 @@
+"""The ``hapgen`` command."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from . import __version__, generate, models
+
+
+def cmd_regenerate(args) -> int:
+    t0 = time.perf_counter()
+    reports = generate.regenerate(args.model or None, verify=not args.no_verify)
+    for r in reports:
+        print(f"{r.name}: spec {r.spec_hash[:12]}, {len(r.files)} files, {r.seconds:.1f} s")
+    print(f"regenerated {len(reports)} model(s) into generated/ in "
+          f"{time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def cmd_check(args) -> int:
+    problems = generate.check(deep=args.deep)
+    if problems:
+        print("generated/ is stale:", file=sys.stderr)
+        for p in problems:
+            print(f"  {p}", file=sys.stderr)
+        print("run `hapgen regenerate`", file=sys.stderr)
+        return 1
+    print("generated/ is up to date" + (" (byte-identical to a fresh regeneration)"
+                                        if args.deep else ""))
+    return 0
+
+
+def cmd_build(args) -> int:
+    from . import handle
+    t0 = time.perf_counter()
+    d = handle.build(quiet=not args.verbose)
+    print(f"built {d} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def cmd_verify(args) -> int:
+    from derivations import identities
+    from . import handle
+
+    problems = generate.check()
+    if problems:
+        print("warning: generated/ is stale; checking it as it is:\n  "
+              + "\n  ".join(map(str, problems)), file=sys.stderr)
+    results = []
+    if not args.no_symbolic:
+        results += identities.torus_symbolic()
+    for ev in handle.evaluators("torus"):
+        if args.backend and ev.name not in args.backend:
+            continue
+        results += identities.check_model("torus", ev.spec, evaluator=ev, n_points=args.points)
+    print(identities.format_table(results))
+    failed = [r for r in results if not r.passed]
+    print(f"\n{len(results) - len(failed)} passed, {len(failed)} failed")
+    return 1 if failed else 0
+
+
+def cmd_errata(args) -> int:
+    from derivations import torus_printed
+    print(torus_printed.format_table(torus_printed.compare()))
+    return 0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="hapgen", description="Derive, verify and emit the "
+                                "haptic-interaction models of Zafer (2000) as C and CasADi.")
+    p.add_argument("--version", action="version", version=f"hapgen {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("regenerate", help="derive, verify and emit into generated/")
+    r.add_argument("--model", action="append", choices=sorted(models.MODELS),
+                   help="only this model (repeatable); default: all")
+    r.add_argument("--no-verify", action="store_true",
+                   help="skip the identity gate before emitting")
+    r.set_defaults(fn=cmd_regenerate)
+
+    c = sub.add_parser("check", help="exit 1, naming the file, if generated/ is stale")
+    c.add_argument("--deep", action="store_true",
+                   help="also regenerate in a temporary directory and compare bytes")
+    c.set_defaults(fn=cmd_check)
+
+    b = sub.add_parser("build", help="build the generated C with CMake into build/")
+    b.add_argument("--verbose", action="store_true")
+    b.set_defaults(fn=cmd_build)
+
+    v = sub.add_parser("verify", help="run the identity checks; print a table of residuals")
+    v.add_argument("--points", type=int, default=1000,
+                   help="seeded random points per numeric identity (default 1000)")
+    v.add_argument("--backend", action="append",
+                   help="only this backend (repeatable): 'generated C', 'sympy->numpy', "
+                        "'CasADi Function.load', 'CasADi generated C'")
+    v.add_argument("--no-symbolic", action="store_true", help="skip the sympy proofs")
+    v.set_defaults(fn=cmd_verify)
+
+    e = sub.add_parser("errata", help="residuals of the printed formulas against the "
+                       "derivation (the numbers in derivations/ERRATA.md)")
+    e.set_defaults(fn=cmd_errata)
+
+    args = p.parse_args(argv)
+    return args.fn(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
