@@ -56,7 +56,7 @@ def cmd_verify(args) -> int:
         results += identities.check_model("torus", ev.spec, evaluator=ev, n_points=args.points)
     print(identities.format_table(results))
     failed = [r for r in results if not r.passed]
-    print(f"\n{len(results) - len(failed)} passed, {len(failed)} failed")
+    print(f"\n{len(results) - len(failed)} identity checks hold, {len(failed)} do not")
     return 1 if failed else 0
 
 

@@ -1,0 +1,26 @@
+"""derivations/ERRATA.md states what the printed formulas get wrong; recompute it."""
+import math
+
+import pytest
+
+from codegen.paths import ROOT
+from derivations import torus_printed
+
+ERRATA = (ROOT / "derivations" / "ERRATA.md").read_text()
+ROWS = torus_printed.compare()
+
+
+@pytest.mark.parametrize("row", ROWS, ids=[f"{r.equation} {r.what[:40]}" for r in ROWS])
+def test_printed_formula_agrees_or_disagrees_as_recorded(row):
+    small = math.isfinite(row.residual) and abs(row.residual) < 1e-12
+    shows_agreement = (not small) if row.inverted else small
+    assert shows_agreement == row.agrees, f"{row.equation}: residual {row.residual:.3g}"
+
+
+@pytest.mark.parametrize("row", [r for r in ROWS if not r.agrees],
+                         ids=[f"{r.equation} {r.what[:40]}" for r in ROWS if not r.agrees])
+def test_every_disagreement_is_in_errata_with_its_residual(row):
+    assert row.equation.split(",")[0].replace("-", "–") in ERRATA or row.equation in ERRATA
+    # residuals are written in bold, rounded to 2 or 3 significant digits
+    figures = {f"**{row.residual:.3g}**", f"**{row.residual:.2g}**"}
+    assert any(f in ERRATA for f in figures), (row.equation, figures)

@@ -1,0 +1,138 @@
+"""Regeneration is deterministic and matches the committed generated/ (golden files);
+`hapgen check` detects every kind of staleness and passes again after regeneration."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from codegen import generate
+from codegen.paths import GENERATED, ROOT
+
+
+def _copy_project(dest: Path) -> Path:
+    for d in ("derivations", "codegen", "generated"):
+        shutil.copytree(ROOT / d, dest / d, ignore=shutil.ignore_patterns("__pycache__"))
+    return dest
+
+
+def _hapgen(cwd: Path, *args, seed="0"):
+    env = {**os.environ, "PYTHONPATH": str(cwd), "PYTHONHASHSEED": seed}
+    return subprocess.run([sys.executable, "-m", "codegen.cli", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    return _copy_project(tmp_path_factory.mktemp("project"))
+
+
+def _tree(d: Path) -> dict:
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+def test_committed_generated_code_is_a_fresh_regeneration():
+    """Drake-style golden check: regenerating gives the committed bytes."""
+    manifest = json.loads((GENERATED / "MANIFEST.json").read_text())
+    problems = generate.check(deep=True)
+    assert not problems, (
+        "generated/ differs from a fresh regeneration (toolchain when committed: "
+        f"{manifest['toolchain']}, now: {generate.toolchain_versions()}):\n"
+        + "\n".join(map(str, problems)))
+
+
+def test_regeneration_is_deterministic_across_hash_seeds(project, tmp_path):
+    trees = []
+    for seed in ("1", "12345"):
+        out = tmp_path / f"seed{seed}"
+        code = ("import sys; from pathlib import Path; from codegen import generate; "
+                f"generate.regenerate(target=Path({str(out)!r}), verify=False)")
+        env = {**os.environ, "PYTHONPATH": str(project), "PYTHONHASHSEED": seed}
+        subprocess.run([sys.executable, "-c", code], cwd=project, env=env, check=True)
+        trees.append(_tree(out))
+    assert trees[0].keys() == trees[1].keys()
+    differing = [f for f in trees[0] if trees[0][f] != trees[1][f]]
+    assert not differing
+
+
+def test_every_generated_file_carries_provenance():
+    manifest = json.loads((GENERATED / "MANIFEST.json").read_text())
+    spec_hash = manifest["models"]["torus"]["spec_sha256"]
+    for f in manifest["models"]["torus"]["files"]:
+        path = GENERATED / f
+        if path.suffix in (".c", ".h"):
+            head = path.read_text()[:400]
+            assert "GENERATED FILE - DO NOT EDIT" in head and spec_hash in head, f
+            assert "hapgen 0.1.0" in head, f
+        elif path.suffix == ".json":
+            doc = json.loads(path.read_text())
+            assert doc["spec_sha256"] == spec_hash and "GENERATED" in doc["note"]
+        else:  # binary CasADi files: provenance in the manifest
+            assert path.suffix == ".casadi"
+    assert "GENERATED FILE" in (GENERATED / "models.cmake").read_text()
+
+
+EDITS = {
+    "derivation": ("derivations/torus.py", "derivations/torus.py"),
+    "template": ("codegen/templates/model.c.j2", "codegen/templates/model.c.j2"),
+    "backend": ("codegen/c_backend.py", "codegen/c_backend.py"),
+    "hand edit of generated C": ("generated/torus/torus.c", "generated/torus/torus.c"),
+}
+
+
+@pytest.mark.parametrize("kind", list(EDITS))
+def test_check_names_the_stale_file_and_regenerate_fixes_it(project, kind):
+    edited, named = EDITS[kind]
+    assert _hapgen(project, "check").returncode == 0
+    path = project / edited
+    original = path.read_text()
+    try:
+        path.write_text(original + ("\n# edited\n" if path.suffix == ".py" else
+                                    "\n/* edited */\n" if path.suffix == ".c" else
+                                    "\n{# edited #}\n"))
+        r = _hapgen(project, "check")
+        assert r.returncode != 0
+        assert named in r.stderr
+        if kind == "hand edit of generated C":
+            return
+        assert _hapgen(project, "regenerate").returncode == 0
+        assert _hapgen(project, "check").returncode == 0, _hapgen(project, "check").stderr
+    finally:
+        path.write_text(original)
+        assert _hapgen(project, "regenerate").returncode == 0
+
+
+def test_check_reports_generator_version_and_stray_files(project):
+    stray = project / "generated" / "torus" / "notes.txt"
+    stray.write_text("hand-made")
+    r = _hapgen(project, "check")
+    stray.unlink()
+    assert r.returncode != 0 and "generated/torus/notes.txt" in r.stderr
+    init = project / "codegen" / "__init__.py"
+    original = init.read_text()
+    init.write_text(original.replace('__version__ = "0.1.0"', '__version__ = "0.1.1"'))
+    try:
+        r = _hapgen(project, "check")
+        assert r.returncode != 0 and "generator version" in r.stderr
+    finally:
+        init.write_text(original)
+    assert _hapgen(project, "check").returncode == 0
+
+
+def test_regenerate_refuses_a_model_that_fails_its_identities(project):
+    torus_py = project / "derivations" / "torus.py"
+    original = torus_py.read_text()
+    broken = original.replace("return (sp.eye(jv.rows) - jv * gram.inv() * jv.T)",
+                              "return (sp.eye(jv.rows) - jv * jv.T)")
+    assert broken != original
+    torus_py.write_text(broken)
+    try:
+        before = _tree(project / "generated")
+        r = _hapgen(project, "regenerate")
+        assert r.returncode != 0 and "identity checks failed" in r.stderr
+        assert _tree(project / "generated") == before
+    finally:
+        torus_py.write_text(original)
