@@ -241,13 +241,22 @@ def run_numeric(identities, evaluator, samples, where=None) -> list[Result]:
 
 # -- symbolic proofs ----------------------------------------------------------
 
-def torus_symbolic() -> list[Result]:
-    """Proofs by sympy on the derivation itself (residual 0 means proved)."""
+def symbolic_zero(m) -> float:
+    """0 if sympy simplifies every entry to zero, inf otherwise (not proved)."""
+    m = sp.Matrix(m).applyfunc(lambda e: sp.simplify(sp.expand_trig(e)))
+    return 0.0 if m.is_zero_matrix else float("inf")
+
+
+def torus_symbolic(null_space_filter=None) -> list[Result]:
+    """Proofs by sympy on the derivation itself (residual 0 means proved).
+
+    ``null_space_filter`` (J_v -> S) replaces the derivation's filter, so a test can
+    show that the proofs fail for a wrong one."""
     from . import torus as t
 
     th = t.THETA.symbols
     jv = t.jacobian(th)
-    S = t.null_space_filter(jv)
+    S = (null_space_filter or t.null_space_filter)(jv)
     X = sp.Matrix(2, 3, sp.symbols("X0:6", real=True))   # any closest-point Jacobian
     rv = t.frame(th)
     je = t.error_jacobian(jv, X, rv)
@@ -258,9 +267,7 @@ def torus_symbolic() -> list[Result]:
     e_r = t.position(th).subs(trig)
     k2_r = rv[:, 2].subs(trig)
 
-    def zero(m) -> float:
-        m = sp.Matrix(m).applyfunc(lambda e: sp.simplify(sp.expand_trig(e)))
-        return 0.0 if m.is_zero_matrix else float("inf")
+    zero = symbolic_zero
 
     def normal_condition():
         cross = (sp.Matrix(xr) - e_r).cross(k2_r)
@@ -276,6 +283,9 @@ def torus_symbolic() -> list[Result]:
     proofs = [
         ("S symmetric", "(5.6)", lambda: zero(S - S.T)),
         ("S idempotent: S S = S", "(5.6)", lambda: zero(S * S - S)),
+        ("S = S^T S, so v^T S v = |S v|^2 >= 0 (PSD)", "(5.6)", lambda: zero(S - S.T * S)),
+        ("S^T S + (I-S)^T (I-S) = I, so |S v| <= |v|", "(5.6)",
+         lambda: zero(S.T * S + (sp.eye(6) - S).T * (sp.eye(6) - S) - sp.eye(6))),
         ("trace S = 6 - m, so rank S = 6 - m", "(5.33)", lambda: zero([S.trace() - 4])),
         ("S J_v = 0", "(5.50)-(5.52)", lambda: zero(S * jv)),
         ("S + S J_e = 0 for any J_vr", "(5.47), (5.53)", lambda: zero(S + S * je)),

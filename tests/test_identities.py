@@ -30,6 +30,13 @@ def test_symbolic_proofs():
     assert all(r.passed for r in results), identities.format_table(results)
 
 
+def test_symbolic_proofs_fail_for_a_wrong_filter():
+    results = identities.torus_symbolic(lambda jv: sp.eye(6) - jv * jv.T)
+    failed = {r.identity for r in results if not r.passed}
+    assert "S idempotent: S S = S" in failed and "S + S J_e = 0 for any J_vr" in failed
+    assert "S symmetric" not in failed
+
+
 # -- broken models --------------------------------------------------------------
 
 def _broken(spec, function, output, change):
