@@ -56,6 +56,8 @@ X_R = Argument("x_r", (3,), "m", "point R (robot end-effector position) in the f
 
 GUARD_AXIS = 1
 GUARD_CENTRE_CIRCLE = 2
+GUARD_L2 = 3
+GUARD_RING = 4
 
 
 def rot_x(a):
@@ -138,6 +140,11 @@ def closest_point_guards(x_r) -> list[Guard]:
     dx, dy, dz = _offsets(x_r)
     rho = sp.sqrt(dx**2 + dz**2)
     return [
+        Guard("L2_NOT_POSITIVE", GUARD_L2, L2,
+              "parameter L2 (tube radius, m) must be > 0"),
+        Guard("NOT_A_RING_TORUS", GUARD_RING, L1 - L2,
+              "parameters must satisfy L2 < L1 (a ring torus); otherwise the nearest point "
+              "is not the one of the closest-point map"),
         Guard("ON_TORUS_AXIS", GUARD_AXIS, dx**2 + dz**2 - eps**2,
               "x_r is on the torus axis (within eps): every theta1 is a nearest point"),
         Guard("ON_CENTRE_CIRCLE", GUARD_CENTRE_CIRCLE, (rho - L1)**2 + dy**2 - eps**2,

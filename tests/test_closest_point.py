@@ -124,3 +124,11 @@ def test_eps_sets_how_close_counts_as_on_the_axis(c_torus):
     c_torus.call("closest_point", x, params=P)            # 1e-6 m > default eps 1e-9 m
     with pytest.raises(DomainError, match="torus axis"):
         c_torus.call("closest_point", x, params={**P, "eps": 1e-5})
+
+
+@pytest.mark.parametrize("bad,match", [({"L2": 0.0}, "L2"), ({"L2": -0.1}, "L2"),
+                                       ({"L2": 0.3}, "L2 < L1"), ({"L1": 0.08}, "L2 < L1")])
+def test_parameters_outside_a_ring_torus_are_refused(backends, bad, match):
+    for ev in backends.values():
+        with pytest.raises(DomainError, match=match):
+            ev.call("closest_point", [0.1, 0.2, 0.3], params={**P, **bad})
