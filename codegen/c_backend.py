@@ -43,6 +43,7 @@ class _Printer(C99CodePrinter):
 
 def _symbol_map(spec: ModelSpec, function) -> dict:
     names = {p.symbol: sp.Symbol(f"p->{p.name}") for p in spec.params}
+    names.update({name: sp.Symbol(str(name)) for name, _ in function.locals})
     for arg in function.inputs:
         for i, s in enumerate(arg.symbols):
             names[s] = sp.Symbol(f"{arg.name}[{i}]")
@@ -52,6 +53,10 @@ def _symbol_map(spec: ModelSpec, function) -> dict:
 def _function_context(spec: ModelSpec, function) -> dict:
     printer = _Printer()
     names = _symbol_map(spec, function)
+    # Locals arrive already shared (an expression graph); they are printed in order and
+    # CSE runs over what comes after them, with the locals as atoms.
+    local_lines = [{"name": str(n), "rhs": printer.doprint(sp.sympify(e).xreplace(names))}
+                   for n, e in function.locals]
     exprs = [g.expr for g in function.guards] + [e for o in function.outputs for e in o.exprs]
     exprs = [sp.sympify(e).xreplace(names) for e in exprs]
     temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
@@ -73,10 +78,12 @@ def _function_context(spec: ModelSpec, function) -> dict:
         "inputs": [{"name": a.name, "shape": "x".join(map(str, a.shape)), "size": a.size,
                     "unit": a.unit, "doc": a.doc} for a in function.inputs],
         "outputs": outputs,
+        "locals": local_lines,
         "temps": [{"name": str(t), "rhs": printer.doprint(e)} for t, e in temps],
         "guards": [{"status": f"{spec.name.upper()}_{g.name}", "expr": printer.doprint(ge),
                     "message": g.message} for g, ge in zip(function.guards, guard_exprs)],
-        "n_ops": int(sum(sp.count_ops(e) for e in reduced) + sum(sp.count_ops(e) for _, e in temps)),
+        "n_ops": int(sum(sp.count_ops(e) for e in reduced) + sum(sp.count_ops(e) for _, e in temps)
+                     + sum(sp.count_ops(e) for _, e in function.locals)),
     }
 
 

@@ -105,6 +105,8 @@ def build_function(spec: ModelSpec, f: FunctionSpec) -> ca.Function:
         for i, s in enumerate(a.symbols):
             symbols[s] = x[i]
     tr = SympyToCasadi(symbols)
+    for name, e in f.locals:          # in order: each may use the ones before
+        tr.memo[name] = tr(e)
     outs = [_dense(o.exprs, o.shape, tr) for o in f.outputs]
     names_out = [o.name for o in f.outputs]
     if f.guards:

@@ -62,25 +62,34 @@ class _Base:
 
 
 class SympyEvaluator(_Base):
+    """The spec's expressions as generated numpy code (locals evaluated in order)."""
     name = "sympy->numpy"
 
     def __init__(self, spec: ModelSpec):
+        from sympy.printing.numpy import NumPyPrinter
+
         super().__init__(spec)
+        printer = NumPyPrinter({"fully_qualified_modules": True})
         self._fns = {}
         for f in spec.functions:
-            args = input_symbols(f) + param_symbols(spec.params)
-            outs = [sp.lambdify(args, list(o.exprs), "numpy") for o in f.outputs]
-            guards = sp.lambdify(args, [g.expr for g in f.guards], "numpy")
-            self._fns[f.name] = (outs, guards)
+            args = [str(s) for s in input_symbols(f) + param_symbols(spec.params)]
+            body = [f"    {n} = {printer.doprint(e)}" for n, e in f.locals]
+            guards = ", ".join(printer.doprint(g.expr) for g in f.guards)
+            outs = ", ".join("[" + ", ".join(printer.doprint(e) for e in o.exprs) + "]"
+                             for o in f.outputs)
+            src = "\n".join([f"def _f({', '.join(args)}):", *body,
+                             f"    return [{guards}], [{outs}]"])
+            namespace = {"numpy": np}
+            exec(compile(src, f"<spec {spec.name}_{f.name}>", "exec"), namespace)  # noqa: S102
+            self._fns[f.name] = namespace["_f"]
 
     def call(self, function: str, *inputs, params=None):
         f = self.spec.function(function)
         args = [*np.concatenate(self._inputs(f, inputs)), *self.param_vector(params)]
-        outs, guards = self._fns[function]
         with np.errstate(all="ignore"):
-            self._raise_guard(f, guards(*args))
-            return [np.array(fn(*args), dtype=float).reshape(o.shape)
-                    for fn, o in zip(outs, f.outputs)]
+            guards, outs = self._fns[function](*args)
+            self._raise_guard(f, guards)
+            return [np.array(v, dtype=float).reshape(o.shape) for v, o in zip(outs, f.outputs)]
 
 
 class ReferenceEvaluator(_Base):
@@ -99,6 +108,8 @@ class ReferenceEvaluator(_Base):
 
         def ev(e):
             return sp.sympify(e).evalf(self.digits, subs=subs)
+        for name, e in f.locals:
+            subs[name] = ev(e)
         self._raise_guard(f, [ev(g.expr) for g in f.guards])
         return [np.array([float(ev(e)) for e in o.exprs]).reshape(o.shape) for o in f.outputs]
 

@@ -12,6 +12,10 @@ Conventions
 * Each input element is a sympy Symbol whose name is listed in
   ``Argument.symbols`` (row-major); each parameter is a Symbol named like the
   parameter.
+* ``locals`` are named intermediate quantities, evaluated in order before the guards
+  and outputs; each may use the inputs, the parameters and earlier locals.  They let
+  a derivation hand over a shared expression graph (e.g. forward-mode derivatives
+  of a mass matrix) instead of one huge tree per output.
 * A guard is an expression ``g``: the inputs are valid only where ``g > 0``.
   Backends return the guard's code (and do not write outputs) otherwise, which
   also catches NaN inputs because ``NaN > 0`` is false.
@@ -104,6 +108,7 @@ class FunctionSpec:
     inputs: list[Argument]
     outputs: list[Output]
     guards: list[Guard] = field(default_factory=list)
+    locals: list[tuple[sp.Symbol, sp.Expr]] = field(default_factory=list)
 
 
 @dataclass
@@ -141,6 +146,7 @@ class ModelSpec:
                                 for o in f.outputs],
                     "guards": [{"name": g.name, "code": g.code, "expr": sp.srepr(g.expr),
                                 "message": g.message} for g in f.guards],
+                    "locals": [[str(name), sp.srepr(e)] for name, e in f.locals],
                 }
                 for f in self.functions
             ],
@@ -167,6 +173,8 @@ class ModelSpec:
                                     [parse(e) for e in o["exprs"]]) for o in f["outputs"]],
                     guards=[Guard(g["name"], g["code"], parse(g["expr"]), g["message"])
                             for g in f["guards"]],
+                    locals=[(sp.Symbol(name, real=True), parse(e))
+                            for name, e in f.get("locals", [])],
                 )
                 for f in d["functions"]
             ],

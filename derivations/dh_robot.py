@@ -1,0 +1,282 @@
+"""Kinematics and Lagrange dynamics of any serial robot with revolute joints, from a DH table.
+
+The robot of thesis (3.5):
+
+    H(q) qdd + C(q, qd) qd + f(qd) + g(q) = tau - J_r^T F_r
+
+* Forward kinematics 0_6T (3.1) by the standard (Rz(theta) Tz(d) Tx(a) Rx(alpha)) or the
+  modified, Craig (Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i) Tz(d_i)) convention.
+* Geometric Jacobians of the flange: J_0 in the base frame and J_r = blkdiag(R^T, R^T) J_0
+  in the flange frame, rows [v; w] (3.4); and Jdot_r qd.
+* H = sum_i m_i Jv_i^T Jv_i + Jw_i^T R_i I_i R_i^T Jw_i + diag(armature), built from the
+  geometric Jacobians of the link mass centres (no differentiation).
+* C from the Christoffel symbols of H: C_kj = sum_i 1/2 (dH_kj/dq_i + dH_ki/dq_j - dH_ij/dq_k) qd_i.
+* g = dP/dq with P = -sum_i m_i g0 . p_ci (the potential energy).
+* f: joint friction, viscous plus Coulomb with separate values for each direction, the
+  Coulomb step smoothed by tanh(qd / v_s) so that the plant has a Lipschitz right-hand
+  side (the discontinuity at qd = 0 is the numerical hard case; v_s is a parameter).
+* F_r: the wrench the flange exerts on its environment (the user's hand), [force; moment]
+  in the flange frame, which is the sign of (3.5).
+
+Parameters (lengths a, d, link masses, centres of mass, inertias, armature, friction and
+gravity) are symbols, so generated code takes them from a parameter struct; ``fold``
+substitutes numbers for the variant with the numbers folded in.  No blanket simplify:
+expressions are built in an order that keeps them small and CSE does the rest.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from .spec import Param
+
+AXES = "xyz"
+INERTIA = ("xx", "yy", "zz", "xy", "yz", "xz")
+
+
+@dataclass(frozen=True)
+class DHRobot:
+    """A revolute-joint serial robot.  ``alpha`` (rad) and ``offset`` (rad) are structural and
+    folded into the expressions; a (m) and d (m) are parameters with the given defaults.
+    For the modified convention row i holds alpha_{i-1}, a_{i-1}, as in Craig."""
+    name: str
+    convention: str               # "standard" or "modified"
+    alpha: tuple[float, ...]
+    a: tuple[float, ...]
+    d: tuple[float, ...]
+    offset: tuple[float, ...]
+    mass: tuple[float, ...]                               # kg
+    com: tuple[tuple[float, float, float], ...]           # m, in link frame i
+    inertia: tuple[tuple[float, ...], ...]                # kg m^2 about the COM: xx yy zz xy yz xz
+    armature: tuple[float, ...]                           # kg m^2, joint side (G^2 Jm)
+    viscous_pos: tuple[float, ...]                        # N m s/rad
+    viscous_neg: tuple[float, ...]
+    coulomb_pos: tuple[float, ...]                        # N m, > 0
+    coulomb_neg: tuple[float, ...]                        # N m, < 0
+    gravity: float = 9.81                                 # m/s^2 along -z0
+    friction_velocity: float = 1e-3                       # rad/s, width of the tanh step
+
+    def __post_init__(self):
+        n = len(self.alpha)
+        if self.convention not in ("standard", "modified"):
+            raise ValueError(f"convention: expected 'standard' or 'modified', got "
+                             f"{self.convention!r}")
+        for field in ("a", "d", "offset", "mass", "com", "inertia", "armature", "viscous_pos",
+                      "viscous_neg", "coulomb_pos", "coulomb_neg"):
+            if len(getattr(self, field)) != n:
+                raise ValueError(f"{field}: expected {n} entries (one per joint), got "
+                                 f"{len(getattr(self, field))}")
+
+    @property
+    def n(self) -> int:
+        return len(self.alpha)
+
+
+# -- parameters ------------------------------------------------------------------
+
+def params(robot: DHRobot) -> list[Param]:
+    """The parameter struct: lengths, inertial parameters, armature, friction, gravity."""
+    out = []
+    for i in range(robot.n):
+        j = i + 1
+        out.append(Param(f"a_{j}", "m", f"DH length a of row {j}", robot.a[i]))
+        out.append(Param(f"d_{j}", "m", f"DH offset d of row {j}", robot.d[i]))
+    for i in range(robot.n):
+        j = i + 1
+        out.append(Param(f"m_{j}", "kg", f"mass of link {j}", robot.mass[i]))
+        for k, ax in enumerate(AXES):
+            out.append(Param(f"r_{j}_{ax}", "m", f"centre of mass of link {j}, {ax} in frame {j}",
+                             robot.com[i][k]))
+        for k, comp in enumerate(INERTIA):
+            out.append(Param(f"I_{j}_{comp}", "kg m^2", f"inertia of link {j} about its centre "
+                             f"of mass, {comp} in frame {j} axes", robot.inertia[i][k]))
+    for i in range(robot.n):
+        j = i + 1
+        out.append(Param(f"Ja_{j}", "kg m^2", f"armature (reflected motor inertia) of joint {j}",
+                         robot.armature[i]))
+        out.append(Param(f"B_pos_{j}", "N m s/rad", f"viscous friction of joint {j}, qd > 0",
+                         robot.viscous_pos[i]))
+        out.append(Param(f"B_neg_{j}", "N m s/rad", f"viscous friction of joint {j}, qd < 0",
+                         robot.viscous_neg[i]))
+        out.append(Param(f"Tc_pos_{j}", "N m", f"Coulomb friction of joint {j}, qd > 0 (>= 0)",
+                         robot.coulomb_pos[i]))
+        out.append(Param(f"Tc_neg_{j}", "N m", f"Coulomb friction of joint {j}, qd < 0 (<= 0)",
+                         robot.coulomb_neg[i]))
+    out.append(Param("g0", "m/s^2", "gravitational acceleration along -z of the base frame",
+                     robot.gravity))
+    out.append(Param("v_s", "rad/s", "joint speed over which the Coulomb friction rises "
+                     "(tanh(qd/v_s)); must be > 0", robot.friction_velocity))
+    return out
+
+
+def _sym(name):
+    return sp.Symbol(name, real=True)
+
+
+def fold(expr, robot: DHRobot):
+    """Substitute every parameter's default value (the numbers-folded variant)."""
+    return expr.xreplace({p.symbol: sp.Float(p.default, 17) if p.default != int(p.default)
+                          else sp.Integer(int(p.default)) for p in params(robot)})
+
+
+# -- kinematics ------------------------------------------------------------------
+
+def _exact_trig(angle: float):
+    """cos and sin of a structural angle, exact for multiples of pi/2."""
+    k = angle / (sp.pi.evalf() / 2)
+    if abs(k - round(float(k))) < 1e-12:
+        r = sp.pi / 2 * int(round(float(k)))
+        return sp.cos(r), sp.sin(r)
+    return sp.cos(sp.Float(angle, 17)), sp.sin(sp.Float(angle, 17))
+
+
+def _rot_z(c, s):
+    return sp.Matrix([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def _rot_x(c, s):
+    return sp.Matrix([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def link_transforms(robot: DHRobot, q):
+    """[(R_{i-1,i}, p_{i-1,i})] for i = 1..n."""
+    out = []
+    for i in range(robot.n):
+        ca, sa = _exact_trig(robot.alpha[i])
+        th = q[i] + robot.offset[i] if robot.offset[i] else q[i]
+        ct, st = sp.cos(th), sp.sin(th)
+        a, d = _sym(f"a_{i + 1}"), _sym(f"d_{i + 1}")
+        if robot.convention == "standard":     # Rz(th) Tz(d) Tx(a) Rx(alpha)
+            r = _rot_z(ct, st) * _rot_x(ca, sa)
+            p = sp.Matrix([a * ct, a * st, d])
+        else:                                  # Rx(alpha) Tx(a) Rz(th) Tz(d)
+            r = _rot_x(ca, sa) * _rot_z(ct, st)
+            p = sp.Matrix([a, 0, 0]) + _rot_x(ca, sa) * sp.Matrix([0, 0, d])
+        out.append((r, p))
+    return out
+
+
+def frames(robot: DHRobot, q):
+    """Base-frame (R_0i, o_i) of frames 0..n, composed link by link."""
+    r, o = sp.eye(3), sp.zeros(3, 1)
+    out = [(r, o)]
+    for ri, pi in link_transforms(robot, q):
+        o = o + r * pi
+        r = r * ri
+        out.append((r, o))
+    return out
+
+
+def joint_axes(robot: DHRobot, fr):
+    """Base-frame (z, origin) of the axis of each joint."""
+    if robot.convention == "standard":      # joint i turns about z_{i-1}
+        return [(fr[i][0][:, 2], fr[i][1]) for i in range(robot.n)]
+    return [(fr[i + 1][0][:, 2], fr[i + 1][1]) for i in range(robot.n)]
+
+
+def point_jacobian(axes, point, upto: int):
+    """6 x n geometric Jacobian [v; w] of a point moved by joints 1..upto."""
+    n = len(axes)
+    jv, jw = sp.zeros(3, n), sp.zeros(3, n)
+    for j in range(upto):
+        z, o = axes[j]
+        jv[:, j] = z.cross(point - o)
+        jw[:, j] = z
+    return jv, jw
+
+
+@dataclass
+class Kinematics:
+    R: sp.Matrix      # 0_6R
+    p: sp.Matrix      # flange origin, base frame
+    J0: sp.Matrix     # 6 x n, base frame
+    Jr: sp.Matrix     # 6 x n, flange frame
+
+
+def kinematics(robot: DHRobot, q) -> Kinematics:
+    fr = frames(robot, q)
+    axes = joint_axes(robot, fr)
+    r, p = fr[-1]
+    jv, jw = point_jacobian(axes, p, robot.n)
+    j0 = jv.col_join(jw)
+    jr = (r.T * jv).col_join(r.T * jw)
+    return Kinematics(r, p, j0, jr)
+
+
+def jacobian_dot_qd(j: sp.Matrix, q, qd) -> sp.Matrix:
+    """Jdot qd = sum_k d(J qd)/dq_k qd_k."""
+    jq = j * sp.Matrix(qd)
+    return sum((jq.diff(qk) * qdk for qk, qdk in zip(q, qd)), sp.zeros(j.rows, 1))
+
+
+# -- dynamics --------------------------------------------------------------------
+
+def link_inertial(robot: DHRobot, i: int):
+    j = i + 1
+    m = _sym(f"m_{j}")
+    r = sp.Matrix([_sym(f"r_{j}_{ax}") for ax in AXES])
+    xx, yy, zz, xy, yz, xz = (_sym(f"I_{j}_{c}") for c in INERTIA)
+    inertia = sp.Matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    return m, r, inertia
+
+
+def link_frame_index(robot: DHRobot, i: int) -> int:
+    """Index into frames() of the frame link i (0-based) is attached to."""
+    return i + 1
+
+
+def mass_matrix(robot: DHRobot, q) -> sp.Matrix:
+    fr = frames(robot, q)
+    axes = joint_axes(robot, fr)
+    h = sp.zeros(robot.n, robot.n)
+    for i in range(robot.n):
+        m, r, inertia = link_inertial(robot, i)
+        rot, org = fr[link_frame_index(robot, i)]
+        pc = org + rot * r
+        jv, jw = point_jacobian(axes, pc, i + 1)
+        jw_local = rot.T * jw          # angular velocity in link axes: I stays constant
+        h += m * (jv.T * jv) + jw_local.T * inertia * jw_local
+    for i in range(robot.n):
+        h[i, i] += _sym(f"Ja_{i + 1}")
+    return h
+
+
+def potential_energy(robot: DHRobot, q):
+    fr = frames(robot, q)
+    g0 = _sym("g0")
+    pe = 0
+    for i in range(robot.n):
+        m, r, _ = link_inertial(robot, i)
+        rot, org = fr[link_frame_index(robot, i)]
+        pe += m * g0 * (org + rot * r)[2]
+    return pe
+
+
+def gravity_vector(robot: DHRobot, q) -> sp.Matrix:
+    pe = potential_energy(robot, q)
+    return sp.Matrix([pe.diff(qi) for qi in q])
+
+
+def coriolis_matrix(h: sp.Matrix, q, qd) -> sp.Matrix:
+    """C from the Christoffel symbols of H (so that Hdot - 2C is skew-symmetric)."""
+    n = len(q)
+    dh = [h.diff(qi) for qi in q]          # dH/dq_i
+    c = sp.zeros(n, n)
+    for k in range(n):
+        for j in range(n):
+            c[k, j] = sum(sp.Rational(1, 2) * (dh[i][k, j] + dh[j][k, i] - dh[k][i, j]) * qd[i]
+                          for i in range(n))
+    return c
+
+
+def friction(robot: DHRobot, qd) -> sp.Matrix:
+    v_s = _sym("v_s")
+    out = []
+    for i in range(robot.n):
+        j = i + 1
+        t = sp.tanh(qd[i] / v_s)
+        viscous = (_sym(f"B_pos_{j}") * sp.Max(qd[i], 0) + _sym(f"B_neg_{j}") * sp.Min(qd[i], 0))
+        coulomb = (_sym(f"Tc_pos_{j}") * sp.Max(t, 0) - _sym(f"Tc_neg_{j}") * sp.Min(t, 0))
+        out.append(viscous + coulomb)
+    return sp.Matrix(out)
