@@ -50,13 +50,17 @@ def _symbol_map(spec: ModelSpec, function) -> dict:
     return names
 
 
-def _function_context(spec: ModelSpec, function) -> dict:
-    printer = _Printer()
+def _function_context(spec: ModelSpec, function, printed_locals: dict) -> dict:
+    printer = _Printer({"order": "none"})   # unsorted terms: fast, still deterministic
     names = _symbol_map(spec, function)
     # Locals arrive already shared (an expression graph); they are printed in order and
-    # CSE runs over what comes after them, with the locals as atoms.
-    local_lines = [{"name": str(n), "rhs": printer.doprint(sp.sympify(e).xreplace(names))}
-                   for n, e in function.locals]
+    # CSE runs over what comes after them, with the locals as atoms.  Functions of a
+    # model share locals, so each is printed once.
+    local_lines = []
+    for n, e in function.locals:
+        if (n, e) not in printed_locals:
+            printed_locals[(n, e)] = printer.doprint(sp.sympify(e).xreplace(names))
+        local_lines.append({"name": str(n), "rhs": printed_locals[(n, e)]})
     exprs = [g.expr for g in function.guards] + [e for o in function.outputs for e in o.exprs]
     exprs = [sp.sympify(e).xreplace(names) for e in exprs]
     temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
@@ -91,7 +95,7 @@ def render(spec: ModelSpec, spec_hash: str, spec_file: str) -> dict[str, str]:
     """Return {file name: text} for the model's header and source."""
     env = Environment(loader=FileSystemLoader(str(TEMPLATES)), undefined=StrictUndefined,
                       keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True)
-    statuses = {}
+    statuses, printed_locals = {}, {}
     for f in spec.functions:
         for g in f.guards:
             statuses[g.code] = {"name": f"{spec.name.upper()}_{g.name}", "code": g.code,
@@ -103,7 +107,7 @@ def render(spec: ModelSpec, spec_hash: str, spec_file: str) -> dict[str, str]:
         "params": [{"name": p.name, "unit": p.unit, "doc": p.doc, "default": repr(float(p.default))}
                    for p in spec.params],
         "statuses": [statuses[c] for c in sorted(statuses)],
-        "functions": [_function_context(spec, f) for f in spec.functions],
+        "functions": [_function_context(spec, f, printed_locals) for f in spec.functions],
     }
     return {
         f"{spec.name}.h": env.get_template("model.h.j2").render(context),

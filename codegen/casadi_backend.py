@@ -74,6 +74,13 @@ class SympyToCasadi:
                     return b * b
                 return ca.constpow(b, n)
             return ca.power(b, self(exp))
+        if isinstance(e, (sp.Max, sp.Min)):
+            fn = ca.fmax if isinstance(e, sp.Max) else ca.fmin
+            args = [self(a) for a in e.args]
+            acc = args[0]
+            for a in args[1:]:
+                acc = fn(acc, a)
+            return acc
         if isinstance(e, sp.atan2):
             return ca.atan2(self(e.args[0]), self(e.args[1]))
         for fn, cafn in _UNARY.items():

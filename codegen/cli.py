@@ -10,7 +10,8 @@ from . import __version__, generate, models
 
 def cmd_regenerate(args) -> int:
     t0 = time.perf_counter()
-    reports = generate.regenerate(args.model or None, verify=not args.no_verify)
+    reports = generate.regenerate(args.model or None, verify=not args.no_verify,
+                                  force=args.force)
     for r in reports:
         print(f"{r.name}: spec {r.spec_hash[:12]}, {len(r.files)} files, {r.seconds:.1f} s")
     print(f"regenerated {len(reports)} model(s) into generated/ in "
@@ -39,6 +40,9 @@ def cmd_build(args) -> int:
     return 0
 
 
+SLOW_BACKENDS = {"sympy->numpy": 100}   # points at most, for the large robot models
+
+
 def cmd_verify(args) -> int:
     from derivations import identities
     from . import handle
@@ -47,13 +51,20 @@ def cmd_verify(args) -> int:
     if problems:
         print("warning: generated/ is stale; checking it as it is:\n  "
               + "\n  ".join(map(str, problems)), file=sys.stderr)
+    handle.build()
     results = []
     if not args.no_symbolic:
         results += identities.torus_symbolic()
-    for ev in handle.evaluators("torus"):
-        if args.backend and ev.name not in args.backend:
-            continue
-        results += identities.check_model("torus", ev.spec, evaluator=ev, n_points=args.points)
+    for model in args.model or sorted(identities.CHECKS):
+        for ev in handle.evaluators(model, rebuild=False):
+            if args.backend and ev.name not in args.backend:
+                continue
+            points = args.points
+            if model != "torus":
+                points = min(points, SLOW_BACKENDS.get(ev.name, points))
+            for r in identities.check_model(model, ev.spec, evaluator=ev, n_points=points):
+                r.where = f"{model}: {r.where}"
+                results.append(r)
     print(identities.format_table(results))
     failed = [r for r in results if not r.passed]
     print(f"\n{len(results) - len(failed)} identity checks hold, {len(failed)} do not")
@@ -77,6 +88,8 @@ def main(argv=None) -> int:
                    help="only this model (repeatable); default: all")
     r.add_argument("--no-verify", action="store_true",
                    help="skip the identity gate before emitting")
+    r.add_argument("--force", action="store_true",
+                   help="regenerate models whose sources and files are unchanged too")
     r.set_defaults(fn=cmd_regenerate)
 
     c = sub.add_parser("check", help="exit 1, naming the file, if generated/ is stale")
@@ -95,6 +108,8 @@ def main(argv=None) -> int:
                    help="only this backend (repeatable): 'generated C', 'sympy->numpy', "
                         "'CasADi Function.load', 'CasADi generated C'")
     v.add_argument("--no-symbolic", action="store_true", help="skip the sympy proofs")
+    v.add_argument("--model", action="append", choices=sorted(models.MODELS),
+                   help="only this model (repeatable); default: all")
     v.set_defaults(fn=cmd_verify)
 
     e = sub.add_parser("errata", help="residuals of the printed formulas against the "

@@ -14,6 +14,7 @@ Backends:
 from __future__ import annotations
 
 import ctypes
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -69,17 +70,22 @@ class SympyEvaluator(_Base):
         from sympy.printing.numpy import NumPyPrinter
 
         super().__init__(spec)
-        printer = NumPyPrinter({"fully_qualified_modules": True})
+        printer = NumPyPrinter({"fully_qualified_modules": True, "order": "none"})
         self._fns = {}
+        printed = {}     # functions share locals: print each once
         for f in spec.functions:
             args = [str(s) for s in input_symbols(f) + param_symbols(spec.params)]
-            body = [f"    {n} = {printer.doprint(e)}" for n, e in f.locals]
+            body = []
+            for n, e in f.locals:
+                if (n, e) not in printed:
+                    printed[(n, e)] = f"    {n} = {printer.doprint(e)}"
+                body.append(printed[(n, e)])
             guards = ", ".join(printer.doprint(g.expr) for g in f.guards)
             outs = ", ".join("[" + ", ".join(printer.doprint(e) for e in o.exprs) + "]"
                              for o in f.outputs)
             src = "\n".join([f"def _f({', '.join(args)}):", *body,
                              f"    return [{guards}], [{outs}]"])
-            namespace = {"numpy": np}
+            namespace = {"numpy": np, "functools": functools}
             exec(compile(src, f"<spec {spec.name}_{f.name}>", "exec"), namespace)  # noqa: S102
             self._fns[f.name] = namespace["_f"]
 

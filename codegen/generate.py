@@ -15,15 +15,17 @@ from __future__ import annotations
 import hashlib
 import importlib.metadata
 import json
+import os
 import shutil
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
-from derivations.spec import ModelSpec, canonical_json
+from derivations.spec import ModelSpec, canonical_json, sha256_text
 
 from . import GENERATOR, __version__, c_backend, casadi_backend, models
 from .paths import GENERATED, ROOT, TEMPLATES
@@ -52,21 +54,28 @@ def provenance(spec_file: str, spec_hash: str, comment=("/*", " *", " */")) -> s
 
 def spec_document(spec: ModelSpec) -> str:
     """The spec file: provenance fields beside the spec itself (only the latter is hashed)."""
+    d = spec.to_dict()
     return canonical_json({
         "generated_by": f"{GENERATOR} {__version__}",
         "note": "GENERATED FILE - DO NOT EDIT. Written by `hapgen regenerate` from the "
                 "derivation; the C and CasADi code is rendered from the 'spec' field.",
-        "spec_sha256": spec.hash(),
-        "spec": spec.to_dict(),
+        "spec_sha256": sha256_text(canonical_json(d)),
+        "spec": d,
     })
 
 
 def load_spec(path: Path) -> ModelSpec:
     doc = json.loads(path.read_text())
-    spec = ModelSpec.from_dict(doc["spec"])
-    if spec.hash() != doc["spec_sha256"]:
+    digest = sha256_text(canonical_json(doc["spec"]))
+    if digest != doc["spec_sha256"]:
         raise ValueError(f"{path}: spec_sha256 does not match the spec it holds")
+    spec = ModelSpec.from_dict(doc["spec"])
+    spec._hash = digest
     return spec
+
+
+class GateError(Exception):
+    """A model failed the identity checks that gate its emission."""
 
 
 @dataclass
@@ -82,13 +91,15 @@ def _emit_model(entry: models.ModelEntry, out: Path, verify: bool) -> ModelRepor
     spec = entry.derive()
     if verify:
         from derivations import identities
-        failures = [r for r in identities.check_model(entry.name, spec, backend="sympy")
+        failures = [r for r in identities.check_model(entry.name, spec, backend="sympy",
+                                                      n_points=identities.GATE_POINTS.get(
+                                                          entry.name, identities.GATE_POINTS_DEFAULT))
                     if not r.passed]
         if failures:
             lines = "\n".join(f"  {r.identity}: residual {r.residual:.3e} > {r.tolerance:.1e}"
                               for r in failures)
-            raise SystemExit(f"model {entry.name}: identity checks failed, nothing emitted:\n"
-                             f"{lines}")
+            raise GateError(f"model {entry.name}: identity checks failed, nothing emitted:\n"
+                            f"{lines}")
     mdir = out / entry.name
     mdir.mkdir(parents=True)
     spec_rel = f"generated/{entry.name}/{entry.name}.spec.json"
@@ -121,19 +132,29 @@ def _source_hashes(entry: models.ModelEntry) -> dict:
 
 
 def regenerate(names: list[str] | None = None, target: Path = GENERATED,
-               verify: bool = True) -> list[ModelReport]:
-    """Regenerate the named models (default: all) into ``target`` and rewrite its manifest."""
+               verify: bool = True, force: bool = False) -> list[ModelReport]:
+    """Regenerate the named models (default: all) into ``target`` and rewrite its manifest.
+
+    A model whose sources and generated files match the manifest is skipped unless
+    ``force``; the others are derived in parallel processes, one per model."""
     names = names or list(models.MODELS)
     target = Path(target)
     manifest = _read_manifest(target) or {"models": {}}
+    if not force:
+        names = [n for n in names if not _model_is_current(n, manifest, target)]
     reports = []
     with tempfile.TemporaryDirectory() as tmp:
         staging = Path(tmp)
-        for name in names:
-            entry = models.get(name)
-            report = _emit_model(entry, staging, verify)
-            reports.append(report)
-            manifest["models"][name] = {
+        entries = [models.get(name) for name in names]
+        workers = max(1, min(len(entries), os.cpu_count() or 1))
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(_emit_model, e, staging, verify) for e in entries]
+            try:
+                reports = [f.result() for f in futures]
+            except GateError as err:
+                raise SystemExit(str(err)) from None
+        for entry, report in zip(entries, reports):
+            manifest["models"][entry.name] = {
                 "spec_sha256": report.spec_hash,
                 "sources": _source_hashes(entry),
                 "files": {f: sha256_file(staging / f) for f in report.files},
@@ -156,6 +177,16 @@ def regenerate(names: list[str] | None = None, target: Path = GENERATED,
     })
     (target / MANIFEST).write_text(canonical_json(manifest))
     return reports
+
+
+def _model_is_current(name: str, manifest: dict, target: Path) -> bool:
+    m = manifest["models"].get(name)
+    if m is None or manifest.get("generator_version") != __version__:
+        return False
+    if _source_hashes(models.get(name)) != m["sources"]:
+        return False
+    return all((target / f).exists() and sha256_file(target / f) == h
+               for f, h in m["files"].items())
 
 
 def _read_manifest(target: Path) -> dict | None:

@@ -18,14 +18,19 @@ COMMON_SOURCES = [
 ]
 
 
+_ROBOT_SOURCES = ("derivations/dh_robot.py", "derivations/puma560.py",
+                  "derivations/puma560_params.py", "derivations/puma560_params.toml")
+
+
 @dataclass(frozen=True)
 class ModelEntry:
     name: str
     module: str
     sources: tuple[str, ...]
+    function: str = "derive"
 
     def derive(self):
-        return importlib.import_module(self.module).derive()
+        return getattr(importlib.import_module(self.module), self.function)()
 
     def all_sources(self) -> list[str]:
         return list(self.sources) + COMMON_SOURCES
@@ -33,6 +38,9 @@ class ModelEntry:
 
 MODELS = {
     "torus": ModelEntry("torus", "derivations.torus", ("derivations/torus.py",)),
+    "puma560": ModelEntry("puma560", "derivations.puma560", _ROBOT_SOURCES),
+    "puma560_folded": ModelEntry("puma560_folded", "derivations.puma560", _ROBOT_SOURCES,
+                                 "derive_folded"),
 }
 
 

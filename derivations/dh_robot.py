@@ -280,3 +280,186 @@ def friction(robot: DHRobot, qd) -> sp.Matrix:
         coulomb = (_sym(f"Tc_pos_{j}") * sp.Max(t, 0) - _sym(f"Tc_neg_{j}") * sp.Min(t, 0))
         out.append(viscous + coulomb)
     return sp.Matrix(out)
+
+
+# -- derivatives on a shared expression graph ------------------------------------
+
+class Graph:
+    """Named intermediate quantities in evaluation order (the spec's ``locals``), with
+    forward-mode derivatives: differentiating a CSE'd graph node by node keeps every
+    expression small, where sympy's diff of the expanded trees of H would take minutes."""
+
+    def __init__(self, prefix: str):
+        self.prefix = prefix
+        self.locals: list[tuple[sp.Symbol, sp.Expr]] = []
+        self._d: dict[tuple[sp.Symbol, sp.Symbol], sp.Expr] = {}   # (local, var) -> d/dvar
+        self._n = 0
+
+    def _new(self, expr, tag=""):
+        s = sp.Symbol(f"{self.prefix}{self._n}{tag}", real=True)
+        self._n += 1
+        self.locals.append((s, expr))
+        return s
+
+    def add(self, exprs):
+        """CSE ``exprs`` into the graph; return them rewritten over its locals."""
+        counter = iter(range(10**9))
+        names = (sp.Symbol(f"{self.prefix}{self._n + next(counter)}", real=True) for _ in iter(int, 1))
+        repl, reduced = sp.cse(list(exprs), symbols=names, order="canonical")
+        self._n += len(repl)
+        self.locals.extend(repl)
+        return reduced
+
+    def diff(self, expr, var):
+        """d expr / d var, through the locals expr depends on (chain rule)."""
+        out = expr.diff(var)
+        for s in sorted(expr.free_symbols, key=str):   # sorted: locals are numbered as made
+            ds = self._dlocal(s, var)
+            if ds != 0:
+                out += expr.diff(s) * ds
+        return out
+
+    def _dlocal(self, s, var):
+        key = (s, var)
+        if key in self._d:
+            return self._d[key]
+        definitions = dict(self.locals)
+        if s not in definitions:
+            return 0
+        d = self.diff(definitions[s], var)      # depends only on earlier locals
+        value = 0 if d == 0 else self._new(d, f"_d{var}")
+        self._d[key] = value
+        return value
+
+    def needed(self, exprs):
+        """The locals that ``exprs`` use, directly or not, in evaluation order."""
+        defs = dict(self.locals)
+        todo = [e for e in exprs]
+        used = set()
+        while todo:
+            for sym in sp.sympify(todo.pop()).free_symbols:
+                if sym in defs and sym not in used:
+                    used.add(sym)
+                    todo.append(defs[sym])
+        return [(sym, e) for sym, e in self.locals if sym in used]
+
+
+# -- the spec --------------------------------------------------------------------
+
+def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = False):
+    """Every function of (3.1)-(3.5) for ``robot`` as a ModelSpec.
+
+    ``folded``: substitute the numbers of every parameter except g0 and v_s (which stay in
+    the struct so that gravity can be turned off and the friction step tuned)."""
+    from .spec import Argument, FunctionSpec, ModelSpec, Output
+
+    n = robot.n
+    q_arg = Argument("q", (n,), "rad", "joint angles")
+    qd_arg = Argument("qd", (n,), "rad/s", "joint velocities")
+    qdd_arg = Argument("qdd", (n,), "rad/s^2", "joint accelerations")
+    tau_arg = Argument("tau", (n,), "N m", "joint torques")
+    f_arg = Argument("F_r", (6,), "N, N m", "wrench [force; moment] the flange exerts on its "
+                     "environment, in the flange frame (3.5)")
+    q, qd, qdd, tau, f_r = (a.symbols for a in (q_arg, qd_arg, qdd_arg, tau_arg, f_arg))
+
+    all_params = params(robot)
+    kept = {"g0", "v_s"}
+    spec_params = [p for p in all_params if p.name in kept] if folded else all_params
+    numbers = {p.symbol: sp.Float(p.default, 17) for p in all_params if p.name not in kept}
+
+    def fx(e):
+        return e.xreplace(numbers) if folded else e
+
+    kin = kinematics(robot, q)
+    h = fx(mass_matrix(robot, q))
+    g = fx(gravity_vector(robot, q))
+    fr = fx(friction(robot, qd))
+    jr = fx(kin.Jr)
+    j0 = fx(kin.J0)
+    t06 = fx(kin.R.row_join(kin.p).col_join(sp.Matrix([[0, 0, 0, 1]])))
+    pe = fx(potential_energy(robot, q))
+
+    # One graph for everything: H (CSE'd), its derivatives, J_r, and the solve of the
+    # forward dynamics; each function takes the locals it needs from it.
+    gr = Graph("w")
+    hr = sp.Matrix(n, n, gr.add(list(h)))
+    jrr = sp.Matrix(6, n, gr.add(list(jr)))
+    dh = [hr.applyfunc(lambda e, v=v: gr.diff(e, v)) for v in q]
+    c_mat = sp.zeros(n, n)
+    for k in range(n):
+        for j in range(n):
+            c_mat[k, j] = sum(sp.Rational(1, 2) * (dh[i][k, j] + dh[j][k, i] - dh[k][i, j]) * qd[i]
+                              for i in range(n))
+    hdot = sum((dh[i] * qd[i] for i in range(n)), sp.zeros(n, n))
+    cq = c_mat * sp.Matrix(qd)
+    jq = jrr * sp.Matrix(qd)
+    jdot_qd = sp.Matrix([sum(gr.diff(jq[r], qk) * qdk for qk, qdk in zip(q, qd)) for r in range(6)])
+
+    # inverse dynamics: tau = H qdd + C qd + f + g + J_r^T F_r  (3.5)
+    tau_id = hr * sp.Matrix(qdd) + cq + fr + g + jrr.T * sp.Matrix(f_r)
+
+    # forward dynamics: qdd = H^-1 (tau - C qd - f - g - J_r^T F_r) by an unrolled
+    # Cholesky factorisation H = L L^T on the graph (H is positive definite)
+    rhs = sp.Matrix(gr.add(list(sp.Matrix(tau) - cq - fr - g - jrr.T * sp.Matrix(f_r))))
+    L = sp.zeros(n, n)
+    for j in range(n):
+        diag = hr[j, j] - sum(L[j, k] ** 2 for k in range(j))
+        L[j, j] = gr._new(sp.sqrt(diag), "_L")
+        for i in range(j + 1, n):
+            L[i, j] = gr._new((hr[i, j] - sum(L[i, k] * L[j, k] for k in range(j))) / L[j, j],
+                              "_L")
+    y = [None] * n
+    for i in range(n):
+        y[i] = gr._new((rhs[i] - sum(L[i, k] * y[k] for k in range(i))) / L[i, i], "_y")
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = gr._new((y[i] - sum(L[k, i] * x[k] for k in range(i + 1, n))) / L[i, i], "_x")
+    qdd_fd = sp.Matrix(x)
+
+    def uses(*mats):
+        return gr.needed([e for m in mats for e in m])
+
+    twist = "6xn, rows [v; w]"
+    functions = [
+        FunctionSpec("fkine", "Pose of the flange frame in the base frame, 0_6T.", "(3.1)-(3.3)",
+                     [q_arg], [Output.from_matrix("T", t06, "m (column 4), 1", "4x4 homogeneous "
+                                                  "transform base <- flange")]),
+        FunctionSpec("jacobian_base", "Geometric Jacobian of the flange origin in the base "
+                     "frame.", "(3.4)", [q_arg],
+                     [Output.from_matrix("J_0", j0, "m/rad (rows 1-3), 1", f"{twist}, base frame")]),
+        FunctionSpec("jacobian", "Jacobian J_r of the flange in the flange frame, as the thesis "
+                     "uses it (^R x_dot_r = J_r qd).", "(3.4), APPENDIX", [q_arg],
+                     [Output.from_matrix("J_r", jrr, "m/rad (rows 1-3), 1", f"{twist}, flange frame")],
+                     locals=uses(jrr)),
+        FunctionSpec("jacobian_dot_qd", "Jdot_r qd, the velocity-product term of the flange "
+                     "acceleration in the flange frame (d/dt of the components of J_r).",
+                     "(4.4)-(4.5)", [q_arg, qd_arg],
+                     [Output.from_matrix("Jdot_qd", jdot_qd, "m/s^2, rad/s^2", "6")],
+                     locals=uses(jdot_qd)),
+        FunctionSpec("inertia", "Joint-space inertia matrix H(q), armature included.", "(3.5)",
+                     [q_arg], [Output.from_matrix("H", hr, "kg m^2", "nxn, symmetric positive "
+                                                  "definite")], locals=uses(hr)),
+        FunctionSpec("coriolis", "C(q, qd) from the Christoffel symbols of H.", "(3.5), (5.41)",
+                     [q_arg, qd_arg], [Output.from_matrix("C", c_mat, "kg m^2/s", "nxn")],
+                     locals=uses(c_mat)),
+        FunctionSpec("coriolis_vector", "C(q, qd) qd.", "(3.5)", [q_arg, qd_arg],
+                     [Output.from_matrix("Cqd", cq, "N m", "n")], locals=uses(cq)),
+        FunctionSpec("inertia_dot", "dH/dt along qd.", "(5.41)", [q_arg, qd_arg],
+                     [Output.from_matrix("Hdot", hdot, "kg m^2/s", "nxn")],
+                     locals=uses(hdot)),
+        FunctionSpec("gravity", "g(q) = dP/dq.", "(3.5)", [q_arg],
+                     [Output.from_matrix("g", g, "N m", "n")]),
+        FunctionSpec("potential_energy", "Potential energy P(q) of the links in gravity.",
+                     "(3.5)", [q_arg], [Output.from_matrix("P", sp.Matrix([pe]), "J", "1")]),
+        FunctionSpec("friction", "Joint friction f(qd): viscous plus Coulomb, separate values "
+                     "for each direction, the Coulomb step smoothed by tanh(qd/v_s).",
+                     "(3.5), APPENDIX", [qd_arg], [Output.from_matrix("f", fr, "N m", "n")]),
+        FunctionSpec("inverse_dynamics", "tau = H qdd + C qd + f + g + J_r^T F_r.", "(3.5)",
+                     [q_arg, qd_arg, qdd_arg, f_arg],
+                     [Output.from_matrix("tau", tau_id, "N m", "n")], locals=uses(tau_id)),
+        FunctionSpec("forward_dynamics", "qdd = H^-1 (tau - C qd - f - g - J_r^T F_r), by an "
+                     "unrolled Cholesky factorisation of H.", "(3.5)",
+                     [q_arg, qd_arg, tau_arg, f_arg],
+                     [Output.from_matrix("qdd", qdd_fd, "rad/s^2", "n")], locals=uses(qdd_fd)),
+    ]
+    return ModelSpec(name=name, doc=doc, source=source, params=spec_params, functions=functions)

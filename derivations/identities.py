@@ -17,6 +17,8 @@ import numpy as np
 import sympy as sp
 
 TOL = 1e-12
+GATE_POINTS = {"torus": 200}   # points per identity in the gate of `hapgen regenerate`
+GATE_POINTS_DEFAULT = 20
 
 
 @dataclass
@@ -303,14 +305,15 @@ def torus_symbolic(null_space_filter=None) -> list[Result]:
 def check_model(name: str, spec, backend: str = "sympy", evaluator=None,
                 n_points: int = 200, seed: int = 20001) -> list[Result]:
     """Numeric identity checks of model ``name`` through one evaluator."""
-    if name != "torus":
+    if name not in CHECKS:
         raise KeyError(f"no identity checks registered for model {name!r}")
     if evaluator is None:
         from codegen.evaluate import SympyEvaluator
         if backend != "sympy":
             raise ValueError("pass an evaluator for backends other than 'sympy'")
         evaluator = SympyEvaluator(spec)
-    return run_numeric(TORUS_IDENTITIES, evaluator, torus_samples(n_points, seed))
+    identities_, sampler = CHECKS[name]()
+    return run_numeric(identities_, evaluator, sampler(n_points, seed))
 
 
 def format_table(results: list[Result]) -> str:
@@ -322,3 +325,15 @@ def format_table(results: list[Result]) -> str:
     lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
+
+
+def _torus_checks():
+    return TORUS_IDENTITIES, torus_samples
+
+
+def _robot_checks():
+    from . import robot_identities
+    return robot_identities.IDENTITIES, robot_identities.samples
+
+
+CHECKS = {"torus": _torus_checks, "puma560": _robot_checks, "puma560_folded": _robot_checks}

@@ -28,8 +28,17 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import sympy as sp
+from sympy.printing.repr import ReprPrinter
 
 SPEC_FORMAT = 1
+# Expressions are stored as srepr text; unordered printing is ~6x faster than sorting the
+# terms and still deterministic (sympy keeps the arguments of Add and Mul in a canonical
+# order; tests/test_generation.py checks byte-identical output across hash seeds).
+_REPR = ReprPrinter({"order": "none"})
+
+
+def _srepr(expr) -> str:
+    return _REPR.doprint(expr)
 
 
 @dataclass(frozen=True)
@@ -142,11 +151,11 @@ class ModelSpec:
                     "inputs": [{"name": a.name, "shape": list(a.shape), "unit": a.unit,
                                 "doc": a.doc} for a in f.inputs],
                     "outputs": [{"name": o.name, "shape": list(o.shape), "unit": o.unit,
-                                 "doc": o.doc, "exprs": [sp.srepr(e) for e in o.exprs]}
+                                 "doc": o.doc, "exprs": [_srepr(e) for e in o.exprs]}
                                 for o in f.outputs],
-                    "guards": [{"name": g.name, "code": g.code, "expr": sp.srepr(g.expr),
+                    "guards": [{"name": g.name, "code": g.code, "expr": _srepr(g.expr),
                                 "message": g.message} for g in f.guards],
-                    "locals": [[str(name), sp.srepr(e)] for name, e in f.locals],
+                    "locals": [[str(name), _srepr(e)] for name, e in f.locals],
                 }
                 for f in self.functions
             ],
@@ -160,7 +169,13 @@ class ModelSpec:
         if d.get("format") != SPEC_FORMAT:
             raise ValueError(f"spec format {d.get('format')!r} is not supported "
                              f"(expected {SPEC_FORMAT})")
-        parse = _parse_expr
+        cache: dict[str, sp.Expr] = {}   # functions share locals: parse each text once
+
+        def parse(text):
+            e = cache.get(text)
+            if e is None:
+                e = cache[text] = _parse_expr(text)
+            return e
         return cls(
             name=d["name"], doc=d["doc"], source=d["source"],
             params=[Param(**p) for p in d["params"]],
@@ -185,13 +200,18 @@ class ModelSpec:
         return cls.from_dict(json.loads(text))
 
     def hash(self) -> str:
-        return sha256_text(self.to_json())
+        """sha256 of the canonical JSON.  A spec read by ``codegen.generate.load_spec``
+        carries the hash of the text it was read from (``_hash``), saving a re-print."""
+        cached = getattr(self, "_hash", None)
+        return cached if cached is not None else sha256_text(self.to_json())
+
+
+_NAMESPACE = {name: getattr(sp, name) for name in dir(sp) if not name.startswith("_")}
 
 
 def _parse_expr(text: str) -> sp.Expr:
     # srepr output is a Python expression over sympy constructors only.
-    namespace = {name: getattr(sp, name) for name in dir(sp) if not name.startswith("_")}
-    return eval(text, {"__builtins__": {}}, namespace)  # noqa: S307 - our own files
+    return eval(text, {"__builtins__": {}}, _NAMESPACE)  # noqa: S307 - our own files
 
 
 def canonical_json(obj) -> str:

@@ -12,13 +12,11 @@ TORUS_C = GENERATED / "torus" / "torus.c"
 
 
 @pytest.fixture(scope="module")
-def installed(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("install")
-    build, prefix = tmp / "build", tmp / "prefix"
-    subprocess.run(["cmake", "-S", str(ROOT), "-B", str(build), "-DHAPGEN_BUILD_EXAMPLES=OFF",
-                    f"-DCMAKE_INSTALL_PREFIX={prefix}"], check=True, capture_output=True)
-    subprocess.run(["cmake", "--build", str(build)], check=True, capture_output=True)
-    subprocess.run(["cmake", "--install", str(build)], check=True, capture_output=True)
+def installed(tmp_path_factory, build_dir):
+    """`cmake --install` of the session's build into a fresh prefix."""
+    prefix = tmp_path_factory.mktemp("install") / "prefix"
+    subprocess.run(["cmake", "--install", str(build_dir), "--prefix", str(prefix)], check=True,
+                   capture_output=True)
     return prefix
 
 
