@@ -47,6 +47,9 @@ foreach(model IN LISTS HAPGEN_MODELS)
     add_library(hapgen::${model}${variant} ALIAS ${target})
     list(APPEND HAPGEN_TARGETS ${target})
   endforeach()
+  # our C against CasADi's C, same flags, same run (`hapgen bench`); not installed
+  add_executable(bench_${model} ${dir}/bench/${model}_bench.c)
+  target_link_libraries(bench_${model} PRIVATE hapgen::${model} hapgen::${model}_casadi)
 endforeach()
 
 install(TARGETS ${HAPGEN_TARGETS} EXPORT hapgenTargets

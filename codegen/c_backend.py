@@ -74,9 +74,11 @@ def _function_context(spec: ModelSpec, function, printed_locals: dict) -> dict:
             assigns.append({"lhs": f"{o.name}[{i}]", "rhs": printer.doprint(output_exprs[k])})
             k += 1
         outputs.append({"name": o.name, "shape": "x".join(map(str, o.shape)),
+                        "rows": o.shape[0], "cols": o.shape[1] if len(o.shape) > 1 else 1,
                         "size": len(o.exprs), "unit": o.unit, "doc": o.doc, "assigns": assigns})
     return {
         "name": f"{spec.name}_{function.name}",
+        "short": function.name,
         "doc": function.doc,
         "equations": function.equations,
         "inputs": [{"name": a.name, "shape": "x".join(map(str, a.shape)), "size": a.size,
@@ -112,4 +114,5 @@ def render(spec: ModelSpec, spec_hash: str, spec_file: str) -> dict[str, str]:
     return {
         f"{spec.name}.h": env.get_template("model.h.j2").render(context),
         f"{spec.name}.c": env.get_template("model.c.j2").render(context),
+        f"bench/{spec.name}_bench.c": env.get_template("bench.c.j2").render(context),
     }

@@ -71,6 +71,41 @@ def cmd_verify(args) -> int:
     return 1 if failed else 0
 
 
+def cmd_bench(args) -> int:
+    """Our C against CasADi's C, per function: ns per call (median over 15 batches, with the
+    fastest and slowest batch), operation counts, and the largest difference of the outputs."""
+    import json
+    import subprocess
+
+    import casadi as ca
+
+    from . import handle
+    from .paths import BUILD, GENERATED
+
+    handle.build()
+    out_dir = BUILD / "bench"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lines = ["| model | function | ours ns/call (min-max) | CasADi C ns/call (min-max) | "
+             "ours ops | CasADi instr. | max abs diff | max abs output |",
+             "|---|---|---|---|---|---|---|---|"]
+    for model in args.model or sorted(models.MODELS):
+        run = subprocess.run([str(BUILD / f"bench_{model}"), str(args.reps)], check=True,
+                             capture_output=True, text=True)
+        rows = [json.loads(line) for line in run.stdout.splitlines() if line.strip()]
+        for r in rows:
+            fn = ca.Function.load(str(GENERATED / model / "casadi" / f"{model}_{r['function']}_ca.casadi"))
+            r["casadi_instructions"] = int(fn.n_instructions())
+            lines.append(f"| {model} | {r['function']} | {r['ours_ns']:.0f} ({r['ours_ns_min']:.0f}-"
+                         f"{r['ours_ns_max']:.0f}) | {r['casadi_ns']:.0f} ({r['casadi_ns_min']:.0f}-"
+                         f"{r['casadi_ns_max']:.0f}) | {r['ours_ops']} | {r['casadi_instructions']} | "
+                         f"{r['max_abs_diff']:.1e} | {r['max_abs_output']:.1e} |")
+        (out_dir / f"{model}.json").write_text(json.dumps(rows, indent=1) + "\n")
+    report = "\n".join(lines) + "\n"
+    (out_dir / "report.md").write_text(report)
+    print(report + f"\n(written to {out_dir}/report.md and <model>.json)")
+    return 0
+
+
 def cmd_errata(args) -> int:
     from derivations import torus_printed
     print(torus_printed.format_table(torus_printed.compare()))
@@ -111,6 +146,11 @@ def main(argv=None) -> int:
     v.add_argument("--model", action="append", choices=sorted(models.MODELS),
                    help="only this model (repeatable); default: all")
     v.set_defaults(fn=cmd_verify)
+
+    bn = sub.add_parser("bench", help="time our generated C against CasADi's generated C")
+    bn.add_argument("--reps", type=int, default=2000, help="calls per batch (default 2000)")
+    bn.add_argument("--model", action="append", choices=sorted(models.MODELS))
+    bn.set_defaults(fn=cmd_bench)
 
     e = sub.add_parser("errata", help="residuals of the printed formulas against the "
                        "derivation (the numbers in derivations/ERRATA.md)")

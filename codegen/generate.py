@@ -110,6 +110,7 @@ def _emit_model(entry: models.ModelEntry, out: Path, verify: bool) -> ModelRepor
     spec = load_spec(spec_path)
     h = spec.hash()
     for fname, text in c_backend.render(spec, h, spec_rel).items():
+        (mdir / fname).parent.mkdir(parents=True, exist_ok=True)
         (mdir / fname).write_text(text)
 
     cadir = mdir / "casadi"

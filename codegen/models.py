@@ -15,6 +15,7 @@ COMMON_SOURCES = [
     "codegen/templates/model.h.j2",
     "codegen/templates/model.c.j2",
     "codegen/templates/models.cmake.j2",
+    "codegen/templates/bench.c.j2",
 ]
 
 
