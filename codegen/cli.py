@@ -107,8 +107,8 @@ def cmd_bench(args) -> int:
 
 
 def cmd_errata(args) -> int:
-    from derivations import torus_printed
-    print(torus_printed.format_table(torus_printed.compare()))
+    from derivations import puma560_errata, torus_printed
+    print(torus_printed.format_table(torus_printed.compare() + puma560_errata.compare()))
     return 0
 
 

@@ -115,6 +115,7 @@ def test_checker_reports_a_broken_model_through_the_real_c_pipeline(spec, tmp_pa
     jv = torus.jacobian(_theta(spec))
     broken = _broken(spec, "null_space_filter", "S", lambda m, s: sp.eye(6) - jv * jv.T)
     for name, text in c_backend.render(broken, broken.hash(), "broken.spec.json").items():
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_text(text)
     lib = tmp_path / "libbroken.so"
     subprocess.run(["cc", "-O2", "-shared", "-fPIC", "-o", str(lib), str(tmp_path / "torus.c"),

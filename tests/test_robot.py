@@ -160,6 +160,7 @@ def elbow(tmp_path_factory):
     spec = dh_robot.robot_spec(ELBOW, "elbow3", "3-DOF elbow arm, modified DH", "test")
     tmp = tmp_path_factory.mktemp("elbow")
     for name, text in c_backend.render(spec, spec.hash(), "elbow3.spec.json").items():
+        (tmp / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp / name).write_text(text)
     lib = tmp / "libelbow3.so"
     subprocess.run(["cc", "-O1", "-shared", "-fPIC", "-o", str(lib), str(tmp / "elbow3.c"), "-lm"],
@@ -188,3 +189,18 @@ def test_second_robot_identities(elbow):
     results = identities.run_numeric(robot_identities.IDENTITIES, elbow, samples)
     failed = [f"{r.identity}: {r.residual:.2e}" for r in results if not r.passed]
     assert not failed
+
+
+@pytest.mark.parametrize("function", ["fkine", "jacobian", "inertia", "gravity", "coriolis_vector",
+                                      "inverse_dynamics"])
+def test_puma_c_agrees_with_50_digit_reference(build_dir, function):
+    """The compiled C against the spec evaluated by mpmath at 50 digits."""
+    from codegen.evaluate import ReferenceEvaluator
+    puma = handle.load("puma560", build_dir, rebuild=False)
+    ref50 = ReferenceEvaluator(puma.spec, digits=50)
+    n_in = len(puma.spec.function(function).inputs)
+    for q, qd, qdd, F in list(_states(2, seed=10)):
+        args = [q, qd, qdd, F][:n_in] if function != "coriolis_vector" else [q, qd]
+        got = puma.call(function, *args)[0]
+        expected = ref50.call(function, *args)[0]
+        assert np.abs(got - expected).max() <= 1e-12 * np.abs(expected).max()

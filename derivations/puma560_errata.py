@@ -1,0 +1,75 @@
+"""The thesis APPENDIX (PUMA 560) against derivations, for derivations/ERRATA.md.
+
+* 0_6T and J_r as printed against the generic DH derivation of the chain they describe:
+  modified DH with alpha = (0, -pi/2, 0, pi/2, -pi/2, pi/2), a = (0, 0, l1, l3, 0, 0),
+  d = (0, 0, l2, l4, 0, 0) - the frames of Armstrong, Khatib & Burdick (1986).
+* V as printed against C(q, qd) qd from the Christoffel symbols of the printed H (internal
+  consistency of the explicit model), g as printed against being a gradient, and the
+  friction law's printed q1-dot.
+"""
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+
+from . import dh_robot, puma560_printed as P
+from .torus_printed import Comparison
+
+Q = np.array([0.3, -0.7, 0.5, 1.1, -0.4, 0.9])        # rad, the stated point
+QD = np.array([0.8, -0.5, 0.6, 1.0, -0.7, 0.4])       # rad/s
+L = P.L_PRINTED
+POINT = "q = (0.3, -0.7, 0.5, 1.1, -0.4, 0.9) rad"
+
+
+def thesis_chain() -> dh_robot.DHRobot:
+    z = (0.0,) * 6
+    return dh_robot.DHRobot(
+        name="puma560_thesis_frames", convention="modified",
+        alpha=(0.0, -np.pi / 2, 0.0, np.pi / 2, -np.pi / 2, np.pi / 2),
+        a=(0.0, 0.0, L["l1"], L["l3"], 0.0, 0.0), d=(0.0, 0.0, L["l2"], L["l4"], 0.0, 0.0),
+        offset=z, mass=z, com=((0.0, 0.0, 0.0),) * 6, inertia=((0.0,) * 6,) * 6, armature=z,
+        viscous_pos=z, viscous_neg=z, coulomb_pos=z, coulomb_neg=z)
+
+
+def _derived_kinematics():
+    robot = thesis_chain()
+    q = [sp.Symbol(f"q_{i}", real=True) for i in range(6)]
+    kin = dh_robot.kinematics(robot, q)
+    lengths = {p.symbol: p.default for p in dh_robot.params(robot)}
+    t = kin.R.row_join(kin.p).col_join(sp.Matrix([[0, 0, 0, 1]])).xreplace(lengths)
+    return sp.lambdify([q], t, "numpy"), sp.lambdify([q], kin.Jr.xreplace(lengths), "numpy")
+
+
+def _christoffel_v(q, qd, h=1e-6):
+    """C(q, qd) qd of the printed H by central differences: Hdot qd - 1/2 d(qd^T H qd)/dq."""
+    n = len(q)
+    dH = [(P.inertia(q + h * e) - P.inertia(q - h * e)) / (2 * h) for e in np.eye(n)]
+    hdot = sum(dH[i] * qd[i] for i in range(n))
+    grad = np.array([qd @ dH[k] @ qd for k in range(n)])
+    return hdot @ qd - 0.5 * grad
+
+
+def compare() -> list[Comparison]:
+    fk, jac = _derived_kinematics()
+    out = [
+        Comparison("APPENDIX 0_6T", True, "0_6T against the derived chain (AKB frames)",
+                   f"{POINT}, l1..l4 = (0.4318, 0.15005, 0.0203, 0.4318) m",
+                   float(np.abs(P.forward_kinematics(Q) - np.asarray(fk(Q), float)).max())),
+        Comparison("APPENDIX J_r", True, "J_r against the derived flange-frame Jacobian",
+                   f"{POINT}", float(np.abs(P.jacobian(Q) - np.asarray(jac(Q), float)).max())),
+    ]
+    v_exp = _christoffel_v(Q, QD)
+    out.append(Comparison("APPENDIX V", False, "V = C(q, qd) qd of the printed H (max over "
+                          "the 6 entries)", f"{POINT}, qd = (0.8, -0.5, 0.6, 1, -0.7, 0.4) rad/s",
+                          float(np.abs(P.coriolis_vector(Q, QD) - v_exp).max())))
+    h = 1e-6
+    dg = np.stack([(P.gravity(Q + h * e) - P.gravity(Q - h * e)) / (2 * h) for e in np.eye(6)], 1)
+    out.append(Comparison("APPENDIX g", False, "g is the gradient of a potential (its "
+                          "Jacobian is symmetric); max|dg_i/dq_j - dg_j/dq_i|", POINT,
+                          float(np.abs(dg - dg.T).max())))
+    qd = np.array([1.0, 0.0, 0.0, 0.5, 0.5, 0.5])
+    out.append(Comparison("APPENDIX f_r4-f_r6", False, "friction of joints 4-6 uses qd_4..qd_6; "
+                          "max|printed (qd_1) - qd_4..6 form|", "qd = (1, 0, 0, 0.5, 0.5, 0.5) rad/s",
+                          float(np.abs(P.friction(qd, as_printed=True)
+                                       - P.friction(qd, as_printed=False)).max())))
+    return out
