@@ -73,3 +73,32 @@ def compare() -> list[Comparison]:
                           float(np.abs(P.friction(qd, as_printed=True)
                                        - P.friction(qd, as_printed=False)).max())))
     return out
+
+
+def explicit_model_checks(n_points: int = 500, seed: int = 560) -> list[tuple[str, float, float]]:
+    """The identity checks of the full model, run on the printed explicit model:
+    (identity, worst residual, typical (median) residual) over random states."""
+    rng = np.random.default_rng(seed)
+    worst = {k: [] for k in ("H symmetric", "H positive definite (min eigenvalue, kg m^2)",
+                             "(1/2) qd^T (Hdot - 2C) qd = 0 (W, power it injects)",
+                             "V = C(q, qd) qd of H (N m)", "g = dP/dq: dg/dq symmetric (N m/rad)")}
+    h = 1e-6
+    for _ in range(n_points):
+        q, qd = rng.uniform(-np.pi, np.pi, 6), rng.uniform(-2, 2, 6)
+        H = P.inertia(q)
+        worst["H symmetric"].append(np.abs(H - H.T).max())
+        worst["H positive definite (min eigenvalue, kg m^2)"].append(np.linalg.eigvalsh(H).min())
+        hdot = (P.inertia(q + h * qd) - P.inertia(q - h * qd)) / (2 * h)
+        v = P.coriolis_vector(q, qd)
+        a = qd @ hdot @ qd
+        worst["(1/2) qd^T (Hdot - 2C) qd = 0 (W, power it injects)"].append(abs(0.5 * a - qd @ v))
+        worst["V = C(q, qd) qd of H (N m)"].append(np.abs(v - _christoffel_v(q, qd)).max())
+        dg = np.stack([(P.gravity(q + h * e) - P.gravity(q - h * e)) / (2 * h)
+                       for e in np.eye(6)], 1)
+        worst["g = dP/dq: dg/dq symmetric (N m/rad)"].append(np.abs(dg - dg.T).max())
+    out = []
+    for k, vals in worst.items():
+        vals = np.array(vals)
+        w = vals.min() if k.startswith("H positive") else vals.max()
+        out.append((k, float(w), float(np.median(vals))))
+    return out

@@ -24,3 +24,13 @@ def test_every_disagreement_is_in_errata_with_its_residual(row):
     # residuals are written in bold, rounded to 2 or 3 significant digits
     figures = {f"**{row.residual:.3g}**", f"**{row.residual:.2g}**"}
     assert any(f in ERRATA for f in figures), (row.equation, figures)
+
+
+def test_explicit_model_violates_what_errata_says_it_violates():
+    checks = {name: (worst, median) for name, worst, median in puma560_errata.explicit_model_checks()}
+    assert checks["H symmetric"][0] == 0
+    assert checks["H positive definite (min eigenvalue, kg m^2)"][0] > 0
+    for name, (worst, median) in checks.items():
+        if name.startswith(("(1/2)", "V =", "g =")):
+            assert median > 1e-3, name              # far above finite-difference error (~1e-8)
+            assert f"{worst:.3g}" in ERRATA or f"{worst:.3f}" in ERRATA, name
