@@ -54,7 +54,8 @@ def cmd_verify(args) -> int:
     handle.build()
     results = []
     if not args.no_symbolic:
-        results += identities.torus_symbolic()
+        from derivations import robot_identities
+        results += identities.torus_symbolic() + robot_identities.symbolic()
     for model in args.model or sorted(identities.CHECKS):
         for ev in handle.evaluators(model, rebuild=False):
             if args.backend and ev.name not in args.backend:
@@ -113,6 +114,11 @@ def cmd_errata(args) -> int:
           "(500 random states, q in [-pi, pi], qd in [-2, 2] rad/s):")
     for name, worst, typical in puma560_errata.explicit_model_checks():
         print(f"  {name:<48} worst {worst:.3g}   median {typical:.3g}")
+    print("\nThe explicit model against the full model in the same (AKB) frames with the AKB "
+          "parameters (300 random states):")
+    for name, worst, median, rworst, rmedian in puma560_errata.explicit_vs_full():
+        print(f"  {name:<12} worst {worst:.3g}   median {median:.3g}   relative worst "
+              f"{rworst:.2g}   relative median {rmedian:.2g}")
     return 0
 
 

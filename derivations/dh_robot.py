@@ -10,7 +10,7 @@ The robot of thesis (3.5):
   in the flange frame, rows [v; w] (3.4); and Jdot_r qd.
 * H = sum_i m_i Jv_i^T Jv_i + Jw_i^T R_i I_i R_i^T Jw_i + diag(armature), built from the
   geometric Jacobians of the link mass centres (no differentiation).
-* C from the Christoffel symbols of H: C_kj = sum_i 1/2 (dH_kj/dq_i + dH_ki/dq_j - dH_ij/dq_k) qd_i.
+* C from the Christoffel symbols of H (``christoffel``), differentiated on a CSE'd graph.
 * g = dP/dq with P = -sum_i m_i g0 . p_ci (the potential energy).
 * f: joint friction, viscous plus Coulomb with separate values for each direction, the
   Coulomb step smoothed by tanh(qd / v_s) so that the plant has a Lipschitz right-hand
@@ -258,10 +258,10 @@ def gravity_vector(robot: DHRobot, q) -> sp.Matrix:
     return sp.Matrix([pe.diff(qi) for qi in q])
 
 
-def coriolis_matrix(h: sp.Matrix, q, qd) -> sp.Matrix:
-    """C from the Christoffel symbols of H (so that Hdot - 2C is skew-symmetric)."""
-    n = len(q)
-    dh = [h.diff(qi) for qi in q]          # dH/dq_i
+def christoffel(dh: list, qd) -> sp.Matrix:
+    """C from the Christoffel symbols of H, given dh[i] = dH/dq_i:
+    C_kj = sum_i 1/2 (dH_kj/dq_i + dH_ki/dq_j - dH_ij/dq_k) qd_i, so Hdot - 2C is skew."""
+    n = len(qd)
     c = sp.zeros(n, n)
     for k in range(n):
         for j in range(n):
@@ -385,11 +385,7 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
     hr = sp.Matrix(n, n, gr.add(list(h)))
     jrr = sp.Matrix(6, n, gr.add(list(jr)))
     dh = [hr.applyfunc(lambda e, v=v: gr.diff(e, v)) for v in q]
-    c_mat = sp.zeros(n, n)
-    for k in range(n):
-        for j in range(n):
-            c_mat[k, j] = sum(sp.Rational(1, 2) * (dh[i][k, j] + dh[j][k, i] - dh[k][i, j]) * qd[i]
-                              for i in range(n))
+    c_mat = christoffel(dh, qd)
     hdot = sum((dh[i] * qd[i] for i in range(n)), sp.zeros(n, n))
     cq = c_mat * sp.Matrix(qd)
     jq = jrr * sp.Matrix(qd)

@@ -102,3 +102,46 @@ def explicit_model_checks(n_points: int = 500, seed: int = 560) -> list[tuple[st
         w = vals.min() if k.startswith("H positive") else vals.max()
         out.append((k, float(w), float(np.median(vals))))
     return out
+
+
+def akb_robot() -> dh_robot.DHRobot:
+    """The PUMA in the frames of the APPENDIX, with the parameters of Armstrong, Khatib &
+    Burdick (1986) as in Corke's mdl_puma560akb (puma560_akb.toml); motor inertia G^2 Jm."""
+    import tomllib
+    from pathlib import Path
+
+    d = tomllib.loads((Path(__file__).parent / "puma560_akb.toml").read_text())
+    dh, links = d["dh_modified"], d["links"]
+    zero = (0.0,) * 6
+    return dh_robot.DHRobot(
+        name="puma560_akb", convention="modified", alpha=tuple(dh["alpha"]), a=tuple(dh["a"]),
+        d=tuple(dh["d"]), offset=tuple(dh["offset"]), mass=tuple(links["mass"]),
+        com=tuple(tuple(r) for r in links["r"]), inertia=tuple(tuple(i) for i in links["inertia"]),
+        armature=tuple(j * g * g for j, g in zip(links["Jm"], links["G"])),
+        viscous_pos=zero, viscous_neg=zero, coulomb_pos=zero, coulomb_neg=zero)
+
+
+def explicit_vs_full(n_points: int = 300, seed: int = 0) -> list[tuple[str, float, float, float, float]]:
+    """The printed explicit model against the full Lagrange model of akb_robot():
+    (quantity, worst and median absolute error, worst and median error relative to the
+    largest entry of the full model's value) over random q in [-pi, pi], qd in [-2, 2]."""
+    from codegen.evaluate import SympyEvaluator
+
+    spec = dh_robot.robot_spec(akb_robot(), "puma560_akb", "", "", folded=True)
+    ev = SympyEvaluator(spec)
+    rng = np.random.default_rng(seed)
+    errs = {"H (kg m^2)": [], "C qd (N m)": [], "g (N m)": []}
+    for _ in range(n_points):
+        q, qd = rng.uniform(-np.pi, np.pi, 6), rng.uniform(-2, 2, 6)
+        for key, printed, full in (
+                ("H (kg m^2)", P.inertia(q), ev.call("inertia", q)[0]),
+                ("C qd (N m)", P.coriolis_vector(q, qd), ev.call("coriolis_vector", q, qd)[0]),
+                ("g (N m)", P.gravity(q), ev.call("gravity", q)[0])):
+            e = np.abs(printed - full).max()
+            errs[key].append((e, e / np.abs(full).max()))
+    out = []
+    for key, vals in errs.items():
+        a = np.array(vals)
+        out.append((key, float(a[:, 0].max()), float(np.median(a[:, 0])), float(a[:, 1].max()),
+                    float(np.median(a[:, 1]))))
+    return out

@@ -144,3 +144,58 @@ IDENTITIES = [
                     r_jacobian_is_fk_derivative, FD),
     NumericIdentity("Jdot_r qd = (dJ_r/dt) qd (central differences)", "(4.4)", r_jdot_qd, FD),
 ]
+
+
+def symbolic(christoffel=None) -> list:
+    """Proofs by sympy where it can: for the construction itself, with a generic symmetric
+    H(q) of 3 joints (entries arbitrary functions of q), and on a 2-joint arm derived in
+    full.  (On the 6-joint PUMA the expanded expressions are out of sympy's reach; its
+    identities are checked numerically on the generated code.)  ``christoffel`` replaces
+    the derivation's, so a test can show that a wrong one fails."""
+    import sympy as sp
+
+    from . import dh_robot
+    from .identities import Result, symbolic_zero
+
+    christoffel = christoffel or dh_robot.christoffel
+
+    n = 3
+    q = sp.symbols("q0:3", real=True)
+    qd = sp.symbols("qd0:3", real=True)
+    h = sp.Matrix(n, n, lambda i, j: sp.Function(f"h{min(i, j)}{max(i, j)}")(*q))
+    c = christoffel([h.diff(v) for v in q], qd)
+    hdot = sum((h.diff(v) * w for v, w in zip(q, qd)), sp.zeros(n, n))
+    skew = hdot - 2 * c
+
+    arm = dh_robot.DHRobot(
+        name="planar2", convention="standard", alpha=(0.0, 0.0), a=(0.4, 0.3), d=(0.0, 0.0),
+        offset=(0.0, 0.0), mass=(2.0, 1.0), com=((-0.2, 0.0, 0.0), (-0.15, 0.0, 0.0)),
+        inertia=((0.01, 0.02, 0.03, 0.0, 0.0, 0.0), (0.005, 0.01, 0.015, 0.0, 0.0, 0.0)),
+        armature=(0.0, 0.0), viscous_pos=(0.0, 0.0), viscous_neg=(0.0, 0.0),
+        coulomb_pos=(0.0, 0.0), coulomb_neg=(0.0, 0.0))
+    q2 = sp.symbols("q_0:2", real=True)
+    qd2 = sp.symbols("qd_0:2", real=True)
+    h2 = dh_robot.mass_matrix(arm, q2)
+    c2 = christoffel([h2.diff(v) for v in q2], qd2)
+    hdot2 = sum((h2.diff(v) * w for v, w in zip(q2, qd2)), sp.zeros(2, 2))
+    # textbook H of a planar 2R arm, mass centres on the link lines: lc_i = a_i + r_i_x
+    sym = sp.Symbol
+    a1, a2, m1, m2 = (sym(n, real=True) for n in ("a_1", "a_2", "m_1", "m_2"))
+    lc1, lc2 = a1 + sym("r_1_x", real=True), a2 + sym("r_2_x", real=True)
+    i1, i2 = sym("I_1_zz", real=True), sym("I_2_zz", real=True)
+    c = sp.cos(q2[1])
+    textbook = sp.Matrix([[i1 + i2 + m1 * lc1**2 + m2 * (a1**2 + lc2**2 + 2 * a1 * lc2 * c),
+                           i2 + m2 * (lc2**2 + a1 * lc2 * c)],
+                          [i2 + m2 * (lc2**2 + a1 * lc2 * c), i2 + m2 * lc2**2]])
+    on_line = {sym(f"r_{j}_{ax}", real=True): 0 for j in (1, 2) for ax in "yz"}
+    on_line.update({sym(f"Ja_{j}", real=True): 0 for j in (1, 2)})
+    return [
+        Result("Hdot - 2C skew for any symmetric H(q) (3 joints)", "(5.41)", "sympy (symbolic)",
+               0, symbolic_zero(skew + skew.T), 0.0),
+        Result("planar 2R: H symmetric", "(3.5)", "sympy (symbolic)", 0,
+               symbolic_zero(h2 - h2.T), 0.0),
+        Result("planar 2R: Hdot - 2C skew", "(5.41)", "sympy (symbolic)", 0,
+               symbolic_zero((hdot2 - 2 * c2) + (hdot2 - 2 * c2).T), 0.0),
+        Result("planar 2R: H = textbook closed form", "(3.5)", "sympy (symbolic)", 0,
+               symbolic_zero(h2.xreplace(on_line) - textbook), 0.0),
+    ]

@@ -34,3 +34,11 @@ def test_explicit_model_violates_what_errata_says_it_violates():
         if name.startswith(("(1/2)", "V =", "g =")):
             assert median > 1e-3, name              # far above finite-difference error (~1e-8)
             assert f"{worst:.3g}" in ERRATA or f"{worst:.3f}" in ERRATA, name
+
+
+def test_explicit_model_error_against_the_full_model_is_as_recorded():
+    rows = {name: (worst, median) for name, worst, median, _, _ in puma560_errata.explicit_vs_full()}
+    assert set(rows) == {"H (kg m^2)", "C qd (N m)", "g (N m)"}
+    for name, (worst, median) in rows.items():
+        assert f"**{worst:.3g}**" in ERRATA, name
+        assert median > 0.01                       # a real model difference, not rounding

@@ -63,22 +63,25 @@ def test_mass_matrix_gravity_and_kinematics_match_the_reference(puma):
         assert abs(ke - ref.kinetic_energy(robot, q, qd)) <= 1e-12 * ke
 
 
-def test_jacobian_matches_complex_free_differences_of_fkine(puma):
-    """J_r against central differences of the compiled forward kinematics, per column."""
+def test_jacobian_matches_differences_of_fkine(puma):
+    """J_r against five-point central differences of the compiled forward kinematics."""
     worst = 0.0
     for q, _, _, _ in _states(100, seed=7):
         t = puma.call("fkine", q)[0]
         jr = puma.call("jacobian", q)[0]
-        h = 1e-6
+        h = 1e-3
         for i in range(6):
             e = np.zeros(6)
             e[i] = h
-            dt = (puma.call("fkine", q + e)[0] - puma.call("fkine", q - e)[0]) / (2 * h)
+
+            def fk(x):
+                return puma.call("fkine", x)[0]
+            dt = (-fk(q + 2 * e) + 8 * fk(q + e) - 8 * fk(q - e) + fk(q - 2 * e)) / (12 * h)
             v = t[:3, :3].T @ dt[:3, 3]
             w_skew = t[:3, :3].T @ dt[:3, :3]
             w = np.array([w_skew[2, 1], w_skew[0, 2], w_skew[1, 0]])
             worst = max(worst, np.abs(np.concatenate([v, w]) - jr[:, i]).max())
-    assert worst <= 1e-9, f"{worst:.2e}"
+    assert worst <= 1e-10, f"{worst:.2e}"
 
 
 def test_identities_hold(puma):
@@ -204,3 +207,13 @@ def test_puma_c_agrees_with_50_digit_reference(build_dir, function):
         got = puma.call(function, *args)[0]
         expected = ref50.call(function, *args)[0]
         assert np.abs(got - expected).max() <= 1e-12 * np.abs(expected).max()
+
+
+def test_symbolic_robot_proofs_pass_and_fail_for_a_wrong_christoffel():
+    assert all(r.passed for r in robot_identities.symbolic())
+
+    def wrong(dh, qd):            # C = Hdot: then Hdot - 2C = -Hdot, not skew
+        return sum((d * w for d, w in zip(dh, qd)), 0 * dh[0])
+    failed = {r.identity for r in robot_identities.symbolic(wrong) if not r.passed}
+    assert "Hdot - 2C skew for any symmetric H(q) (3 joints)" in failed
+    assert "planar 2R: H = textbook closed form" not in failed
