@@ -19,8 +19,8 @@ The robot of thesis (3.5):
   in the flange frame, which is the sign of (3.5).
 
 Parameters (lengths a, d, link masses, centres of mass, inertias, armature, friction and
-gravity) are symbols, so generated code takes them from a parameter struct; ``fold``
-substitutes numbers for the variant with the numbers folded in.  No blanket simplify:
+gravity) are symbols, so generated code takes them from a parameter struct;
+``robot_spec(..., folded=True)`` substitutes the numbers for the folded variant.  No blanket simplify:
 expressions are built in an order that keeps them small and CSE does the rest.
 """
 from __future__ import annotations
@@ -112,12 +112,6 @@ def params(robot: DHRobot) -> list[Param]:
 
 def _sym(name):
     return sp.Symbol(name, real=True)
-
-
-def fold(expr, robot: DHRobot):
-    """Substitute every parameter's default value (the numbers-folded variant)."""
-    return expr.xreplace({p.symbol: sp.Float(p.default, 17) if p.default != int(p.default)
-                          else sp.Integer(int(p.default)) for p in params(robot)})
 
 
 # -- kinematics ------------------------------------------------------------------
