@@ -19,7 +19,7 @@ COMMON_SOURCES = [
 ]
 
 
-_ROBOT_SOURCES = ("derivations/dh_robot.py", "derivations/puma560.py",
+_ROBOT_SOURCES = ("derivations/dh_robot.py", "derivations/graph.py", "derivations/puma560.py",
                   "derivations/puma560_params.py", "derivations/puma560_params.toml")
 
 
@@ -38,6 +38,10 @@ class ModelEntry:
 
 
 MODELS = {
+    "dumbbell": ModelEntry("dumbbell", "derivations.dumbbell",
+                           ("derivations/dumbbell.py", "derivations/kane.py",
+                            "derivations/graph.py", "derivations/dumbbell_identities.py",
+                            "derivations/identities.py")),
     "torus": ModelEntry("torus", "derivations.torus", ("derivations/torus.py",)),
     "puma560": ModelEntry("puma560", "derivations.puma560", _ROBOT_SOURCES),
     "puma560_folded": ModelEntry("puma560_folded", "derivations.puma560", _ROBOT_SOURCES,

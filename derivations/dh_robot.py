@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from .graph import Graph  # noqa: F401  (re-exported: robot_spec uses it)
 from .spec import Param
 
 AXES = "xyz"
@@ -274,68 +275,6 @@ def friction(robot: DHRobot, qd) -> sp.Matrix:
         coulomb = (_sym(f"Tc_pos_{j}") * sp.Max(t, 0) - _sym(f"Tc_neg_{j}") * sp.Min(t, 0))
         out.append(viscous + coulomb)
     return sp.Matrix(out)
-
-
-# -- derivatives on a shared expression graph ------------------------------------
-
-class Graph:
-    """Named intermediate quantities in evaluation order (the spec's ``locals``), with
-    forward-mode derivatives: differentiating a CSE'd graph node by node keeps every
-    expression small, where sympy's diff of the expanded trees of H would take minutes."""
-
-    def __init__(self, prefix: str):
-        self.prefix = prefix
-        self.locals: list[tuple[sp.Symbol, sp.Expr]] = []
-        self._d: dict[tuple[sp.Symbol, sp.Symbol], sp.Expr] = {}   # (local, var) -> d/dvar
-        self._n = 0
-
-    def _new(self, expr, tag=""):
-        s = sp.Symbol(f"{self.prefix}{self._n}{tag}", real=True)
-        self._n += 1
-        self.locals.append((s, expr))
-        return s
-
-    def add(self, exprs):
-        """CSE ``exprs`` into the graph; return them rewritten over its locals."""
-        counter = iter(range(10**9))
-        names = (sp.Symbol(f"{self.prefix}{self._n + next(counter)}", real=True) for _ in iter(int, 1))
-        repl, reduced = sp.cse(list(exprs), symbols=names, order="canonical")
-        self._n += len(repl)
-        self.locals.extend(repl)
-        return reduced
-
-    def diff(self, expr, var):
-        """d expr / d var, through the locals expr depends on (chain rule)."""
-        out = expr.diff(var)
-        for s in sorted(expr.free_symbols, key=str):   # sorted: locals are numbered as made
-            ds = self._dlocal(s, var)
-            if ds != 0:
-                out += expr.diff(s) * ds
-        return out
-
-    def _dlocal(self, s, var):
-        key = (s, var)
-        if key in self._d:
-            return self._d[key]
-        definitions = dict(self.locals)
-        if s not in definitions:
-            return 0
-        d = self.diff(definitions[s], var)      # depends only on earlier locals
-        value = 0 if d == 0 else self._new(d, f"_d{var}")
-        self._d[key] = value
-        return value
-
-    def needed(self, exprs):
-        """The locals that ``exprs`` use, directly or not, in evaluation order."""
-        defs = dict(self.locals)
-        todo = [e for e in exprs]
-        used = set()
-        while todo:
-            for sym in sp.sympify(todo.pop()).free_symbols:
-                if sym in defs and sym not in used:
-                    used.add(sym)
-                    todo.append(defs[sym])
-        return [(sym, e) for sym, e in self.locals if sym in used]
 
 
 # -- the spec --------------------------------------------------------------------

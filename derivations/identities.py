@@ -336,4 +336,10 @@ def _robot_checks():
     return robot_identities.IDENTITIES, robot_identities.samples
 
 
-CHECKS = {"torus": _torus_checks, "puma560": _robot_checks, "puma560_folded": _robot_checks}
+def _dumbbell_checks():
+    from . import dumbbell_identities
+    return dumbbell_identities.IDENTITIES, dumbbell_identities.samples
+
+
+CHECKS = {"torus": _torus_checks, "puma560": _robot_checks, "puma560_folded": _robot_checks,
+          "dumbbell": _dumbbell_checks}
