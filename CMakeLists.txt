@@ -52,6 +52,23 @@ foreach(model IN LISTS HAPGEN_MODELS)
   target_link_libraries(bench_${model} PRIVATE hapgen::${model} hapgen::${model}_casadi)
 endforeach()
 
+# The dumbbell's hybrid system (contacts, impacts, releases) on its generated functions.
+if("dumbbell" IN_LIST HAPGEN_MODELS)
+  add_library(hapgen_dumbbell_hybrid runtime/hybrid/dumbbell_hybrid.c)
+  target_include_directories(hapgen_dumbbell_hybrid PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/runtime/hybrid>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/hapgen>)
+  target_link_libraries(hapgen_dumbbell_hybrid PUBLIC hapgen::dumbbell)
+  target_compile_options(hapgen_dumbbell_hybrid PRIVATE
+    $<$<C_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic>)
+  set_target_properties(hapgen_dumbbell_hybrid PROPERTIES
+    C_STANDARD 99 C_STANDARD_REQUIRED ON POSITION_INDEPENDENT_CODE ON
+    EXPORT_NAME dumbbell_hybrid
+    PUBLIC_HEADER ${CMAKE_CURRENT_SOURCE_DIR}/runtime/hybrid/dumbbell_hybrid.h)
+  add_library(hapgen::dumbbell_hybrid ALIAS hapgen_dumbbell_hybrid)
+  list(APPEND HAPGEN_TARGETS hapgen_dumbbell_hybrid)
+endif()
+
 install(TARGETS ${HAPGEN_TARGETS} EXPORT hapgenTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}

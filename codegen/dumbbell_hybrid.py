@@ -1,0 +1,201 @@
+"""Python handle on the dumbbell's hybrid C module (runtime/hybrid/dumbbell_hybrid.c).
+
+    >>> from codegen.dumbbell_hybrid import Hybrid
+    >>> sim = Hybrid(params={"g": 0.0}, surface="rolling")
+    >>> s = sim.state(pos=[0, 0, 0.27], rot=np.eye(3), u=np.zeros(8))
+    >>> info = sim.settle(s)                 # both wheels on the plane: rolling_both
+    >>> info = sim.step(s, force=[0, 0, -5], moment=[0, 0, 0.1], h=1e-3)
+
+The structs mirror dumbbell_hybrid.h; the parameter struct is built from the generated
+spec, so it follows the model.  Errors raise :class:`HybridError` with the C status and
+message (the C side has left the state at its last valid value).
+"""
+from __future__ import annotations
+
+import ctypes as C
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import handle
+from .paths import BUILD
+
+WHEELS = {"free": 0, "rigid": 1, "locked": 2}
+SURFACES = {"none": 0, "frictionless": 1, "rolling": 2}
+MODE_NAMES = ("free", "rigid", "locked", "sliding_w1", "sliding_w2", "sliding_both",
+              "rolling_w1", "rolling_w2", "rolling_both")
+
+
+class HybridError(RuntimeError):
+    def __init__(self, status: int, message: str):
+        super().__init__(f"{message} (status {status})")
+        self.status, self.message = status, message
+
+
+class State(C.Structure):
+    _fields_ = [("pos", C.c_double * 3), ("quat", C.c_double * 4), ("phi", C.c_double * 2),
+                ("u", C.c_double * 8), ("contacts", C.c_int), ("t", C.c_double)]
+
+    def array(self, name) -> np.ndarray:
+        return np.array(getattr(self, name)[:])
+
+
+class Info(C.Structure):
+    _fields_ = [("mode", C.c_int), ("impacts", C.c_int), ("releases", C.c_int),
+                ("impact_loss", C.c_double), ("projection_loss", C.c_double),
+                ("contact_force", C.c_double * 6), ("gap", C.c_double * 2)]
+
+    @property
+    def mode_name(self) -> str:
+        return MODE_NAMES[self.mode]
+
+
+def quaternion_of(rot) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
+    r = np.asarray(rot, float)
+    tr = np.trace(r)
+    i = int(np.argmax([tr, r[0, 0], r[1, 1], r[2, 2]]))
+    if i == 0:
+        w = np.sqrt(1 + tr) / 2
+        q = [w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w),
+             (r[1, 0] - r[0, 1]) / (4 * w)]
+    elif i == 1:
+        x = np.sqrt(1 + 2 * r[0, 0] - tr) / 2
+        q = [(r[2, 1] - r[1, 2]) / (4 * x), x, (r[0, 1] + r[1, 0]) / (4 * x),
+             (r[0, 2] + r[2, 0]) / (4 * x)]
+    elif i == 2:
+        y = np.sqrt(1 + 2 * r[1, 1] - tr) / 2
+        q = [(r[0, 2] - r[2, 0]) / (4 * y), (r[0, 1] + r[1, 0]) / (4 * y), y,
+             (r[1, 2] + r[2, 1]) / (4 * y)]
+    else:
+        z = np.sqrt(1 + 2 * r[2, 2] - tr) / 2
+        q = [(r[1, 0] - r[0, 1]) / (4 * z), (r[0, 2] + r[2, 0]) / (4 * z),
+             (r[1, 2] + r[2, 1]) / (4 * z), z]
+    return np.array(q)
+
+
+@dataclass
+class Run:
+    """A recorded simulation: arrays over the steps (row 0 is the initial state)."""
+    t: np.ndarray
+    pos: np.ndarray
+    quat: np.ndarray
+    u: np.ndarray
+    mode: list
+    energy: np.ndarray        # T + V, J
+    contact_force: np.ndarray
+    gap: np.ndarray
+    impacts: int
+    releases: int
+    impact_loss: float
+    projection_loss: float
+
+
+class Hybrid:
+    def __init__(self, params: dict | None = None, wheels: str = "free",
+                 surface: str = "rolling", gap_tol: float = 1e-9, max_events: int = 8,
+                 release_force: float = 1e-9, correct_drift: bool = True,
+                 build_dir=BUILD, rebuild: bool = True):
+        if rebuild:
+            handle.build(build_dir)
+        self.spec = handle.spec("dumbbell")
+        names = [p.name for p in self.spec.params]
+        unknown = set(params or {}) - set(names)
+        if unknown:
+            raise KeyError(f"unknown dumbbell parameter(s) {sorted(unknown)}; expected {names}")
+        if wheels not in WHEELS:
+            raise ValueError(f"wheels must be one of {list(WHEELS)}, got {wheels!r}")
+        if surface not in SURFACES:
+            raise ValueError(f"surface must be one of {list(SURFACES)}, got {surface!r}")
+
+        class Params(C.Structure):
+            _fields_ = [(n, C.c_double) for n in names]
+
+        class Config(C.Structure):
+            _fields_ = [("model", Params), ("wheels", C.c_int), ("surface", C.c_int),
+                        ("gap_tol", C.c_double), ("max_events", C.c_int),
+                        ("release_force", C.c_double), ("correct_drift", C.c_int)]
+
+        self.lib = C.CDLL(str(handle.library("dumbbell", "_hybrid", build_dir)))
+        lib = self.lib
+        lib.dbh_status_message.restype = C.c_char_p
+        lib.dbh_mode_name.restype = C.c_char_p
+        self.config = Config()
+        lib.dbh_config_default(C.byref(self.config))
+        values = {p.name: p.default for p in self.spec.params}
+        values.update(params or {})
+        for n in names:
+            setattr(self.config.model, n, float(values[n]))
+        self.params = values
+        self.config.wheels, self.config.surface = WHEELS[wheels], SURFACES[surface]
+        self.config.gap_tol, self.config.max_events = gap_tol, max_events
+        self.config.release_force = release_force
+        self.config.correct_drift = int(correct_drift)
+        field = C.c_char_p()
+        st = lib.dbh_check_config(C.byref(self.config), C.byref(field))
+        if st:
+            raise HybridError(st, f"bad configuration field: {field.value.decode()}")
+
+    def _check(self, status: int):
+        if status:
+            raise HybridError(status, self.lib.dbh_status_message(status).decode())
+
+    def state(self, pos, u, rot=None, quat=None, phi=(0.0, 0.0), contacts: int = 0,
+              t: float = 0.0) -> State:
+        if (rot is None) == (quat is None):
+            raise ValueError("give exactly one of rot (3x3) or quat (w, x, y, z)")
+        q = quaternion_of(rot) if rot is not None else np.asarray(quat, float)
+        s = State()
+        s.pos[:], s.quat[:], s.phi[:], s.u[:] = list(pos), list(q), list(phi), list(u)
+        s.contacts, s.t = contacts, t
+        return s
+
+    def settle(self, s: State) -> Info:
+        info = Info()
+        self._check(self.lib.dbh_settle(C.byref(self.config), C.byref(s), C.byref(info)))
+        return info
+
+    def step(self, s: State, force, moment, h: float) -> Info:
+        info = Info()
+        f = (C.c_double * 3)(*force)
+        m = (C.c_double * 3)(*moment)
+        self._check(self.lib.dbh_step(C.byref(self.config), C.byref(s), f, m, C.c_double(h),
+                                      C.byref(info)))
+        return info
+
+    def energy(self, s: State) -> tuple[float, float]:
+        t, v = C.c_double(), C.c_double()
+        self._check(self.lib.dbh_energy(C.byref(self.config), C.byref(s), C.byref(t),
+                                        C.byref(v)))
+        return t.value, v.value
+
+    def rotation(self, s: State) -> np.ndarray:
+        r = (C.c_double * 9)()
+        self._check(self.lib.dbh_rotation(C.byref(self.config), C.byref(s), r))
+        return np.array(r[:]).reshape(3, 3)
+
+    def run(self, s: State, h: float, n: int, load=None) -> Run:
+        """n steps of h; ``load(t, state) -> (force, moment)`` (default none)."""
+        rows = {k: [] for k in ("t", "pos", "quat", "u", "mode", "energy", "cf", "gap")}
+        totals = {"impacts": 0, "releases": 0, "impact_loss": 0.0, "projection_loss": 0.0}
+
+        def record(info):
+            rows["t"].append(s.t)
+            rows["pos"].append(s.array("pos"))
+            rows["quat"].append(s.array("quat"))
+            rows["u"].append(s.array("u"))
+            rows["mode"].append(info.mode_name if info is not None else None)
+            rows["energy"].append(sum(self.energy(s)))
+            rows["cf"].append(np.array(info.contact_force[:]) if info else np.zeros(6))
+            rows["gap"].append(np.array(info.gap[:]) if info else np.full(2, np.nan))
+
+        record(None)
+        for _ in range(n):
+            force, moment = load(s.t, s) if load else ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+            info = self.step(s, force, moment, h)
+            for k in totals:
+                totals[k] += getattr(info, k)
+            record(info)
+        return Run(np.array(rows["t"]), np.array(rows["pos"]), np.array(rows["quat"]),
+                   np.array(rows["u"]), rows["mode"], np.array(rows["energy"]),
+                   np.array(rows["cf"]), np.array(rows["gap"]), **totals)
