@@ -41,6 +41,7 @@ def cmd_build(args) -> int:
 
 
 SLOW_BACKENDS = {"sympy->numpy": 100}   # points at most, for the large robot models
+MODEL_POINTS = {"dumbbell": 60}         # points at most: 75 identities x 9 modes each
 
 
 def cmd_verify(args) -> int:
@@ -62,7 +63,8 @@ def cmd_verify(args) -> int:
                 continue
             points = args.points
             if model != "torus":
-                points = min(points, SLOW_BACKENDS.get(ev.name, points))
+                points = min(points, SLOW_BACKENDS.get(ev.name, points),
+                             MODEL_POINTS.get(model, points))
             for r in identities.check_model(model, ev.spec, evaluator=ev, n_points=points):
                 r.where = f"{model}: {r.where}"
                 results.append(r)
@@ -70,6 +72,21 @@ def cmd_verify(args) -> int:
     failed = [r for r in results if not r.passed]
     print(f"\n{len(results) - len(failed)} identity checks hold, {len(failed)} do not")
     return 1 if failed else 0
+
+
+def cmd_drift(args) -> int:
+    """Energy, momentum and constraint drift of every dumbbell mode, run as a model of its
+    own (contacts bilateral) by the hybrid C module with RK4."""
+    from . import dumbbell_hybrid, handle
+
+    handle.build()
+    rows = [dumbbell_hybrid.drift(mode, args.duration, h, correct)
+            for mode in args.mode or dumbbell_hybrid.MODE_NAMES
+            for h in args.step for correct in (True, False)]
+    print(f"No applied load, {args.duration:g} s per run; free flight without gravity, "
+          "contact modes with gravity (E = T + V).\n")
+    print(dumbbell_hybrid.drift_table(rows))
+    return 0
 
 
 def cmd_bench(args) -> int:
@@ -162,11 +179,21 @@ def main(argv=None) -> int:
     bn.add_argument("--model", action="append", choices=sorted(models.MODELS))
     bn.set_defaults(fn=cmd_bench)
 
+    d = sub.add_parser("drift", help="energy, momentum and constraint drift of every "
+                       "dumbbell mode (hybrid C module, RK4)")
+    d.add_argument("--duration", type=float, default=2.0, help="seconds per run (default 2)")
+    d.add_argument("--step", type=float, action="append",
+                   help="RK4 step in s (repeatable; default 1e-3 and 1e-4)")
+    d.add_argument("--mode", action="append", help="only this mode (repeatable)")
+    d.set_defaults(fn=cmd_drift)
+
     e = sub.add_parser("errata", help="residuals of the printed formulas against the "
                        "derivation (the numbers in derivations/ERRATA.md)")
     e.set_defaults(fn=cmd_errata)
 
     args = p.parse_args(argv)
+    if getattr(args, "command", None) == "drift" and not args.step:
+        args.step = [1e-3, 1e-4]
     return args.fn(args)
 
 

@@ -95,7 +95,7 @@ class Hybrid:
     def __init__(self, params: dict | None = None, wheels: str = "free",
                  surface: str = "rolling", gap_tol: float = 1e-9, max_events: int = 8,
                  release_force: float = 1e-9, correct_drift: bool = True,
-                 build_dir=BUILD, rebuild: bool = True):
+                 bilateral: bool = False, build_dir=BUILD, rebuild: bool = True):
         if rebuild:
             handle.build(build_dir)
         self.spec = handle.spec("dumbbell")
@@ -114,7 +114,8 @@ class Hybrid:
         class Config(C.Structure):
             _fields_ = [("model", Params), ("wheels", C.c_int), ("surface", C.c_int),
                         ("gap_tol", C.c_double), ("max_events", C.c_int),
-                        ("release_force", C.c_double), ("correct_drift", C.c_int)]
+                        ("release_force", C.c_double), ("correct_drift", C.c_int),
+                        ("bilateral", C.c_int)]
 
         self.lib = C.CDLL(str(handle.library("dumbbell", "_hybrid", build_dir)))
         lib = self.lib
@@ -131,6 +132,7 @@ class Hybrid:
         self.config.gap_tol, self.config.max_events = gap_tol, max_events
         self.config.release_force = release_force
         self.config.correct_drift = int(correct_drift)
+        self.config.bilateral = int(bilateral)
         field = C.c_char_p()
         st = lib.dbh_check_config(C.byref(self.config), C.byref(field))
         if st:
@@ -199,3 +201,95 @@ class Hybrid:
         return Run(np.array(rows["t"]), np.array(rows["pos"]), np.array(rows["quat"]),
                    np.array(rows["u"]), rows["mode"], np.array(rows["energy"]),
                    np.array(rows["cf"]), np.array(rows["gap"]), **totals)
+
+
+# -- drift figures ------------------------------------------------------------------------
+
+SURFACE_OF_MODE = {"free": ("free", "none"), "rigid": ("rigid", "none"),
+                   "locked": ("locked", "none"), "sliding_w1": ("free", "frictionless"),
+                   "sliding_w2": ("free", "frictionless"),
+                   "sliding_both": ("free", "frictionless"), "rolling_w1": ("free", "rolling"),
+                   "rolling_w2": ("free", "rolling"), "rolling_both": ("free", "rolling")}
+
+
+@dataclass
+class Drift:
+    mode: str
+    duration: float        # s
+    h: float               # s
+    correct_drift: bool
+    energy: float          # max |E(t) - E(0)| / max T(t)
+    momentum: float        # max |P(t) - P(0)| / |P(0)| (free flight only, else nan)
+    gap: float             # max |gap| of the touching wheels, m
+    velocity: float        # max |A u| / max |u|, the velocity constraints
+    mode_changes: int      # steps that ended in another mode (0: the mode held)
+    s_min: float           # smallest |cos beta| met: near 0 the contact point runs round the rim
+
+
+def drift(mode: str, duration: float = 2.0, h: float = 1e-3, correct_drift: bool = True,
+          seed: int = 3, build_dir=BUILD) -> Drift:
+    """Run one mode as a model of its own (contacts bilateral: no impacts, no releases)
+    with no applied load for ``duration`` (RK4 step ``h``): free flight without gravity
+    (energy and momentum conserved), contact modes with gravity (energy T + V conserved:
+    the plane does no work), and report the worst drift of the conserved quantities and of
+    the constraints."""
+    from derivations import dumbbell_identities as di
+    from derivations.dumbbell import MODES
+
+    wheels, surface = SURFACE_OF_MODE[mode]
+    contact = bool(MODES[mode].contacts)
+    rng = np.random.default_rng(seed)
+    params = {"g": 9.81 if contact else 0.0}
+    sim = Hybrid(params=params, wheels=wheels, surface=surface, correct_drift=correct_drift,
+                 bilateral=True, build_dir=build_dir, rebuild=False)
+    ev = handle.load("dumbbell", build_dir, rebuild=False)
+    prm = sim.params
+    for _ in range(100):                 # a start whose contacts hold (no pulling wheel)
+        rot, pos = di.manifold_pose(mode, prm, rng)
+        v = rng.uniform(-1, 1, len(MODES[mode].speeds))
+        u = ev.call(f"{mode}_speeds", rot, v, params=prm)[0]
+        s = sim.state(pos=pos, rot=rot, u=u, contacts=sum(1 << (k - 1) for k in MODES[mode].contacts))
+        info = sim.settle(s)
+        if info.mode_name == mode and (not contact or min(info.contact_force[3 * (k - 1) + 2]
+                                                  for k in MODES[mode].contacts) > 0.5):
+            break
+    else:
+        raise RuntimeError(f"no start found in which mode {mode} holds")
+    t0, v0 = sim.energy(s)
+    e0 = t0 + v0
+    p0 = ev.call("momentum", sim.rotation(s), s.array("u"), params=prm)[0]
+    worst = {"energy": 0.0, "momentum": 0.0, "gap": 0.0, "velocity": 0.0}
+    changes, t_max, s_min = 0, t0, 1.0
+    for _ in range(int(round(duration / h))):
+        info = sim.step(s, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), h)
+        if info.mode_name != mode:
+            changes += 1
+        rot = sim.rotation(s)
+        u = s.array("u")
+        t, v_pot = sim.energy(s)
+        t_max = max(t_max, t)
+        s_min = min(s_min, float(np.hypot(rot[2, 1], rot[2, 2])))
+        worst["energy"] = max(worst["energy"], abs(t + v_pot - e0))
+        if contact:
+            gap, a, res = ev.call(f"{mode}_constraints", rot, s.array("pos"), u, params=prm)
+            worst["gap"] = max(worst["gap"], float(np.abs(gap).max()))
+            worst["velocity"] = max(worst["velocity"], float(np.abs(res).max() / np.abs(u).max()))
+        else:
+            p = ev.call("momentum", rot, u, params=prm)[0]
+            worst["momentum"] = max(worst["momentum"],
+                                    float(np.linalg.norm(p - p0) / np.linalg.norm(p0)))
+    return Drift(mode, duration, h, correct_drift, worst["energy"] / t_max,
+                 worst["momentum"] if not contact else float("nan"), worst["gap"],
+                 worst["velocity"], changes, s_min)
+
+
+def drift_table(rows: list[Drift]) -> str:
+    out = ["| mode | step (s) | drift correction | energy drift / max T | momentum drift | "
+           "gap (m) | A u / max u | min abs(cos beta) |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        mom = "-" if np.isnan(r.momentum) else f"{r.momentum:.1e}"
+        gap = f"{r.gap:.1e}" if MODE_NAMES.index(r.mode) >= 3 else "-"
+        vel = f"{r.velocity:.1e}" if MODE_NAMES.index(r.mode) >= 3 else "-"
+        out.append(f"| {r.mode} | {r.h:g} | {'on' if r.correct_drift else 'off'} | "
+                   f"{r.energy:.1e} | {mom} | {gap} | {vel} | {r.s_min:.3f} |")
+    return "\n".join(out)

@@ -64,6 +64,7 @@ void dbh_config_default(dbh_config *cfg)
     cfg->max_events = 8;
     cfg->release_force = 1e-9;
     cfg->correct_drift = 1;
+    cfg->bilateral = 0;
 }
 
 int dbh_check_config(const dbh_config *cfg, const char **field)
@@ -418,7 +419,8 @@ int dbh_step(const dbh_config *cfg, dbh_state *s, const double force[3],
         double lo = 0.0, hi = remaining, loss = 0.0;
         st = advance(cfg, mode, s, force, moment, remaining, &info->projection_loss);
         if (st) break;
-        hits = cfg->surface != DBH_SURFACE_NONE ? penetrating(cfg, s, &st) : 0;
+        hits = cfg->surface != DBH_SURFACE_NONE && !cfg->bilateral ? penetrating(cfg, s, &st)
+                                                                   : 0;
         if (st) break;
         if (!hits) {
             remaining = 0.0;
@@ -468,7 +470,7 @@ int dbh_step(const dbh_config *cfg, dbh_state *s, const double force[3],
             break;
         }
     }
-    if (!st) st = release_pulling(cfg, s, force, moment, info);
+    if (!st && !cfg->bilateral) st = release_pulling(cfg, s, force, moment, info);
     if (st || !state_ok(s)) {
         *s = saved;
         return st ? st : DBH_BAD_STATE;

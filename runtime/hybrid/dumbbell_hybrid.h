@@ -60,6 +60,8 @@ typedef struct {
                                load from releasing a resting wheel) */
     int correct_drift;      /* 1: after each step, put touching wheels back on the plane and
                                project the speeds (default); 0: measure the raw drift */
+    int bilateral;          /* 1: the contact set never changes (no impacts, no releases):
+                               the current mode as a model of its own; default 0 */
 } dbh_config;
 
 typedef struct {
