@@ -125,8 +125,10 @@ def cmd_bench(args) -> int:
 
 
 def cmd_errata(args) -> int:
-    from derivations import puma560_errata, torus_printed
+    from derivations import dumbbell_errata, puma560_errata, torus_printed
     print(torus_printed.format_table(torus_printed.compare() + puma560_errata.compare()))
+    print(f"\nSection 3.2, the dumbbell (stated point: {dumbbell_errata.POINT}):")
+    print(dumbbell_errata.format_table(dumbbell_errata.compare()))
     print("\nThe full model's identity checks run on the thesis' explicit PUMA model "
           "(500 random states, q in [-pi, pi], qd in [-2, 2] rad/s):")
     for name, worst, typical in puma560_errata.explicit_model_checks():

@@ -144,14 +144,15 @@ def wheel_frame_derived(rot):
 
 def wheel_contact_moment(params, rot, fr, wheel):
     """CORRECT moment about W_k* of the plane's force acting at the contact point
-    -R k_W: (-R k_W) x (F_r i_W + F_r j_W + F_r k_W), D components."""
+    -R k_W: (-R k_W) x (F_r1 i_W + F_r2 j_W + F_r3 k_W) (F_r4..F_r6 for W2), D components."""
     w = wheel_frame_derived(rot) @ rot          # rows i_W, j_W, k_W in D components
     f = fr[0:3] if wheel == 1 else fr[3:6]
     return np.cross(-params["R"] * w[2], w.T @ f)
 
 
 def wheel_contact_force(params, rot, fr, wheel):
-    """CORRECT F_r i_W + F_r j_W + F_r k_W - m_wk g k_F, D components."""
+    """CORRECT F^Wk = F_r1 i_W + F_r2 j_W + F_r3 k_W - m_wk g k_F (F_r4..F_r6 for W2),
+    D components."""
     w = wheel_frame_derived(rot)
     f = fr[0:3] if wheel == 1 else fr[3:6]
     m = params["m_w1"] if wheel == 1 else params["m_w2"]
@@ -201,11 +202,11 @@ def correct_contact_residuals(params, euler, u, du, F, M, fr, unequal_terms=True
     return correct_free_residuals(params, euler, u, du, F, M, unequal_terms) + reaction
 
 
-def _gravity_terms(params, euler, unequal_form):
+def _gravity_terms(params, euler, correct):
     """The gravity terms of (3.96), (3.97): printed -(L/2)(m_w1 + m_w2) g c_beta c_gamma,
     +(L/2)(m_w1 + m_w2) g c_beta s_gamma; correct: m_w1 - m_w2 in place of m_w1 + m_w2."""
     sa, ca, sb, cb, sg, cg = P._sc(euler)
-    m = params["m_w1"] - params["m_w2"] if unequal_form else params["m_w1"] + params["m_w2"]
+    m = params["m_w1"] - params["m_w2"] if correct else params["m_w1"] + params["m_w2"]
     t = params["L"] / 2.0 * m * params["g"] * cb
     e = np.zeros(8)
     e[1], e[2] = -t * cg, t * sg
@@ -287,8 +288,8 @@ def _fr_of(rot, contact_force):
 
 
 def _contact_states():
-    """(params, euler, u, du, F_r) of the derived model in rolling_w2 (general
-    orientation, W2 the lower wheel) and rolling_both (beta = 0)."""
+    """(mode, params, euler, u, du, F_r) of the derived model in rolling_w2 (general
+    orientation, W2 the lower wheel) and rolling_both (beta = 0), for both mass sets."""
     out = []
     for mode, euler, v in (("rolling_w2", EULER, V_ROLL_W2), ("rolling_both", EULER_FLAT, V_ROLL)):
         for params in (PARAMS, PARAMS_UNEQUAL):
@@ -319,7 +320,7 @@ def compare() -> list[Comparison]:
     add = out.append
     rot = _rot(EULER)
     rot0 = _rot(EULER_FLAT)
-    pt_e = f"{PT_E}"
+    pt_e = PT_E
 
     # kinematics (3.6)-(3.21), (3.43)-(3.44)
     add(Comparison("(3.6)-(3.8)", True, "FR^D as printed in (3.8) and as the transposed "
@@ -524,8 +525,8 @@ def compare() -> list[Comparison]:
                    _maxabs(printed_rolling_constraints(PARAMS, EULER_FLAT, u_roll))))
     add(Comparison("(3.108)", False, "u2, u3 against rolling_both_speeds (rad/s)", pt_r,
                    _maxabs(u_print[1:3] - u_roll[1:3])))
-    add(Comparison("(3.108), contact points", False, "contact-point velocities (3.82)/(3.85) at the "
-                   "printed speeds (3.108)/(3.111), should be 0 (m/s)", pt_r,
+    add(Comparison("(3.108), contact points", False, "contact-point velocities (3.82)/(3.85) "
+                   "at the printed speeds (3.108)/(3.111), should be 0 (m/s)", pt_r,
                    max(_maxabs(P.contact_point_velocity(PARAMS, EULER_FLAT, u_print, w))
                        for w in (1, 2))))
     add(Comparison("(3.111)", True, "u4, u5, u6 against rolling_both_speeds (m/s)", pt_r,
@@ -566,7 +567,8 @@ def compare() -> list[Comparison]:
     du_print = np.concatenate([[p113[0]], P.rolling_speed_derivatives(
         PARAMS, EULER_FLAT, u_print, p113[1], p113[2]), p113[1:]])
     add(Comparison("(3.104)-(3.113), power balance", False, "printed rolling model: dT/dt - "
-                   "F.v - M.w along (3.108)-(3.113) (W)", pt_113, abs(power_gap(u_print, du_print))))
+                   "F.v - M.w along (3.108)-(3.113) (W)", pt_113,
+                   abs(power_gap(u_print, du_print))))
     add(Comparison("(3.107) remark, derivation", True, "rolling_both: dT/dt - F.v - M.w of the "
                    "derived model (W)", pt_113, abs(power_gap(u_roll, du_roll))))
 

@@ -4,10 +4,10 @@ import math
 import pytest
 
 from codegen.paths import ROOT
-from derivations import puma560_errata, torus_printed
+from derivations import dumbbell_errata, puma560_errata, torus_printed
 
 ERRATA = (ROOT / "derivations" / "ERRATA.md").read_text()
-ROWS = torus_printed.compare() + puma560_errata.compare()
+ROWS = torus_printed.compare() + puma560_errata.compare() + dumbbell_errata.compare()
 
 
 @pytest.mark.parametrize("row", ROWS, ids=[f"{r.equation} {r.what[:40]}" for r in ROWS])

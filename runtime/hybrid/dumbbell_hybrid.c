@@ -323,16 +323,23 @@ static int penetrating(const dbh_config *cfg, const dbh_state *s, int *status)
     return mask;
 }
 
-/* Contact forces of the current mode; release the wheel that would pull the most. */
+/* Release the wheel whose normal force would pull the most (< -release_force) -- if,
+ * without it, that wheel would really leave the plane: its normal acceleration
+ * d2(gap)/dt2 = a_n . (du/dt released - du/dt in contact) must be > 0.  With sticking
+ * contacts the two tests can disagree (a Painleve-like inconsistency of rigid contact with
+ * unbounded friction); the contact is then kept, which is workless, instead of chattering
+ * between impact and release. */
 static int release_pulling(const dbh_config *cfg, dbh_state *s, const double *force,
                            const double *moment, dbh_info *info)
 {
     int pass;
     for (pass = 0; pass < 2 && s->contacts; pass++) {
         const mode_entry *m = &MODES[dbh_mode(cfg, s->contacts)];
-        double rot[9], v[MAX_DOF], vd[MAX_DOF], ud[8], cf[6];
-        int st = dbh_rotation(cfg, s, rot), k, worst = -1;
-        if (!st) st = m->project(&cfg->model, rot, s->u, v, ud);
+        const mode_entry *mr;
+        double rot[9], v[MAX_DOF], vd[MAX_DOF], ud[8], ud_r[8], up[8], cf[6], cf_r[6];
+        double gap, row[8], accel = 0.0;
+        int st = dbh_rotation(cfg, s, rot), k, worst = -1, i;
+        if (!st) st = m->project(&cfg->model, rot, s->u, v, up);
         if (!st) st = m->rhs(&cfg->model, rot, v, force, moment, vd, ud, cf);
         if (st) return st;
         for (k = 0; k < 2; k++)
@@ -340,6 +347,13 @@ static int release_pulling(const dbh_config *cfg, dbh_state *s, const double *fo
                 (worst < 0 || cf[3 * k + 2] < cf[3 * worst + 2]))
                 worst = k;
         if (worst < 0) return DBH_OK;
+        mr = &MODES[dbh_mode(cfg, s->contacts & ~(1 << worst))];
+        st = mr->project(&cfg->model, rot, s->u, v, up);
+        if (!st) st = mr->rhs(&cfg->model, rot, v, force, moment, vd, ud_r, cf_r);
+        if (!st) st = normal_row(cfg, worst, rot, s->pos, s->u, &gap, row);
+        if (st) return st;
+        for (i = 0; i < 8; i++) accel += row[i] * (ud_r[i] - ud[i]);
+        if (!(accel > 0.0)) return DBH_OK;     /* it would not leave: keep the contact */
         s->contacts &= ~(1 << worst);
         info->releases++;
     }
@@ -426,8 +440,8 @@ int dbh_step(const dbh_config *cfg, dbh_state *s, const double force[3],
             remaining = 0.0;
             break;
         }
-        /* locate the first contact: the earliest time at which an off-plane wheel reaches
-         * the plane, to gap_tol, by bisection over the step length */
+        /* locate the first contact: the earliest time at which a wheel that went through
+         * the plane reaches it, to gap_tol, by bisection over the step length */
         while (hi - lo > 1e-12 * h) {
             double mid = 0.5 * (lo + hi), g[2];
             int k, below = 0;
@@ -436,13 +450,15 @@ int dbh_step(const dbh_config *cfg, dbh_state *s, const double force[3],
             if (st) break;
             st = heights(cfg, &trial, g);
             if (st) break;
+            /* only the wheels that went through the plane: one just released sits at
+               gap ~ 0 and must not be caught again */
             for (k = 0; k < 2; k++)
-                if (!(start.contacts & (1 << k)) && g[k] < 0.0) below = 1;
+                if ((hits & (1 << k)) && g[k] < 0.0) below = 1;
             if (below) hi = mid; else lo = mid;
             if (!below) {
                 int close = 0;
                 for (k = 0; k < 2; k++)
-                    if (!(start.contacts & (1 << k)) && g[k] < cfg->gap_tol) close = 1;
+                    if ((hits & (1 << k)) && g[k] < cfg->gap_tol) close = 1;
                 if (close) break;
             }
         }
@@ -458,7 +474,9 @@ int dbh_step(const dbh_config *cfg, dbh_state *s, const double force[3],
             st = heights(cfg, s, g);
             if (st) break;
             for (k = 0; k < 2; k++)
-                if (!(s->contacts & (1 << k)) && g[k] < cfg->gap_tol) touching |= 1 << k;
+                if (!(s->contacts & (1 << k)) &&
+                    (((hits & (1 << k)) && g[k] < cfg->gap_tol) || g[k] < -cfg->gap_tol))
+                    touching |= 1 << k;
             if (!touching) touching = hits;   /* bisection hit its floor: take the step's */
             st = impact(cfg, s, touching, info);
             if (!st) st = release_pulling(cfg, s, force, moment, info);
