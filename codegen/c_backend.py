@@ -82,7 +82,9 @@ def _function_context(spec: ModelSpec, function, printed_locals: dict) -> dict:
         "doc": function.doc,
         "equations": function.equations,
         "inputs": [{"name": a.name, "shape": "x".join(map(str, a.shape)), "size": a.size,
-                    "unit": a.unit, "doc": a.doc} for a in function.inputs],
+                    "unit": a.unit, "doc": a.doc,
+                    "fill": "fill_rotation" if a.kind == "rotation" else "fill"}
+                   for a in function.inputs],
         "outputs": outputs,
         "locals": local_lines,
         "temps": [{"name": str(t), "rhs": printer.doprint(e)} for t, e in temps],

@@ -113,6 +113,10 @@ def cmd_bench(args) -> int:
         for r in rows:
             fn = ca.Function.load(str(GENERATED / model / "casadi" / f"{model}_{r['function']}_ca.casadi"))
             r["casadi_instructions"] = int(fn.n_instructions())
+            if r["status"]:
+                lines.append(f"| {model} | {r['function']} | input refused by a guard (status "
+                             f"{r['status']}): no figure | | | | | |")
+                continue
             lines.append(f"| {model} | {r['function']} | {r['ours_ns']:.0f} ({r['ours_ns_min']:.0f}-"
                          f"{r['ours_ns_max']:.0f}) | {r['casadi_ns']:.0f} ({r['casadi_ns_min']:.0f}-"
                          f"{r['casadi_ns_max']:.0f}) | {r['ours_ops']} | {r['casadi_instructions']} | "

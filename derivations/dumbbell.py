@@ -88,7 +88,7 @@ PARAMS = [
 m_D, m_w1, m_w2, r, R, L, g, z_s, eps, rot_tol = (p.symbol for p in PARAMS)
 
 ROT = Argument("rot", (3, 3), "1", "^F R^D, orientation of the axle frame D: columns "
-               "i_D, j_D, k_D in F (3.7)-(3.8)")
+               "i_D, j_D, k_D in F (3.7)-(3.8)", kind="rotation")
 POS = Argument("pos", (3,), "m", "position of the axle centre D* in F (3.16)")
 U = Argument("u", (8,), "rad/s (u1-u3, u7, u8), m/s (u4-u6)", "generalized speeds: w_D in D "
              "(3.13); velocity of D* in F (3.18); i_D components of the wheels' absolute "

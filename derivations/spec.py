@@ -55,11 +55,14 @@ class Param:
 
 @dataclass(frozen=True)
 class Argument:
-    """An input array of a function."""
+    """An input array of a function.  ``kind`` says what a valid value is when it is not
+    any array of numbers ("rotation": a 3x3 rotation matrix), so that benchmarks and
+    samplers draw valid inputs."""
     name: str
     shape: tuple[int, ...]
     unit: str
     doc: str
+    kind: str | None = None
 
     @property
     def size(self) -> int:
@@ -71,6 +74,13 @@ class Argument:
     @property
     def symbols(self) -> list[sp.Symbol]:
         return [sp.Symbol(f"{self.name}_{i}", real=True) for i in range(self.size)]
+
+
+def _argument_dict(a: Argument) -> dict:
+    d = {"name": a.name, "shape": list(a.shape), "unit": a.unit, "doc": a.doc}
+    if a.kind is not None:          # only when set: specs without kinds keep their hash
+        d["kind"] = a.kind
+    return d
 
 
 @dataclass
@@ -148,8 +158,7 @@ class ModelSpec:
                     "name": f.name,
                     "doc": f.doc,
                     "equations": f.equations,
-                    "inputs": [{"name": a.name, "shape": list(a.shape), "unit": a.unit,
-                                "doc": a.doc} for a in f.inputs],
+                    "inputs": [_argument_dict(a) for a in f.inputs],
                     "outputs": [{"name": o.name, "shape": list(o.shape), "unit": o.unit,
                                  "doc": o.doc, "exprs": [_srepr(e) for e in o.exprs]}
                                 for o in f.outputs],
@@ -182,8 +191,8 @@ class ModelSpec:
             functions=[
                 FunctionSpec(
                     name=f["name"], doc=f["doc"], equations=f["equations"],
-                    inputs=[Argument(a["name"], tuple(a["shape"]), a["unit"], a["doc"])
-                            for a in f["inputs"]],
+                    inputs=[Argument(a["name"], tuple(a["shape"]), a["unit"], a["doc"],
+                                     a.get("kind")) for a in f["inputs"]],
                     outputs=[Output(o["name"], tuple(o["shape"]), o["unit"], o["doc"],
                                     [parse(e) for e in o["exprs"]]) for o in f["outputs"]],
                     guards=[Guard(g["name"], g["code"], parse(g["expr"]), g["message"])

@@ -8,7 +8,9 @@
  * functions, compiled the same way, timed in the same run.  For each function prints one
  * JSON line: median and spread of nanoseconds per call over batches, and the largest
  * difference between the two outputs at the benchmark input.  Inputs are pseudo-random
- * in [-1, 1] (fixed seed).  Run by `hapgen bench`.
+ * in [-1, 1] (fixed seed), rotation matrices from a pseudo-random quaternion; "status" is
+ * not 0 when a guard refused the input (the figure is then not meaningful).  Run by
+ * `hapgen bench`.
  */
 #include <math.h>
 #include <stdio.h>
@@ -33,6 +35,21 @@ static void fill(double *x, int n, unsigned *state)
         *state = *state * 1664525u + 1013904223u;
         x[i] = 2.0 * ((double)(*state >> 8) / 16777216.0) - 1.0;
     }
+}
+
+/* A rotation matrix (row-major) from a pseudo-random unit quaternion; n is 9. */
+static void fill_rotation(double *r, int n, unsigned *state)
+{
+    double q[4], s = 0.0;
+    fill(q, 4, state);
+    for (int i = 0; i < 4; ++i) s += q[i] * q[i];
+    s = sqrt(s);
+    for (int i = 0; i < 4; ++i) q[i] /= s;
+    const double w = q[0], x = q[1], y = q[2], z = q[3];
+    const double m[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                         2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                         2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)};
+    for (int i = 0; i < n && i < 9; ++i) r[i] = m[i];
 }
 
 static int cmp(const void *a, const void *b)
