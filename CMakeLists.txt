@@ -69,6 +69,19 @@ if("dumbbell" IN_LIST HAPGEN_MODELS)
   list(APPEND HAPGEN_TARGETS hapgen_dumbbell_hybrid)
 endif()
 
+# The servo loop (runtime/servo): controller, simulated PUMA and user; C++17 with Eigen.
+# `hapgen run SCENE` builds only this target, so only the models it links.
+find_package(Eigen3 3.3 QUIET NO_MODULE)
+if(Eigen3_FOUND AND "puma560" IN_LIST HAPGEN_MODELS AND "torus" IN_LIST HAPGEN_MODELS)
+  add_executable(hapgen_servo runtime/servo/servo.cpp runtime/servo/servo_main.cpp)
+  target_link_libraries(hapgen_servo PRIVATE hapgen::puma560 hapgen::torus Eigen3::Eigen)
+  set_target_properties(hapgen_servo PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+  target_compile_options(hapgen_servo PRIVATE
+    $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+elseif(NOT Eigen3_FOUND)
+  message(STATUS "Eigen3 not found: the servo loop (runtime/servo) is not built")
+endif()
+
 install(TARGETS ${HAPGEN_TARGETS} EXPORT hapgenTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}

@@ -1,0 +1,163 @@
+// The thesis' servo loop (chapter 6) around the virtual-manipulator displays of 4.2-4.3:
+// a fixed-rate controller with zero-order hold over a PUMA 560 plant integrated at a finer
+// fixed step, a simulated user, and the safety monitors of 6.4.
+//
+// The controller talks to the robot only through RobotIO (read encoders and the
+// force/torque transducer, write joint torques), so the same Controller runs against a
+// real robot.  Everything is sized at construction; the per-tick functions allocate
+// nothing.  Units: SI, angles in radians; wrenches are [force; moment].
+#pragma once
+
+#include <Eigen/Dense>
+
+#include <array>
+#include <map>
+#include <random>
+#include <string>
+#include <vector>
+
+extern "C" {
+#include "puma560.h"
+#include "torus.h"
+}
+
+namespace servo {
+
+using Vec3 = Eigen::Vector3d;
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+using Mat3 = Eigen::Matrix3d;
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+using RowMat6 = Eigen::Matrix<double, 6, 6, Eigen::RowMajor>;
+using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+
+// -- configuration ------------------------------------------------------------------------
+
+// Flat "key = value" configuration with a table of defaults; an unknown key is an error.
+class Config {
+public:
+    Config();
+    void load(const std::string &path);          // throws std::runtime_error naming the key
+    double num(const std::string &key) const;
+    std::vector<double> vec(const std::string &key, size_t n) const;  // exactly n numbers
+    std::vector<double> list(const std::string &key) const;           // any length
+    std::string str(const std::string &key) const;
+
+private:
+    std::map<std::string, std::string> values_;
+};
+
+// -- the robot interface --------------------------------------------------------------------
+
+struct SensorReading {
+    double t = 0.0;            // [s] time stamp of the reading
+    Vec6 q_encoder;            // [rad] encoder angles
+    Vec6 ft;                   // [N, N m] F/T transducer: wrench of the user's hand on the handle,
+                               // flange frame, saturated at the sensor's range
+};
+
+class RobotIO {
+public:
+    virtual ~RobotIO() = default;
+    virtual void read(SensorReading &out) = 0;
+    virtual void write(const Vec6 &tau) = 0;     // [N m] joint torques, held until the next write
+};
+
+// -- the simulated user -----------------------------------------------------------------------
+
+// A hand that pulls the handle towards a moving target on the torus (spring and damper, plus
+// an optional push along the surface normal), or a scripted force profile.
+class SimulatedUser {
+public:
+    SimulatedUser(const Config &cfg, const torus_params &torus);
+    // Force of the hand on the handle [N], base frame, at time t for handle position x and
+    // velocity v (base frame).
+    Vec3 force(double t, const Vec3 &x, const Vec3 &v) const;
+    Vec3 target(double t) const;                 // [m] target point (hand modes)
+
+private:
+    Eigen::Vector2d target_theta(double t) const;
+    std::string mode_, path_;
+    double k_, d_, normal_push_;
+    Eigen::Vector2d centre_, radius_;
+    double period_;
+    std::vector<double> waypoints_, script_;
+    torus_params torus_;
+};
+
+// -- the simulated PUMA -----------------------------------------------------------------------
+
+// The full PUMA 560 model (H, C, g, the APPENDIX friction) driven by the held torques and the
+// hand's wrench, RK4 at the plant rate; encoders with a resolution; a six-axis transducer
+// with Gaussian noise and its range limits; a watchdog that cuts the power when no torque
+// is written for too long (6.4); fault injection for the tests.
+class SimulatedPuma : public RobotIO {
+public:
+    SimulatedPuma(const Config &cfg, const SimulatedUser &user, const Vec6 &q0);
+    void read(SensorReading &out) override;
+    void write(const Vec6 &tau) override;
+    void step(double dt);                        // advance the plant by one plant step
+    double time() const { return t_; }
+    const Vec6 &q() const { return q_; }
+    const Vec6 &qd() const { return qd_; }
+    const Vec3 &hand_force() const { return f_hand_; }
+    bool powered() const { return powered_; }
+    const std::string &trip_reason() const { return trip_; }
+    double kinetic_energy() const;               // [J] 1/2 qd^T H qd (true state)
+    const puma560_params &params() const { return p_; }
+
+private:
+    void derivative(const Vec6 &q, const Vec6 &qd, Vec6 &qdd) const;
+    puma560_params p_;
+    const SimulatedUser &user_;
+    Vec6 q_, qd_, tau_, F_r_;
+    Vec3 f_hand_ = Vec3::Zero();
+    double t_ = 0.0, last_write_ = 0.0, watchdog_, enc_res_;
+    Vec6 ft_limit_;
+    double noise_f_, noise_m_;
+    double nan_at_, ft_over_at_;
+    bool powered_ = true;
+    std::string trip_;
+    mutable std::mt19937_64 rng_;
+};
+
+// -- the display controller -------------------------------------------------------------------
+
+struct ControlOutput {
+    Vec6 tau = Vec6::Zero();        // [N m] saturated
+    Vec3 x_r, x_vd;                 // [m] handle and nearest torus point, base frame
+    Eigen::Vector2d theta;          // [rad] virtual manipulator angles
+    double e_normal = 0.0;          // [m] signed distance from the torus, outward +
+    Vec3 display_force;             // [N] force the robot applies to the hand: (F_theta1, F_theta2, F_normal)
+    Vec3 ft_filtered_force;         // [N] filtered transducer force, flange frame
+    bool wall = false;              // a shift wall pushes back
+    bool stop = false;              // a safety monitor tripped
+    std::string reason;
+};
+
+// The virtual-manipulator impedance display (5.13), (5.16) with the orientation PD of (5.64)
+// (task space, R_r -> R_v times the constant handle offset), the shift mechanism of 4.3
+// (Lamé walls, detent, friction-compensating push), and the input/output safety monitors.
+class Controller {
+public:
+    Controller(const Config &cfg, const Vec6 &q0);
+    // One control period: dt is the measured time since the previous call [s].
+    void step(const SensorReading &in, double dt, ControlOutput &out);
+    const torus_params &torus() const { return tp_; }
+
+private:
+    void shift_forces(const Eigen::Vector2d &theta, const Vec3 &v_r, const Mat3 &R_v,
+                      const Vec3 &f_user, Vec3 &f_wall, bool &wall) const;
+    puma560_params pp_;
+    torus_params tp_;
+    double kp_, kd_, kpo_, kdo_, period_, jitter_limit_;
+    bool shift_;
+    double n_, gate_, channel_, travel_, k_wall_, d_wall_, detent_, detent_at_, push_,
+        push_threshold_;
+    Vec6 tau_limit_, q_lower_, q_upper_, ft_limit_;
+    double a_ft_, a_vel_;
+    Mat3 R_offset_;
+    Vec6 q_prev_, qd_est_, ft_f_;
+    bool first_ = true;
+};
+
+}  // namespace servo

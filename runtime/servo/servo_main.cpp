@@ -1,0 +1,164 @@
+// hapgen_servo CONFIG: the servo loop on the simulated PUMA with a simulated user.
+//
+// The controller runs every 1/controller_rate s of simulated time with zero-order hold on
+// its torques; the plant and the user are integrated at plant_rate.  Writes the CSV log
+// named by the config, "progress <fraction>" lines on stderr, and one JSON summary line on
+// stdout.  Exit codes: 0 ran to the end, 2 bad configuration, 3 a safety stop.
+#include "servo.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+
+using namespace servo;
+
+namespace {
+
+double percentile(std::vector<double> v, double p)
+{
+    if (v.empty()) return 0.0;
+    const size_t k = std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1)));
+    std::nth_element(v.begin(), v.begin() + k, v.end());
+    return v[k];
+}
+
+void header(FILE *f)
+{
+    std::fprintf(f, "t[s]");
+    for (int i = 1; i <= 6; ++i) std::fprintf(f, ",q%d[rad]", i);
+    for (int i = 1; i <= 6; ++i) std::fprintf(f, ",qd%d[rad/s]", i);
+    for (int i = 1; i <= 6; ++i) std::fprintf(f, ",tau%d[N m]", i);
+    std::fprintf(f, ",x[m],y[m],z[m],xvd[m],yvd[m],zvd[m],theta1[rad],theta2[rad],"
+                    "e_normal[m],F_theta1[N],F_theta2[N],F_normal[N],Fu_x[N],Fu_y[N],Fu_z[N],"
+                    "ft_x[N],ft_y[N],ft_z[N],V[J],wall[1]\n");
+}
+
+}  // namespace
+
+int main(int argc, char **argv)
+{
+    if (argc != 2) {
+        std::fprintf(stderr, "usage: hapgen_servo CONFIG\n");
+        return 2;
+    }
+    Config cfg;
+    double duration, dt_c, dt_p, stall_at, jitter_at;
+    int substeps, log_every;
+    try {
+        cfg.load(argv[1]);
+        duration = cfg.num("duration");
+        const double rc = cfg.num("controller_rate"), rp = cfg.num("plant_rate");
+        substeps = static_cast<int>(std::lround(rp / rc));
+        if (!(duration > 0) || !(rc > 0) || substeps < 1 || std::fabs(substeps * rc - rp) > 1e-9 * rp)
+            throw std::runtime_error("duration must be > 0 and plant_rate an integer multiple "
+                                     "of controller_rate");
+        dt_c = 1.0 / rc;
+        dt_p = 1.0 / rp;
+        log_every = std::max(1, static_cast<int>(cfg.num("log_every")));
+        stall_at = cfg.num("fault.stall_at");
+        jitter_at = cfg.num("fault.jitter_at");
+    } catch (const std::exception &e) {
+        std::fprintf(stderr, "%s\n", e.what());
+        return 2;
+    }
+
+    try {
+        const auto q0v = cfg.vec("robot.q0", 6);
+        Vec6 q0;
+        for (int i = 0; i < 6; ++i) q0[i] = q0v[i];
+        Controller controller(cfg, q0);
+        SimulatedUser user(cfg, controller.torus());
+        SimulatedPuma robot(cfg, user, q0);
+        const double kp = cfg.num("gains.kp");
+
+        FILE *log = std::fopen(cfg.str("log").c_str(), "w");
+        if (!log) throw std::runtime_error("cannot write the log " + cfg.str("log"));
+        header(log);
+
+        const long ticks = std::lround(duration / dt_c);
+        std::vector<double> ctrl_ns, plant_ns;   // sized once: the loop does not allocate
+        ctrl_ns.reserve(static_cast<size_t>(ticks));
+        plant_ns.reserve(static_cast<size_t>(ticks) * static_cast<size_t>(substeps));
+        SensorReading reading;
+        ControlOutput out;
+        std::string reason;
+        double last_control = -dt_c;
+        bool jittered = false;
+        long progress_every = std::max(1L, ticks / 100);
+        const auto wall0 = std::chrono::steady_clock::now();
+        long tick = 0;
+        for (; tick < ticks; ++tick) {
+            const double t = robot.time();
+            const bool stalled = stall_at >= 0 && t >= stall_at;
+            bool late = false;
+            if (jitter_at >= 0 && !jittered && t >= jitter_at) {
+                late = jittered = true;             // this period runs 2 ms late
+            }
+            if (!stalled && !late) {
+                robot.read(reading);
+                const auto c0 = std::chrono::steady_clock::now();
+                controller.step(reading, tick == 0 ? dt_c : t - last_control, out);
+                const auto c1 = std::chrono::steady_clock::now();
+                ctrl_ns.push_back(std::chrono::duration<double, std::nano>(c1 - c0).count());
+                last_control = t;
+                if (out.stop) {
+                    robot.write(Vec6::Zero());
+                    reason = out.reason;
+                } else {
+                    robot.write(out.tau);
+                }
+            }
+            const int n = late ? substeps + static_cast<int>(std::lround(0.002 / dt_p)) : substeps;
+            for (int k = 0; k < n; ++k) {
+                const auto p0 = std::chrono::steady_clock::now();
+                robot.step(dt_p);
+                const auto p1 = std::chrono::steady_clock::now();
+                if (plant_ns.size() < plant_ns.capacity())
+                    plant_ns.push_back(std::chrono::duration<double, std::nano>(p1 - p0).count());
+            }
+            if (!robot.q().allFinite() || !robot.qd().allFinite()) {
+                reason = "plant state is NaN or Inf";
+            }
+            if (!robot.powered() && reason.empty()) reason = robot.trip_reason();
+            if (tick % log_every == 0 || !reason.empty()) {
+                const double V = robot.kinetic_energy() + 0.5 * kp * out.e_normal * out.e_normal;
+                const Vec3 &fu = robot.hand_force();
+                std::fprintf(log, "%.6f", robot.time());
+                for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.q()[i]);
+                for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.qd()[i]);
+                for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", out.tau[i]);
+                std::fprintf(log, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g",
+                             out.x_r[0], out.x_r[1], out.x_r[2], out.x_vd[0], out.x_vd[1],
+                             out.x_vd[2], out.theta[0], out.theta[1], out.e_normal);
+                std::fprintf(log, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%d\n",
+                             out.display_force[0], out.display_force[1], out.display_force[2],
+                             fu[0], fu[1], fu[2], out.ft_filtered_force[0],
+                             out.ft_filtered_force[1], out.ft_filtered_force[2], V,
+                             out.wall ? 1 : 0);
+            }
+            if (tick % progress_every == 0)
+                std::fprintf(stderr, "progress %.3f\n", static_cast<double>(tick) / ticks);
+            if (!reason.empty()) break;
+        }
+        const double wall_s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+        std::fclose(log);
+        std::fprintf(stderr, "progress 1.000\n");
+        std::string why = reason;
+        for (auto &c : why)
+            if (c == '"' || c == '\\') c = '\'';
+        std::printf("{\"status\": \"%s\", \"reason\": \"%s\", \"t_end\": %.6f, "
+                    "\"controller_ns_median\": %.1f, \"controller_ns_p99\": %.1f, "
+                    "\"plant_ns_median\": %.1f, \"wall_s\": %.3f, \"realtime_factor\": %.2f, "
+                    "\"steps\": %ld}\n",
+                    reason.empty() ? "ok" : "stopped", why.c_str(), robot.time(),
+                    percentile(ctrl_ns, 0.5), percentile(ctrl_ns, 0.99),
+                    percentile(plant_ns, 0.5), wall_s, robot.time() / wall_s, tick);
+        return reason.empty() ? 0 : 3;
+    } catch (const std::exception &e) {
+        std::fprintf(stderr, "%s\n", e.what());
+        return 2;
+    }
+}
