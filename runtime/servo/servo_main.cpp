@@ -35,6 +35,18 @@ void header(FILE *f)
                     "ft_x[N],ft_y[N],ft_z[N],V[J],wall[1]\n");
 }
 
+// Signed distance of the true handle position from the torus (outward +), m.
+double true_normal_error(const SimulatedPuma &robot, const torus_params &tp)
+{
+    double T[16], theta[2], xvd[3], Rv[9], S[36], Je[36];
+    puma560_fkine(&robot.params(), robot.q().data(), T);
+    const double x[3] = {T[3], T[7], T[11]};
+    if (torus_impedance_terms(&tp, x, theta, xvd, Rv, S, Je) != TORUS_OK) return NAN;
+    double e = 0.0;
+    for (int i = 0; i < 3; ++i) e += (x[i] - xvd[i]) * Rv[3 * i + 2];
+    return e;
+}
+
 }  // namespace
 
 int main(int argc, char **argv)
@@ -123,7 +135,9 @@ int main(int argc, char **argv)
             }
             if (!robot.powered() && reason.empty()) reason = robot.trip_reason();
             if (tick % log_every == 0 || !reason.empty()) {
-                const double V = robot.kinetic_energy() + 0.5 * kp * out.e_normal * out.e_normal;
+                // (5.19) on the true state at this instant: 1/2 qd^T H qd + 1/2 kp e^2
+                const double e = true_normal_error(robot, controller.torus());
+                const double V = robot.kinetic_energy() + 0.5 * kp * e * e;
                 const Vec3 &fu = robot.hand_force();
                 std::fprintf(log, "%.6f", robot.time());
                 for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.q()[i]);

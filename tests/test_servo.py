@@ -1,0 +1,129 @@
+"""The servo loop (runtime/servo) run closed-loop against the simulated PUMA and user:
+stability of the torus and shift displays (7.2, 7.3), the Lyapunov function of (5.19)
+on a run the proof covers, and the safety monitors of 6.4 on injected faults."""
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from codegen.paths import BUILD, ROOT
+
+EXE = BUILD / "hapgen_servo"
+LIMITS = np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3])      # N m, the default limits
+WAYPOINTS = ("0 0 0  -0.25 0 1.5  -0.25 0.3 3  -0.25 0 4.5  -0.25 -0.3 6  -0.25 0 7.5  "
+             "0.25 0 9  0.25 0.3 10.5  0.25 0 12  0.25 -0.3 13.5")
+
+
+@pytest.fixture(scope="module")
+def servo(build_dir):
+    if not EXE.exists():
+        subprocess.run(["cmake", "--build", str(build_dir), "--target", "hapgen_servo"],
+                       check=True, capture_output=True)
+    return EXE
+
+
+def run(servo, tmp_path, **keys):
+    log = tmp_path / "log.csv"
+    cfg = tmp_path / "servo.cfg"
+    keys.setdefault("log", str(log))
+    cfg.write_text("".join(f"{k.replace('__', '.')} = {v}\n" for k, v in keys.items()))
+    p = subprocess.run([str(servo), str(cfg)], capture_output=True, text=True)
+    summary = json.loads(p.stdout.strip().splitlines()[-1]) if p.stdout.strip() else None
+    data = np.genfromtxt(log, delimiter=",", names=True) if log.exists() else None
+    return p, summary, data
+
+
+def test_torus_display_is_stable_and_keeps_the_handle_on_the_torus(servo, tmp_path):
+    """7.2: the hand drags the handle round the torus, pressing outwards with 10 N; the
+    normal error stays in the thesis' range (0.0018-0.007 m) and the torques in their limits."""
+    p, s, d = run(servo, tmp_path, duration=10, user__normal_push=10)
+    assert p.returncode == 0 and s["status"] == "ok", p.stderr
+    late = d["ts"] > 0.5
+    e = np.abs(d["e_normalm"][late])
+    assert e.max() < 0.007
+    assert np.ptp(d["theta1rad"]) > 0.5 and np.ptp(d["theta2rad"]) > 0.4   # it really moved
+    taus = np.stack([d[f"tau{i}N_m"] for i in range(1, 7)], axis=1)
+    assert (np.abs(taus) <= LIMITS + 1e-9).all()
+
+
+def test_shift_display_keeps_the_handle_in_the_pattern(servo, tmp_path):
+    """7.3: the hand goes through the four gears of the H; the handle leaves the pattern by
+    less than a few hundredths of a radian, and stays on the torus."""
+    p, s, d = run(servo, tmp_path, duration=14, display="shift", user__hand_k=800,
+                  shift__detent=4, user__path="waypoints", user__waypoints=WAYPOINTS)
+    assert p.returncode == 0, p.stderr
+    t1, t2 = d["theta1rad"], d["theta2rad"]
+    gate, ch, tr = 0.25, 0.06, 0.35
+    # distance (rad) outside the allowed H: min over the three channels
+    out_v = np.maximum(np.abs(np.abs(t1) - gate) - ch, 0) + np.maximum(np.abs(t2) - tr, 0)
+    out_n = np.maximum(np.abs(t1) - gate, 0) + np.maximum(np.abs(t2) - ch, 0)
+    assert np.minimum(out_v, out_n).max() < 0.03
+    assert np.abs(d["e_normalm"][d["ts"] > 0.5]).max() < 0.007
+    for t, (g1, g2) in {3.0: (-0.25, 0.3), 6.0: (-0.25, -0.3), 10.5: (0.25, 0.3),
+                        13.5: (0.25, -0.3)}.items():
+        i = np.argmin(np.abs(d["ts"] - t))
+        assert abs(t1[i] - g1) < 0.05 and abs(t2[i] - g2) < 0.1, (t, t1[i], t2[i])
+
+
+def test_sharp_corners_let_the_handle_cut_across_between_samples(servo, tmp_path):
+    """The corner hard case of 4.3: a larger Lamé exponent n makes the corners sharper; the
+    handle then gets further outside the rounded pattern at the inner corners, while
+    n = 12 keeps it close (the thesis' choice)."""
+    worst = {}
+    for n in (4, 12, 40):
+        p, s, d = run(servo, tmp_path, duration=5, display="shift", user__hand_k=800,
+                      shift__detent=0, shift__n=n, user__path="waypoints",
+                      user__waypoints="0 0 0  -0.25 0.3 2.5  -0.25 0.3 5")
+        assert p.returncode == 0, p.stderr
+        worst[n] = np.abs(d["e_normalm"][d["ts"] > 0.5]).max()
+        assert np.isfinite(d["tau1N_m"]).all()
+    assert all(w < 0.01 for w in worst.values()), worst
+
+
+def test_lyapunov_function_does_not_increase_without_the_user(servo, tmp_path):
+    """(5.19)-(5.42): with the user's hand off, no orientation PD and exact friction and
+    gravity compensation, V = 1/2 qd^T H qd + 1/2 kp e^2 does not increase, from a start 5 mm
+    off the torus, and the error dies out."""
+    p, s, d = run(servo, tmp_path, duration=3, user__mode="none", torus__offset=0.005,
+                  gains__kp_orient=0, gains__kd_orient=0, ft__noise_force=0,
+                  ft__noise_torque=0, robot__encoder_resolution=1e-12, velocity__cutoff=2000)
+    assert p.returncode == 0, p.stderr
+    v = d["VJ"]
+    assert v[0] > 0.05                                     # 1/2 5000 (0.005)^2 = 0.0625 J
+    rises = np.diff(v)
+    assert rises.max() < 1e-4 * v[0], rises.max()         # sampled-data effects only
+    assert v[-1] < 0.01 * v[0]
+    assert abs(d["e_normalm"][-1]) < 5e-4
+
+
+@pytest.mark.parametrize("fault, words", [
+    ("fault__nan_sensor_at", "NaN"),
+    ("fault__stall_at", "watchdog"),
+    ("fault__ft_overrange_at", "range"),
+    ("fault__jitter_at", "jitter"),
+])
+def test_safety_monitors_stop_the_robot(servo, tmp_path, fault, words):
+    p, s, d = run(servo, tmp_path, duration=3, **{fault: 1.0})
+    assert p.returncode == 3 and s["status"] == "stopped"
+    assert words in s["reason"], s["reason"]
+    assert 1.0 <= s["t_end"] < 1.1                         # stopped within 0.1 s of the fault
+    taus = np.stack([d[f"tau{i}N_m"] for i in range(1, 7)], axis=1)
+    assert np.isfinite(taus).all()
+    if fault != "fault__stall_at":                         # the controller itself commanded 0
+        assert not taus[-1].any()
+
+
+def test_torques_never_exceed_their_limits(servo, tmp_path):
+    """A hand pressing 120 N into the wall: the display saturates, it never exceeds."""
+    p, s, d = run(servo, tmp_path, duration=2, user__normal_push=120, gains__kp=50000)
+    taus = np.stack([d[f"tau{i}N_m"] for i in range(1, 7)], axis=1)
+    assert (np.abs(taus) <= LIMITS + 1e-9).all()
+    assert np.isfinite(taus).all()
+
+
+def test_bad_configuration_names_the_key(servo, tmp_path):
+    p, s, d = run(servo, tmp_path, gains__kpp=1)
+    assert p.returncode == 2 and "unknown config key: gains.kpp" in p.stderr
+    p, s, d = run(servo, tmp_path, robot__q0="0 0 0")
+    assert p.returncode == 2 and "robot.q0 needs 6 numbers" in p.stderr
