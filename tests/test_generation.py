@@ -85,10 +85,16 @@ EDITS = {
 
 @pytest.mark.parametrize("kind", list(EDITS))
 def test_check_names_the_stale_file_and_regenerate_fixes_it(project, kind):
+    """Every kind of edit is named by `hapgen check`.  Regeneration after the edit is run
+    for the derivation (one model, seconds); an edit of a template or backend makes every
+    model stale, and regenerating all of them twice here would take minutes, so for those
+    the test undoes the edit and checks that `check` passes again (the hashes are of the
+    contents), which the regeneration paths above already cover."""
     edited, named = EDITS[kind]
     assert _hapgen(project, "check").returncode == 0
     path = project / edited
     original = path.read_text()
+    regenerated = False
     try:
         path.write_text(original + ("\n# edited\n" if path.suffix == ".py" else
                                     "\n/* edited */\n" if path.suffix == ".c" else
@@ -96,13 +102,15 @@ def test_check_names_the_stale_file_and_regenerate_fixes_it(project, kind):
         r = _hapgen(project, "check")
         assert r.returncode != 0
         assert named in r.stderr
-        if kind == "hand edit of generated C":
-            return
-        assert _hapgen(project, "regenerate").returncode == 0
-        assert _hapgen(project, "check").returncode == 0, _hapgen(project, "check").stderr
+        if kind == "derivation":
+            regenerated = True
+            assert _hapgen(project, "regenerate", "--model", "torus").returncode == 0
+            assert _hapgen(project, "check").returncode == 0, _hapgen(project, "check").stderr
     finally:
         path.write_text(original)
-        assert _hapgen(project, "regenerate").returncode == 0
+        if regenerated:
+            assert _hapgen(project, "regenerate", "--model", "torus").returncode == 0
+    assert _hapgen(project, "check").returncode == 0, _hapgen(project, "check").stderr
 
 
 def test_check_reports_generator_version_and_stray_files(project):
