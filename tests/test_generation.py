@@ -45,16 +45,16 @@ def test_committed_generated_code_is_a_fresh_regeneration():
 
 
 def test_regeneration_is_deterministic_across_hash_seeds(project, tmp_path):
-    trees = []
-    for seed in ("1", "12345"):
-        out = tmp_path / f"seed{seed}"
-        code = ("import sys; from pathlib import Path; from codegen import generate; "
-                f"generate.regenerate(target=Path({str(out)!r}), verify=False)")
-        env = {**os.environ, "PYTHONPATH": str(project), "PYTHONHASHSEED": seed}
-        subprocess.run([sys.executable, "-c", code], cwd=project, env=env, check=True)
-        trees.append(_tree(out))
-    assert trees[0].keys() == trees[1].keys()
-    differing = [f for f in trees[0] if trees[0][f] != trees[1][f]]
+    """A regeneration under a fixed hash seed gives the committed bytes, which were made
+    under another (random) seed; the deep check above uses a third."""
+    out = tmp_path / "seed12345"
+    code = ("import sys; from pathlib import Path; from codegen import generate; "
+            f"generate.regenerate(target=Path({str(out)!r}), verify=False)")
+    env = {**os.environ, "PYTHONPATH": str(project), "PYTHONHASHSEED": "12345"}
+    subprocess.run([sys.executable, "-c", code], cwd=project, env=env, check=True)
+    fresh, committed = _tree(out), _tree(project / "generated")
+    assert fresh.keys() == committed.keys()
+    differing = [f for f in fresh if fresh[f] != committed[f]]
     assert not differing
 
 
