@@ -4,10 +4,11 @@ import math
 import pytest
 
 from codegen.paths import ROOT
-from derivations import dumbbell_errata, puma560_errata, torus_printed
+from derivations import dumbbell_errata, lame, puma560_errata, torus_printed
 
 ERRATA = (ROOT / "derivations" / "ERRATA.md").read_text()
-ROWS = torus_printed.compare() + puma560_errata.compare() + dumbbell_errata.compare()
+ROWS = (torus_printed.compare() + puma560_errata.compare() + dumbbell_errata.compare()
+        + lame.compare())
 
 
 @pytest.mark.parametrize("row", ROWS, ids=[f"{r.equation} {r.what[:40]}" for r in ROWS])
@@ -42,3 +43,8 @@ def test_explicit_model_error_against_the_full_model_is_as_recorded():
     for name, (worst, median) in rows.items():
         assert f"**{worst:.3g}**" in ERRATA, name
         assert median > 0.01                       # a real model difference, not rounding
+
+
+@pytest.mark.parametrize("name, expr", lame.checks(), ids=[n for n, _ in lame.checks()])
+def test_lame_push_back_is_the_point_of_the_wall_with_the_same_slope(name, expr):
+    assert expr == 0, name
