@@ -145,6 +145,17 @@ def cmd_errata(args) -> int:
     return 0
 
 
+def cmd_run(args) -> int:
+    """Run a scene on the servo loop (build/hapgen_servo): validate, build, run with a
+    progress bar, then write plots and summary.{json,md}; exit 3 on a safety stop."""
+    from . import scene
+    try:
+        return scene.run(args.scene, out=args.out, plots=not args.no_plots)
+    except (scene.SceneError, scene.RunError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="hapgen", description="Derive, verify and emit the "
                                 "haptic-interaction models of Zafer (2000) as C and CasADi.")
@@ -196,6 +207,15 @@ def main(argv=None) -> int:
     e = sub.add_parser("errata", help="residuals of the printed formulas against the "
                        "derivation (the numbers in derivations/ERRATA.md)")
     e.set_defaults(fn=cmd_errata)
+
+    rn = sub.add_parser("run", help="run a scene (runtime/scenes/*.toml) on the servo loop "
+                        "build/hapgen_servo; write plots and a summary")
+    rn.add_argument("scene", nargs="?", help="scene TOML file (default: "
+                    "runtime/scenes/torus.toml)")
+    rn.add_argument("--out", help="output directory (default: [outputs].dir of the scene, "
+                    "else out/<scene name>/)")
+    rn.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    rn.set_defaults(fn=cmd_run)
 
     args = p.parse_args(argv)
     if getattr(args, "command", None) == "drift" and not args.step:

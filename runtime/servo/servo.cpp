@@ -433,29 +433,28 @@ void Controller::shift_forces(const Eigen::Vector2d &theta, const Vec3 &v_r, con
         {block_x0, 0.0, block_a, gate_ - channel_, false},     // block above neutral
         {-block_x0, 0.0, block_a, gate_ - channel_, false},    // block below neutral
     };
-    // x = theta2, y = theta1 (the thesis' (theta2, theta1) patch)
+    // x = theta2, y = theta1 (the thesis' (theta2, theta1) patch).  Each wall is its own
+    // impedance field and the fields add: at a corner where two walls are crossed both
+    // push, instead of one pushing the handle into the other.
     const double x = theta[1], y = theta[0];
-    Eigen::Vector2d target = theta;
+    const Vec3 e_now = torus_point(tp_, theta);
+    const Vec3 n_hat = R_v.col(2);
+    const Vec3 v_t = v_r - v_r.dot(n_hat) * n_hat;
     wall = false;
+    f_wall.setZero();
     for (const Lame &c : curves) {
         const double dx = x - c.x0, dy = y - c.y0;
         const double rho = std::pow(std::fabs(dx / c.a), n_) + std::pow(std::fabs(dy / c.b), n_);
         const bool violated = c.inside_allowed ? rho > 1.0 : rho < 1.0;
         if (!violated || rho <= 0.0) continue;
         // push back along the ray from the curve's centre: the point of L2 with the slope
-        // of L1 at P (4.26)-(4.28); the scale is rho^(-1/n), cf. (4.29)
+        // of L1 at P (4.26)-(4.28); the scale is rho^(-1/n), cf. (4.29) and ERRATA.md
         const double s = std::pow(rho, -1.0 / n_);
-        target = {c.y0 + s * dy, c.x0 + s * dx};
+        const Eigen::Vector2d target(c.y0 + s * dy, c.x0 + s * dx);
+        f_wall += k_wall_ * (torus_point(tp_, target) - e_now);
         wall = true;
-        break;
     }
-    f_wall.setZero();
-    const Vec3 n_hat = R_v.col(2);
-    if (wall) {
-        const Vec3 e = torus_point(tp_, target) - torus_point(tp_, theta);
-        const Vec3 v_t = v_r - v_r.dot(n_hat) * n_hat;
-        f_wall = k_wall_ * e - d_wall_ * v_t;
-    }
+    if (wall) f_wall -= d_wall_ * v_t;
     // detent: in a vertical channel, resist towards the click position then pull in past it
     const Vec3 t2 = -R_v.col(1);                      // direction of increasing theta2
     const double w = 0.05, d = std::fabs(theta[1]) - detent_at_;

@@ -1,0 +1,600 @@
+"""Scenes: TOML descriptions of a run of the haptic servo loop, and ``hapgen run``.
+
+A scene (``runtime/scenes/*.toml``) names the display (the torus of 7.2 or the H-pattern
+stick shift of 7.3), the gains, the simulated PUMA 560, its F/T sensor, the simulated
+user, the safety limits and any injected fault.  :func:`load_scene` validates it, with
+an error that names the field and the form it must have, and flattens it into the
+``key = value`` config of ``build/hapgen_servo`` (the keys of
+``/tmp/prompts/servo_contract.md``, all written out, so that the run does not depend
+on the executable's defaults).  :func:`run` builds the executable if needed, runs it
+with a progress bar, and writes plots and a summary of the figures of merit
+(:mod:`codegen.plots`).
+
+Units: SI throughout (m, s, N, N m, rad, Hz); each field's unit is in :data:`TABLES`.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+import subprocess
+import sys
+import threading
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import models as model_registry
+from . import plots as plotting
+from .paths import BUILD, GENERATED, ROOT
+
+SCENES = ROOT / "runtime" / "scenes"
+DEFAULT_SCENE = SCENES / "torus.toml"
+SERVO_TARGET = "hapgen_servo"
+SERVO_MODELS = ("puma560", "torus")      # the models hapgen_servo links
+CONFIG_NAME = "servo.cfg"
+LOG_NAME = "servo.csv"
+
+# The executable's keys and defaults (servo contract).  Vectors are lists.
+DEFAULTS = {
+    "duration": 10.0,                   # s
+    "controller_rate": 1000,            # Hz
+    "plant_rate": 10000,                # Hz
+    "log": LOG_NAME,
+    "log_every": 1,                     # controller ticks per log row
+    "seed": 1,
+    "display": "torus",
+    "torus.L1": 0.2,                    # m
+    "torus.L2": 0.08,                   # m
+    "torus.theta_start": [0.0, 0.0],    # rad
+    "gains.kp": 5000.0,                 # N/m
+    "gains.kd": 100.0,                  # N s/m
+    "gains.kp_orient": 50.0,            # N m/rad
+    "gains.kd_orient": 2.0,             # N m s/rad
+    "robot.q0": [0.0, 0.7854, 3.1416, 0.0, 0.7854, 0.0],                # rad
+    "robot.torque_limit": [97.6, 186.4, 89.4, 24.2, 20.1, 21.3],        # N m
+    "robot.joint_lower": [-2.79, -3.93, -0.79, -1.92, -1.75, -4.64],    # rad
+    "robot.joint_upper": [2.79, 0.79, 3.93, 2.97, 1.75, 4.64],          # rad
+    "robot.encoder_resolution": 1e-5,   # rad per count
+    "ft.noise_force": 0.1,              # N
+    "ft.noise_torque": 0.005,           # N m
+    "ft.limit": [133.0, 133.0, 266.0, 11.3, 11.3, 11.3],                # N, N m
+    "ft.cutoff": 30.0,                  # Hz
+    "velocity.cutoff": 200.0,           # Hz
+    "user.mode": "hand",
+    "user.hand_k": 300.0,               # N/m
+    "user.hand_d": 20.0,                # N s/m
+    "user.normal_push": 0.0,            # N
+    "user.path": "circle",
+    "user.circle_center": [0.0, 0.0],   # rad
+    "user.circle_radius": [0.3, 0.5],   # rad
+    "user.circle_period": 5.0,          # s
+    "user.waypoints": [0.0, 0.0, 0.0],  # (theta1 rad, theta2 rad, t s) triples
+    "user.script": [0.0, 0.0, 0.0, 0.0],  # (t s, Fx N, Fy N, Fz N) quadruples
+    "shift.n": 12.0,
+    "shift.gate": 0.25,                 # rad
+    "shift.channel": 0.06,              # rad
+    "shift.travel": 0.35,               # rad
+    "shift.k_wall": 20000.0,            # N/m
+    "shift.d_wall": 100.0,              # N s/m
+    "shift.detent": 8.0,                # N
+    "shift.detent_at": 0.25,            # rad
+    "shift.push": 2.0,                  # N
+    "shift.push_threshold": 3.0,        # N
+    "safety.jitter_limit": 0.0005,      # s
+    "safety.watchdog": 0.005,           # s
+    "fault.nan_sensor_at": -1.0,        # s (< 0: off)
+    "fault.stall_at": -1.0,
+    "fault.ft_overrange_at": -1.0,
+    "fault.jitter_at": -1.0,
+}
+
+# [display].pattern: the H pattern's gate and channel half-widths and travel, rad.
+PATTERNS = {
+    "wide": {"shift.gate": 0.25, "shift.channel": 0.06, "shift.travel": 0.35},
+    "narrow": {"shift.gate": 0.15, "shift.channel": 0.03, "shift.travel": 0.35},
+}
+
+
+class SceneError(ValueError):
+    """A scene file that cannot be run; the message names the field."""
+
+
+class RunError(RuntimeError):
+    """Building or starting the servo executable failed."""
+
+
+# -- the schema ---------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Field:
+    """One scene key: its contract key (``flat``; None if only the runner uses it), its
+    form (number, integer, vector, rows, choice, bool, text, name, models), unit and
+    bounds."""
+    flat: str | None
+    form: str
+    unit: str = ""
+    gt: float | None = None         # value (or every element) must be > gt
+    ge: float | None = None         # ... or >= ge
+    size: int = 0                   # vector length, or row length for rows
+    choices: tuple = ()
+    row: str = ""                   # what a row holds, e.g. "[theta1, theta2, t]"
+
+    def expected(self) -> str:
+        bound = f" > {self.gt:g}" if self.gt is not None else (
+            f" >= {self.ge:g}" if self.ge is not None else "")
+        unit = f" ({self.unit})" if self.unit else ""
+        if self.form == "number":
+            return f"a number{bound}{unit}"
+        if self.form == "integer":
+            return f"an integer{bound}{unit}"
+        if self.form == "vector":
+            return f"a list of {self.size} numbers{bound}{unit}"
+        if self.form == "rows":
+            return f"a non-empty list of {self.row} rows{unit}, times increasing"
+        if self.form == "choice":
+            return "one of " + ", ".join(f'"{c}"' for c in self.choices)
+        if self.form == "bool":
+            return "true or false"
+        if self.form == "name":
+            return "a non-empty name of letters, digits, '_', '-' and '.'"
+        if self.form == "models":
+            return ("a list of model names from " + ", ".join(f'"{m}"' for m in
+                    model_registry.MODELS) + " including " +
+                    " and ".join(f'"{m}"' for m in SERVO_MODELS) + " (what hapgen_servo links)")
+        return "a string"
+
+
+def _num(flat, unit="", **kw):
+    return Field(flat, "number", unit, **kw)
+
+
+def _int(flat, unit="", **kw):
+    return Field(flat, "integer", unit, **kw)
+
+
+def _vec(flat, size, unit="", **kw):
+    return Field(flat, "vector", unit, size=size, **kw)
+
+
+def _choice(flat, *choices):
+    return Field(flat, "choice", choices=choices)
+
+
+FAULT_UNIT = "s; < 0: off"
+
+TABLES: dict[str, dict[str, Field]] = {
+    "scene": {
+        "name": Field(None, "name"),
+        "description": Field(None, "text"),
+        "duration": _num("duration", "s", gt=0),
+        "controller_rate": _int("controller_rate", "Hz", gt=0),
+        "plant_rate": _int("plant_rate", "Hz", gt=0),
+        "seed": _int("seed"),
+        "log_every": _int("log_every", "controller ticks per log row", ge=1),
+        "models": Field(None, "models"),
+    },
+    "display": {
+        "kind": _choice("display", "torus", "shift"),
+        "L1": _num("torus.L1", "m", gt=0),
+        "L2": _num("torus.L2", "m", gt=0),
+        "theta_start": _vec("torus.theta_start", 2, "rad"),
+        "pattern": _choice(None, *PATTERNS),
+        "n": _num("shift.n", "Lamé exponent", ge=2),
+        "gate": _num("shift.gate", "rad", gt=0),
+        "channel": _num("shift.channel", "rad", gt=0),
+        "travel": _num("shift.travel", "rad", gt=0),
+        "k_wall": _num("shift.k_wall", "N/m", ge=0),
+        "d_wall": _num("shift.d_wall", "N s/m", ge=0),
+        "detent": _num("shift.detent", "N", ge=0),
+        "detent_at": _num("shift.detent_at", "rad", ge=0),
+        "push": _num("shift.push", "N", ge=0),
+        "push_threshold": _num("shift.push_threshold", "N", ge=0),
+    },
+    "gains": {
+        "kp": _num("gains.kp", "N/m", gt=0),
+        "kd": _num("gains.kd", "N s/m", ge=0),
+        "kp_orient": _num("gains.kp_orient", "N m/rad", ge=0),
+        "kd_orient": _num("gains.kd_orient", "N m s/rad", ge=0),
+    },
+    "robot": {
+        "q0": _vec("robot.q0", 6, "rad"),
+        "torque_limit": _vec("robot.torque_limit", 6, "N m", gt=0),
+        "joint_lower": _vec("robot.joint_lower", 6, "rad"),
+        "joint_upper": _vec("robot.joint_upper", 6, "rad"),
+        "encoder_resolution": _num("robot.encoder_resolution", "rad per count", gt=0),
+    },
+    "sensor": {
+        "noise_force": _num("ft.noise_force", "N", ge=0),
+        "noise_torque": _num("ft.noise_torque", "N m", ge=0),
+        "limit": _vec("ft.limit", 6, "N, N, N, N m, N m, N m", gt=0),
+        "cutoff": _num("ft.cutoff", "Hz", gt=0),
+        "velocity_cutoff": _num("velocity.cutoff", "Hz", gt=0),
+    },
+    "user": {
+        "mode": _choice("user.mode", "none", "script", "hand"),
+        "hand_k": _num("user.hand_k", "N/m", ge=0),
+        "hand_d": _num("user.hand_d", "N s/m", ge=0),
+        "normal_push": _num("user.normal_push", "N, outward +"),
+        "path": _choice("user.path", "circle", "waypoints"),
+        "circle_center": _vec("user.circle_center", 2, "rad"),
+        "circle_radius": _vec("user.circle_radius", 2, "rad", ge=0),
+        "circle_period": _num("user.circle_period", "s", gt=0),
+        "waypoints": Field("user.waypoints", "rows", "rad, rad, s", size=3,
+                           row="[theta1, theta2, t]"),
+        "script": Field("user.script", "rows", "s, N, N, N", size=4, row="[t, Fx, Fy, Fz]"),
+    },
+    "safety": {
+        "jitter_limit": _num("safety.jitter_limit", "s", gt=0),
+        "watchdog": _num("safety.watchdog", "s", gt=0),
+    },
+    "fault": {
+        "nan_sensor_at": _num("fault.nan_sensor_at", FAULT_UNIT),
+        "stall_at": _num("fault.stall_at", FAULT_UNIT),
+        "ft_overrange_at": _num("fault.ft_overrange_at", FAULT_UNIT),
+        "jitter_at": _num("fault.jitter_at", FAULT_UNIT),
+    },
+    "outputs": {
+        "dir": Field(None, "text", "relative to the repository root"),
+        "plots": Field(None, "bool"),
+    },
+}
+
+SHIFT_ONLY = ("pattern", "n", "gate", "channel", "travel", "k_wall", "d_wall", "detent",
+              "detent_at", "push", "push_threshold")
+PATTERN_KEYS = ("gate", "channel", "travel")
+TIME_COLUMN = {"waypoints": 2, "script": 0}
+
+
+@dataclass
+class Scene:
+    """A validated scene: ``config`` holds every contract key (flat) with its value."""
+    path: Path
+    name: str
+    description: str
+    models: list[str]
+    config: dict
+    out_dir: Path | None        # [outputs].dir, resolved against the repository root
+    plots: bool
+
+
+# -- validation ---------------------------------------------------------------
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _shown(v) -> str:
+    try:
+        return json.dumps(v)
+    except (TypeError, ValueError):
+        return repr(v)
+
+
+def _bounded(f: Field, x) -> bool:
+    return (f.gt is None or x > f.gt) and (f.ge is None or x >= f.ge)
+
+
+def _valid(f: Field, v) -> bool:
+    if f.form == "number":
+        return _is_number(v) and _bounded(f, v)
+    if f.form == "integer":
+        return isinstance(v, int) and not isinstance(v, bool) and _bounded(f, v)
+    if f.form == "vector":
+        return (isinstance(v, list) and len(v) == f.size
+                and all(_is_number(x) and _bounded(f, x) for x in v))
+    if f.form == "rows":
+        return (isinstance(v, list) and len(v) > 0
+                and all(isinstance(r, list) and len(r) == f.size and all(map(_is_number, r))
+                        for r in v))
+    if f.form == "choice":
+        return v in f.choices
+    if f.form == "bool":
+        return isinstance(v, bool)
+    if f.form == "name":
+        return isinstance(v, str) and re.fullmatch(r"[A-Za-z0-9_.-]+", v) is not None \
+            and v not in (".", "..")
+    if f.form == "models":
+        return (isinstance(v, list) and all(isinstance(m, str) and m in model_registry.MODELS
+                                            for m in v)
+                and len(set(v)) == len(v) and set(SERVO_MODELS) <= set(v))
+    return isinstance(v, str) and v != ""
+
+
+def scene_from_dict(doc: dict, label: str = "scene", path: Path | None = None) -> Scene:
+    """Validate a parsed scene document and flatten it; ``label`` prefixes every error
+    (e.g. ``"scene torus.toml"``).  Raises :class:`SceneError`."""
+    def fail(msg):
+        raise SceneError(f"{label}: {msg}")
+
+    tables = ", ".join(f"[{t}]" for t in TABLES)
+    for tname, table in doc.items():
+        if not isinstance(table, dict):
+            homes = [f"[{t}].{tname}" for t, keys in TABLES.items() if tname in keys]
+            hint = f" (did you mean {' or '.join(homes)}?)" if homes else ""
+            fail(f"top-level key {tname} = {_shown(table)}: every key belongs in one of the "
+                 f"tables {tables}{hint}")
+        if tname not in TABLES:
+            fail(f"unknown table [{tname}]; a scene has the tables {tables}")
+        for key, value in table.items():
+            if key not in TABLES[tname]:
+                fail(f"unknown key [{tname}].{key}; [{tname}] has the keys "
+                     + ", ".join(TABLES[tname]))
+            f = TABLES[tname][key]
+            if not _valid(f, value):
+                fail(f"[{tname}].{key} must be {f.expected()}, got {_shown(value)}")
+    if "scene" not in doc:
+        fail("missing table [scene] (keys: " + ", ".join(TABLES["scene"]) + ")")
+
+    def get(tname, key, default=None):
+        return doc.get(tname, {}).get(key, default)
+
+    # -- checks across fields ----------------------------------------------
+    cfg = dict(DEFAULTS)
+    for tname, table in doc.items():
+        for key, value in table.items():
+            flat = TABLES[tname][key].flat
+            if flat is None:
+                continue
+            if TABLES[tname][key].form == "rows":
+                value = [float(x) for r in value for x in r]
+            elif TABLES[tname][key].form == "vector":
+                value = [float(x) for x in value]
+            elif TABLES[tname][key].form == "number":
+                value = float(value)
+            cfg[flat] = value
+
+    if cfg["plant_rate"] % cfg["controller_rate"]:
+        fail(f"[scene].controller_rate ({cfg['controller_rate']} Hz) must divide "
+             f"[scene].plant_rate ({cfg['plant_rate']} Hz): the plant runs an integer "
+             "number of steps per controller tick")
+    if not cfg["torus.L2"] < cfg["torus.L1"]:
+        fail(f"[display].L2 (tube radius, {cfg['torus.L2']:g} m) must be smaller than "
+             f"[display].L1 (major radius, {cfg['torus.L1']:g} m)")
+    lower, upper, q0 = cfg["robot.joint_lower"], cfg["robot.joint_upper"], cfg["robot.q0"]
+    for j in range(6):
+        if not lower[j] < upper[j]:
+            fail(f"[robot].joint_lower[{j}] ({lower[j]:g} rad) must be below "
+                 f"[robot].joint_upper[{j}] ({upper[j]:g} rad)")
+        if not lower[j] <= q0[j] <= upper[j]:
+            fail(f"[robot].q0[{j}] = {q0[j]:g} rad is outside the joint range "
+                 f"[{lower[j]:g}, {upper[j]:g}] rad")
+
+    display = doc.get("display", {})
+    if cfg["display"] != "shift":
+        for key in SHIFT_ONLY:
+            if key in display:
+                fail(f"[display].{key} is only used with kind = \"shift\" (this scene has "
+                     f"kind = \"{cfg['display']}\")")
+    pattern = display.get("pattern")
+    if pattern is not None:
+        for key in PATTERN_KEYS:
+            if key in display:
+                fail(f"[display].pattern = \"{pattern}\" and [display].{key} both given: use "
+                     f"either a pattern ({', '.join(PATTERNS)}) or explicit "
+                     f"{', '.join(PATTERN_KEYS)}")
+        cfg.update(PATTERNS[pattern])
+    if cfg["display"] == "shift":
+        if not cfg["shift.channel"] < cfg["shift.gate"]:
+            fail(f"[display].channel ({cfg['shift.channel']:g} rad) must be smaller than "
+                 f"[display].gate ({cfg['shift.gate']:g} rad), or the H has no middle")
+        if not cfg["shift.channel"] < cfg["shift.travel"]:
+            fail(f"[display].channel ({cfg['shift.channel']:g} rad) must be smaller than "
+                 f"[display].travel ({cfg['shift.travel']:g} rad)")
+
+    for key in ("waypoints", "script"):
+        rows = get("user", key)
+        if rows is None:
+            continue
+        times = [r[TIME_COLUMN[key]] for r in rows]
+        if times[0] < 0 or any(b <= a for a, b in zip(times, times[1:])):
+            fail(f"[user].{key} must be {TABLES['user'][key].expected()}; got the times "
+                 f"{_shown(times)} s")
+    if cfg["user.mode"] == "script" and get("user", "script") is None:
+        fail("[user].mode = \"script\" needs [user].script, "
+             f"{TABLES['user']['script'].expected()}")
+    if cfg["user.mode"] == "hand" and cfg["user.path"] == "waypoints" \
+            and get("user", "waypoints") is None:
+        fail("[user].path = \"waypoints\" needs [user].waypoints, "
+             f"{TABLES['user']['waypoints'].expected()}")
+
+    default_name = path.stem if path is not None else None
+    name = get("scene", "name", default_name)
+    if name is None:
+        fail("[scene].name is missing: it must be " + TABLES["scene"]["name"].expected())
+    out_dir = get("outputs", "dir")
+    return Scene(path=path, name=name, description=get("scene", "description", ""),
+                 models=list(get("scene", "models", list(SERVO_MODELS))), config=cfg,
+                 out_dir=(ROOT / out_dir) if out_dir is not None else None,
+                 plots=get("outputs", "plots", True))
+
+
+def load_scene(path) -> Scene:
+    """Read, validate and flatten a scene file.  Raises :class:`SceneError`."""
+    path = Path(path)
+    label = f"scene {path.name}"
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SceneError(f"{label}: no such file {path}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SceneError(f"{label}: not valid TOML: {err}") from None
+    return scene_from_dict(doc, label, path)
+
+
+# -- the flat config -----------------------------------------------------------
+
+def _format(value) -> str:
+    if isinstance(value, list):
+        return " ".join(_format(v) for v in value)
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def config_text(config: dict, header: str = "") -> str:
+    """The servo config file: ``key = value`` lines, vectors space-separated."""
+    lines = [f"# {h}" for h in header.splitlines()]
+    lines += [f"{key} = {_format(value)}" for key, value in config.items()]
+    return "\n".join(lines) + "\n"
+
+
+def write_config(scene: Scene, out_dir: Path) -> Path:
+    path = Path(out_dir) / CONFIG_NAME
+    header = (f"hapgen_servo config written by `hapgen run` from {scene.path or scene.name}\n"
+              f"scene {scene.name}: {scene.description}")
+    path.write_text(config_text(scene.config, header))
+    return path
+
+
+# -- build and run -------------------------------------------------------------
+
+def missing_models(names) -> list[str]:
+    """The models among ``names`` without generated/<name>/<name>.spec.json."""
+    return [n for n in names if not (GENERATED / n / f"{n}.spec.json").exists()]
+
+
+def ensure_models(names) -> list[str]:
+    """Regenerate the models among ``names`` that are missing from generated/."""
+    missing = missing_models(names)
+    if missing:
+        from . import generate
+        print(f"regenerating {', '.join(missing)} (missing from generated/)", file=sys.stderr)
+        generate.regenerate(names=missing)
+    return missing
+
+
+def build_servo(build_dir: Path = BUILD, build_type: str = "Release") -> Path:
+    """Configure the CMake project if needed (as :func:`codegen.handle.build` does) and
+    build only the target ``hapgen_servo``; return the executable."""
+    build_dir = Path(build_dir)
+    if not shutil.which("cmake"):
+        raise RunError("cmake is not on PATH: install CMake >= 3.16 to build hapgen_servo")
+    generator = ["-G", "Ninja"] if shutil.which("ninja") else []
+    steps = []
+    if not (build_dir / "CMakeCache.txt").exists():
+        steps.append(["cmake", "-S", str(ROOT), "-B", str(build_dir), *generator,
+                      f"-DCMAKE_BUILD_TYPE={build_type}"])
+    steps.append(["cmake", "--build", str(build_dir), "--target", SERVO_TARGET])
+    for cmd in steps:
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode:
+            tail = "\n".join((r.stdout + r.stderr).strip().splitlines()[-25:])
+            raise RunError(f"`{' '.join(cmd)}` failed (exit {r.returncode}):\n{tail}")
+    exe = build_dir / SERVO_TARGET
+    if not exe.exists():
+        raise RunError(f"the build succeeded but {exe} does not exist")
+    return exe
+
+
+class ProgressBar:
+    """``[#####.....]  50%`` on a text stream, redrawn in place with \\r."""
+
+    def __init__(self, stream=sys.stderr, width: int = 40):
+        self.stream, self.width, self.percent, self.shown = stream, width, -1, False
+        # not a terminal (a log file, CI): redraw every 10 % only
+        self.step = 1 if getattr(stream, "isatty", lambda: False)() else 10
+
+    def _line(self) -> str:
+        filled = round(self.width * self.percent / 100)
+        return f"[{'#' * filled}{'.' * (self.width - filled)}] {self.percent:3d}%"
+
+    def update(self, fraction: float):
+        percent = max(0, min(100, int(fraction * 100 + 1e-9)))
+        if percent // self.step != self.percent // self.step or self.percent < 0:
+            self.percent, self.shown = percent, True
+            self.stream.write("\r" + self._line())
+            self.stream.flush()
+
+    def message(self, text: str):
+        """Print a line above the bar."""
+        if self.shown:
+            self.stream.write("\r" + " " * (self.width + 7) + "\r")
+        self.stream.write(text.rstrip("\n") + "\n")
+        if self.shown:
+            self.stream.write(self._line())
+        self.stream.flush()
+
+    def close(self):
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
+        self.shown = False
+
+
+def run_servo(exe: Path, config: Path, cwd: Path, stream=sys.stderr) -> tuple[int, dict | None]:
+    """Run the executable on ``config`` in ``cwd``; draw its ``progress`` lines as a bar,
+    pass its other stderr lines through; return (exit code, the stdout JSON or None)."""
+    proc = subprocess.Popen([str(exe), str(config)], cwd=cwd, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    out: list[str] = []
+    reader = threading.Thread(target=lambda: out.append(proc.stdout.read()))
+    reader.start()
+    bar = ProgressBar(stream)
+    for line in proc.stderr:
+        parts = line.split()
+        if len(parts) == 2 and parts[0] == "progress":
+            try:
+                bar.update(float(parts[1]))
+                continue
+            except ValueError:
+                pass
+        bar.message(f"hapgen_servo: {line.rstrip()}")
+    code = proc.wait()
+    reader.join()
+    bar.close()
+    result = None
+    for line in reversed("".join(out).splitlines()):
+        try:
+            doc = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(doc, dict) and "status" in doc:
+            result = doc
+            break
+    return code, result
+
+
+def output_dir(scene: Scene, out=None) -> Path:
+    """``--out`` if given, else [outputs].dir, else out/<scene name>/ in the repository."""
+    if out is not None:
+        return Path(out)
+    return scene.out_dir or ROOT / "out" / scene.name
+
+
+def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr) -> int:
+    """``hapgen run``: validate, regenerate missing models, build hapgen_servo, run it,
+    plot and summarise.  Returns the executable's exit code (3: safety stop)."""
+    scene = load_scene(scene_path or DEFAULT_SCENE)
+    out_dir = output_dir(scene, out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ensure_models(scene.models)
+    exe = build_servo()
+    for stale in (LOG_NAME, "summary.json", "summary.md", *plotting.PLOT_FILES):
+        (out_dir / stale).unlink(missing_ok=True)
+    config = write_config(scene, out_dir)
+    print(f"scene {scene.name}: {scene.config['duration']:g} s on {exe.name}, "
+          f"output in {out_dir}", file=stream)
+    code, result = run_servo(exe, config.resolve(), out_dir, stream)
+    if code == 2:
+        print(f"hapgen_servo rejected the config {config} (exit 2): see the message above",
+              file=stream)
+        return 2
+    if result is None or code not in (0, 3):
+        print(f"hapgen_servo failed (exit code {code}) without a result line", file=stream)
+        return code if code > 0 else 1
+
+    log = plotting.read_log(out_dir / LOG_NAME)
+    summary = plotting.summarize(log, scene.config, result, scene.name)
+    if plots and scene.plots:
+        for p in plotting.write_plots(log, scene.config, out_dir, title=scene.name,
+                                      result=result):
+            print(f"wrote {p}", file=stream)
+    text = plotting.write_summary(summary, out_dir)
+    print(text)
+    if code == 3 or result.get("status") == "stopped":
+        print(f"SAFETY STOP at t = {result.get('t_end', float('nan')):.4f} s: "
+              f"{result.get('reason') or '(no reason given)'} (exit 3)", file=stream)
+    return code
+
