@@ -54,11 +54,7 @@ def test_shift_display_keeps_the_handle_in_the_pattern(servo, tmp_path):
                   shift__detent=4, user__path="waypoints", user__waypoints=WAYPOINTS)
     assert p.returncode == 0, p.stderr
     t1, t2 = d["theta1rad"], d["theta2rad"]
-    gate, ch, tr = 0.25, 0.06, 0.35
-    # distance (rad) outside the allowed H: min over the three channels
-    out_v = np.maximum(np.abs(np.abs(t1) - gate) - ch, 0) + np.maximum(np.abs(t2) - tr, 0)
-    out_n = np.maximum(np.abs(t1) - gate, 0) + np.maximum(np.abs(t2) - ch, 0)
-    assert np.minimum(out_v, out_n).max() < 0.03
+    assert pattern_penetration(d).max() < 0.03
     assert np.abs(d["e_normalm"][d["ts"] > 0.5]).max() < 0.007
     for t, (g1, g2) in {3.0: (-0.25, 0.3), 6.0: (-0.25, -0.3), 10.5: (0.25, 0.3),
                         13.5: (0.25, -0.3)}.items():
@@ -66,19 +62,33 @@ def test_shift_display_keeps_the_handle_in_the_pattern(servo, tmp_path):
         assert abs(t1[i] - g1) < 0.05 and abs(t2[i] - g2) < 0.1, (t, t1[i], t2[i])
 
 
-def test_sharp_corners_let_the_handle_cut_across_between_samples(servo, tmp_path):
-    """The corner hard case of 4.3: a larger Lamé exponent n makes the corners sharper; the
-    handle then gets further outside the rounded pattern at the inner corners, while
-    n = 12 keeps it close (the thesis' choice)."""
-    worst = {}
-    for n in (4, 12, 40):
-        p, s, d = run(servo, tmp_path, duration=5, display="shift", user__hand_k=800,
+def pattern_penetration(d, gate=0.25, ch=0.06, tr=0.35):
+    """Distance (rad) of each logged (theta1, theta2) outside the sharp-cornered H."""
+    t1, t2 = d["theta1rad"], d["theta2rad"]
+    out_v = np.maximum(np.abs(np.abs(t1) - gate) - ch, 0) + np.maximum(np.abs(t2) - tr, 0)
+    out_n = np.maximum(np.abs(t1) - gate, 0) + np.maximum(np.abs(t2) - ch, 0)
+    return np.minimum(out_v, out_n)
+
+
+def test_fast_cut_across_the_inner_corners_for_several_exponents(servo, tmp_path):
+    """The corner hard case of 4.3: the hand cuts fast from 1st gear across the neutral
+    channel's inner corners into 3rd (0.3 rad in 0.3 s).  The Lamé walls are one
+    continuous field, so no sample can land on the wrong side of a corner unnoticed: for
+    every exponent the handle stays within 0.02 rad of the pattern and on the torus, and
+    rounder corners (small n) keep it further inside."""
+    pen = {}
+    for n in (4, 12, 40, 100):
+        p, s, d = run(servo, tmp_path, duration=3, display="shift", user__hand_k=1500,
                       shift__detent=0, shift__n=n, user__path="waypoints",
-                      user__waypoints="0 0 0  -0.25 0.3 2.5  -0.25 0.3 5")
+                      torus__theta_start="-0.25 0.2",
+                      user__waypoints="-0.25 0.2 0  -0.25 0.02 0.6  0.05 0.02 0.9  "
+                                      "0.25 0.25 1.2  0.25 0.25 3")
         assert p.returncode == 0, p.stderr
-        worst[n] = np.abs(d["e_normalm"][d["ts"] > 0.5]).max()
-        assert np.isfinite(d["tau1N_m"]).all()
-    assert all(w < 0.01 for w in worst.values()), worst
+        pen[n] = pattern_penetration(d).max()
+        assert np.abs(d["e_normalm"][d["ts"] > 0.3]).max() < 0.01, n
+        assert d["theta1rad"][-1] > 0.2                   # it got through into 3rd
+    assert all(v < 0.02 for v in pen.values()), pen
+    assert pen[4] <= pen[40], pen
 
 
 def test_lyapunov_function_does_not_increase_without_the_user(servo, tmp_path):
