@@ -78,6 +78,17 @@ if(Eigen3_FOUND AND "puma560" IN_LIST HAPGEN_MODELS AND "torus" IN_LIST HAPGEN_M
   set_target_properties(hapgen_servo PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
   target_compile_options(hapgen_servo PRIVATE
     $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+  # the admittance display of the dumbbell (4.1): the same loop, linking the dumbbell too
+  if("dumbbell" IN_LIST HAPGEN_MODELS)
+    add_executable(hapgen_admittance runtime/servo/servo.cpp runtime/servo/servo_main.cpp
+      runtime/servo/admittance.cpp)
+    target_compile_definitions(hapgen_admittance PRIVATE HAPGEN_ADMITTANCE)
+    target_link_libraries(hapgen_admittance PRIVATE hapgen::puma560 hapgen::torus
+      hapgen::dumbbell_hybrid Eigen3::Eigen)
+    set_target_properties(hapgen_admittance PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+    target_compile_options(hapgen_admittance PRIVATE
+      $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+  endif()
 elseif(NOT Eigen3_FOUND)
   message(STATUS "Eigen3 not found: the servo loop (runtime/servo) is not built")
 endif()

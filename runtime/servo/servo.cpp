@@ -37,6 +37,13 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"safety.jitter_limit", "0.0005"}, {"safety.watchdog", "0.005"},
     {"fault.nan_sensor_at", "-1"}, {"fault.stall_at", "-1"}, {"fault.ft_overrange_at", "-1"},
     {"fault.jitter_at", "-1"},
+    // the admittance display of the dumbbell (hapgen_admittance, 4.1 and 7.1)
+    {"dumbbell.m_D", "8"}, {"dumbbell.m_w1", "1"}, {"dumbbell.m_w2", "1"},
+    {"dumbbell.r", "0.02"}, {"dumbbell.R", "0.06"}, {"dumbbell.L", "0.3"},
+    {"dumbbell.g", "0"}, {"dumbbell.surface", "none"}, {"dumbbell.z_s", "-0.3"},
+    {"dumbbell.box", "0.15"}, {"dumbbell.k_box", "2000"}, {"dumbbell.d_box", "300"},
+    {"admittance.kp", "400"}, {"admittance.kv", "40"}, {"admittance.kc", "50"},
+    {"admittance.dls_eps", "0.05"}, {"admittance.dls_lambda", "0.05"},
 };
 
 Config::Config() : values_(DEFAULTS) {}
@@ -93,7 +100,7 @@ double Config::num(const std::string &key) const { return vec(key, 1)[0]; }
 
 std::string Config::str(const std::string &key) const { return values_.at(key); }
 
-static Vec6 vec6(const Config &c, const std::string &key)
+Vec6 vec6(const Config &c, const std::string &key)
 {
     const auto v = c.vec(key, 6);
     Vec6 out;
@@ -103,19 +110,13 @@ static Vec6 vec6(const Config &c, const std::string &key)
 
 // -- helpers --------------------------------------------------------------------------------
 
-static void check(int status, const char *what)
+void check(int status, const char *what)
 {
     if (status != 0) throw std::runtime_error(std::string(what) + " returned status " +
                                               std::to_string(status));
 }
 
-struct Pose {
-    Vec3 x;
-    Mat3 R;
-    RowMat6 J;  // J_r, flange frame, rows [v; w]
-};
-
-static Pose pose(const puma560_params &p, const Vec6 &q)
+Pose pose(const puma560_params &p, const Vec6 &q)
 {
     double T[16], J[36];
     Pose out;
@@ -328,7 +329,7 @@ Controller::Controller(const Config &cfg, const Vec6 &q0)
 {
     const std::string display = cfg.str("display");
     if (display != "torus" && display != "shift")
-        throw std::runtime_error("config key display must be torus or shift");
+        throw std::runtime_error("config key display must be torus, shift or dumbbell");
     a_ft_ = 1.0 - std::exp(-2.0 * M_PI * cfg.num("ft.cutoff") * period_);
     a_vel_ = 1.0 - std::exp(-2.0 * M_PI * cfg.num("velocity.cutoff") * period_);
     // the handle's orientation relative to the virtual end point frame, kept constant

@@ -46,6 +46,17 @@ private:
     std::map<std::string, std::string> values_;
 };
 
+Vec6 vec6(const Config &c, const std::string &key);   // a key with exactly 6 numbers
+void check(int status, const char *what);              // throw on a non-zero status
+
+// Pose of the flange and its Jacobian: x, R (base frame) and J_r (flange frame, rows [v; w]).
+struct Pose {
+    Vec3 x;
+    Mat3 R;
+    RowMat6 J;
+};
+Pose pose(const puma560_params &p, const Vec6 &q);
+
 // -- the robot interface --------------------------------------------------------------------
 
 struct SensorReading {

@@ -1,10 +1,14 @@
-// hapgen_servo CONFIG: the servo loop on the simulated PUMA with a simulated user.
+// hapgen_servo CONFIG (and hapgen_admittance CONFIG): the servo loop on the simulated PUMA
+// with a simulated user; display = torus | shift, or (hapgen_admittance) dumbbell.
 //
 // The controller runs every 1/controller_rate s of simulated time with zero-order hold on
 // its torques; the plant and the user are integrated at plant_rate.  Writes the CSV log
 // named by the config, "progress <fraction>" lines on stderr, and one JSON summary line on
 // stdout.  Exit codes: 0 ran to the end, 2 bad configuration, 3 a safety stop.
 #include "servo.hpp"
+#ifdef HAPGEN_ADMITTANCE
+#include "admittance.hpp"
+#endif
 
 #include <algorithm>
 #include <chrono>
@@ -24,7 +28,7 @@ double percentile(std::vector<double> v, double p)
     return v[k];
 }
 
-void header(FILE *f)
+void torus_header(FILE *f)
 {
     std::fprintf(f, "t[s]");
     for (int i = 1; i <= 6; ++i) std::fprintf(f, ",q%d[rad]", i);
@@ -47,30 +51,147 @@ double true_normal_error(const SimulatedPuma &robot, const torus_params &tp)
     return e;
 }
 
+
+void torus_row(FILE *log, const SimulatedPuma &robot, const ControlOutput &out, double V)
+{
+    const Vec3 &fu = robot.hand_force();
+    std::fprintf(log, "%.6f", robot.time());
+    for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.q()[i]);
+    for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.qd()[i]);
+    for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", out.tau[i]);
+    std::fprintf(log, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g",
+                 out.x_r[0], out.x_r[1], out.x_r[2], out.x_vd[0], out.x_vd[1],
+                 out.x_vd[2], out.theta[0], out.theta[1], out.e_normal);
+    std::fprintf(log, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%d\n",
+                 out.display_force[0], out.display_force[1], out.display_force[2],
+                 fu[0], fu[1], fu[2], out.ft_filtered_force[0],
+                 out.ft_filtered_force[1], out.ft_filtered_force[2], V, out.wall ? 1 : 0);
+}
+
+#ifdef HAPGEN_ADMITTANCE
+void dumbbell_header(FILE *f)
+{
+    std::fprintf(f, "t[s]");
+    for (int i = 1; i <= 6; ++i) std::fprintf(f, ",q%d[rad]", i);
+    for (int i = 1; i <= 6; ++i) std::fprintf(f, ",tau%d[N m]", i);
+    std::fprintf(f, ",x[m],y[m],z[m],xd[m],yd[m],zd[m],e_pos[m],e_rot[rad],vd_x[m/s],"
+                    "vd_y[m/s],vd_z[m/s],F_x[N],F_y[N],F_z[N],sigma_min[1],mode[1],E[J]\n");
+}
+
+void dumbbell_row(FILE *log, const SimulatedPuma &robot, const AdmittanceOutput &out, double)
+{
+    std::fprintf(log, "%.6f", robot.time());
+    for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.q()[i]);
+    for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", out.tau[i]);
+    std::fprintf(log, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,"
+                 "%.9g,%d,%.9g\n", out.x_r[0], out.x_r[1], out.x_r[2], out.x_d[0], out.x_d[1],
+                 out.x_d[2], out.e_pos, out.e_rot, out.v_d[0], out.v_d[1], out.v_d[2],
+                 out.force[0], out.force[1], out.force[2], out.sigma_min, out.mode, out.energy);
+}
+#endif
+
+struct Timing {
+    double duration, dt_c, dt_p, stall_at, jitter_at;
+    int substeps, log_every;
+};
+
+// The fixed-rate loop: controller every dt_c with zero-order hold, plant every dt_p.
+template <class Ctrl, class Out, class Row>
+int run_loop(const Timing &tm, Ctrl &controller, SimulatedPuma &robot, FILE *log, Row row,
+             double kp, const torus_params *torus)
+{
+    const long ticks = std::lround(tm.duration / tm.dt_c);
+    std::vector<double> ctrl_ns, plant_ns;   // sized once: the loop does not allocate
+    ctrl_ns.reserve(static_cast<size_t>(ticks));
+    plant_ns.reserve(static_cast<size_t>(ticks) * static_cast<size_t>(tm.substeps));
+    SensorReading reading;
+    Out out;
+    std::string reason;
+    double last_control = -tm.dt_c;
+    bool jittered = false;
+    const long progress_every = std::max(1L, ticks / 100);
+    const auto wall0 = std::chrono::steady_clock::now();
+    long tick = 0;
+    for (; tick < ticks; ++tick) {
+        const double t = robot.time();
+        const bool stalled = tm.stall_at >= 0 && t >= tm.stall_at;
+        bool late = false;
+        if (tm.jitter_at >= 0 && !jittered && t >= tm.jitter_at) late = jittered = true;
+        if (!stalled && !late) {
+            robot.read(reading);
+            const auto c0 = std::chrono::steady_clock::now();
+            controller.step(reading, tick == 0 ? tm.dt_c : t - last_control, out);
+            const auto c1 = std::chrono::steady_clock::now();
+            ctrl_ns.push_back(std::chrono::duration<double, std::nano>(c1 - c0).count());
+            last_control = t;
+            if (out.stop) {
+                robot.write(Vec6::Zero());
+                reason = out.reason;
+            } else {
+                robot.write(out.tau);
+            }
+        }
+        const int n = late ? tm.substeps + static_cast<int>(std::lround(0.002 / tm.dt_p))
+                           : tm.substeps;
+        for (int k = 0; k < n; ++k) {
+            const auto p0 = std::chrono::steady_clock::now();
+            robot.step(tm.dt_p);
+            const auto p1 = std::chrono::steady_clock::now();
+            if (plant_ns.size() < plant_ns.capacity())
+                plant_ns.push_back(std::chrono::duration<double, std::nano>(p1 - p0).count());
+        }
+        if (!robot.q().allFinite() || !robot.qd().allFinite()) reason = "plant state is NaN or Inf";
+        if (!robot.powered() && reason.empty()) reason = robot.trip_reason();
+        if (tick % tm.log_every == 0 || !reason.empty()) {
+            // (5.19) on the true state at this instant: 1/2 qd^T H qd + 1/2 kp e^2
+            const double e = torus ? true_normal_error(robot, *torus) : 0.0;
+            row(log, robot, out, robot.kinetic_energy() + 0.5 * kp * e * e);
+        }
+        if (tick % progress_every == 0)
+            std::fprintf(stderr, "progress %.3f\n", static_cast<double>(tick) / ticks);
+        if (!reason.empty()) break;
+    }
+    const double wall_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+    std::fclose(log);
+    std::fprintf(stderr, "progress 1.000\n");
+    std::string why = reason;
+    for (auto &c : why)
+        if (c == '"' || c == '\\') c = '\'';
+    std::printf("{\"status\": \"%s\", \"reason\": \"%s\", \"t_end\": %.6f, "
+                "\"controller_ns_median\": %.1f, \"controller_ns_p99\": %.1f, "
+                "\"plant_ns_median\": %.1f, \"wall_s\": %.3f, \"realtime_factor\": %.2f, "
+                "\"steps\": %ld}\n",
+                reason.empty() ? "ok" : "stopped", why.c_str(), robot.time(),
+                percentile(ctrl_ns, 0.5), percentile(ctrl_ns, 0.99), percentile(plant_ns, 0.5),
+                wall_s, robot.time() / wall_s, tick);
+    return reason.empty() ? 0 : 3;
+}
+
 }  // namespace
 
 int main(int argc, char **argv)
 {
     if (argc != 2) {
-        std::fprintf(stderr, "usage: hapgen_servo CONFIG\n");
+        std::fprintf(stderr, "usage: %s CONFIG\n", argv[0]);
         return 2;
     }
     Config cfg;
-    double duration, dt_c, dt_p, stall_at, jitter_at;
-    int substeps, log_every;
+    Timing tm;
     try {
         cfg.load(argv[1]);
-        duration = cfg.num("duration");
+        tm.duration = cfg.num("duration");
         const double rc = cfg.num("controller_rate"), rp = cfg.num("plant_rate");
-        substeps = static_cast<int>(std::lround(rp / rc));
-        if (!(duration > 0) || !(rc > 0) || substeps < 1 || std::fabs(substeps * rc - rp) > 1e-9 * rp)
+        tm.substeps = static_cast<int>(std::lround(rp / rc));
+        if (!(tm.duration > 0) || !(rc > 0) || tm.substeps < 1 ||
+            std::fabs(tm.substeps * rc - rp) > 1e-9 * rp)
             throw std::runtime_error("duration must be > 0 and plant_rate an integer multiple "
                                      "of controller_rate");
-        dt_c = 1.0 / rc;
-        dt_p = 1.0 / rp;
-        log_every = std::max(1, static_cast<int>(cfg.num("log_every")));
-        stall_at = cfg.num("fault.stall_at");
-        jitter_at = cfg.num("fault.jitter_at");
+        tm.dt_c = 1.0 / rc;
+        tm.dt_p = 1.0 / rp;
+        tm.log_every = std::max(1, static_cast<int>(cfg.num("log_every")));
+        tm.stall_at = cfg.num("fault.stall_at");
+        tm.jitter_at = cfg.num("fault.jitter_at");
     } catch (const std::exception &e) {
         std::fprintf(stderr, "%s\n", e.what());
         return 2;
@@ -80,97 +201,33 @@ int main(int argc, char **argv)
         const auto q0v = cfg.vec("robot.q0", 6);
         Vec6 q0;
         for (int i = 0; i < 6; ++i) q0[i] = q0v[i];
+        FILE *log = nullptr;
+        auto open_log = [&]() {
+            log = std::fopen(cfg.str("log").c_str(), "w");
+            if (!log) throw std::runtime_error("cannot write the log " + cfg.str("log"));
+        };
+        if (cfg.str("display") == "dumbbell") {
+#ifdef HAPGEN_ADMITTANCE
+            AdmittanceController controller(cfg, q0);
+            torus_params tp = TORUS_PARAMS_DEFAULT;     // the hand's target modes need one
+            SimulatedUser user(cfg, tp);
+            SimulatedPuma robot(cfg, user, q0);
+            open_log();
+            dumbbell_header(log);
+            return run_loop<AdmittanceController, AdmittanceOutput>(tm, controller, robot, log,
+                                                                    dumbbell_row, 0.0, nullptr);
+#else
+            throw std::runtime_error("display = dumbbell needs hapgen_admittance (this is "
+                                     "hapgen_servo, built without the dumbbell)");
+#endif
+        }
         Controller controller(cfg, q0);
         SimulatedUser user(cfg, controller.torus());
         SimulatedPuma robot(cfg, user, q0);
-        const double kp = cfg.num("gains.kp");
-
-        FILE *log = std::fopen(cfg.str("log").c_str(), "w");
-        if (!log) throw std::runtime_error("cannot write the log " + cfg.str("log"));
-        header(log);
-
-        const long ticks = std::lround(duration / dt_c);
-        std::vector<double> ctrl_ns, plant_ns;   // sized once: the loop does not allocate
-        ctrl_ns.reserve(static_cast<size_t>(ticks));
-        plant_ns.reserve(static_cast<size_t>(ticks) * static_cast<size_t>(substeps));
-        SensorReading reading;
-        ControlOutput out;
-        std::string reason;
-        double last_control = -dt_c;
-        bool jittered = false;
-        long progress_every = std::max(1L, ticks / 100);
-        const auto wall0 = std::chrono::steady_clock::now();
-        long tick = 0;
-        for (; tick < ticks; ++tick) {
-            const double t = robot.time();
-            const bool stalled = stall_at >= 0 && t >= stall_at;
-            bool late = false;
-            if (jitter_at >= 0 && !jittered && t >= jitter_at) {
-                late = jittered = true;             // this period runs 2 ms late
-            }
-            if (!stalled && !late) {
-                robot.read(reading);
-                const auto c0 = std::chrono::steady_clock::now();
-                controller.step(reading, tick == 0 ? dt_c : t - last_control, out);
-                const auto c1 = std::chrono::steady_clock::now();
-                ctrl_ns.push_back(std::chrono::duration<double, std::nano>(c1 - c0).count());
-                last_control = t;
-                if (out.stop) {
-                    robot.write(Vec6::Zero());
-                    reason = out.reason;
-                } else {
-                    robot.write(out.tau);
-                }
-            }
-            const int n = late ? substeps + static_cast<int>(std::lround(0.002 / dt_p)) : substeps;
-            for (int k = 0; k < n; ++k) {
-                const auto p0 = std::chrono::steady_clock::now();
-                robot.step(dt_p);
-                const auto p1 = std::chrono::steady_clock::now();
-                if (plant_ns.size() < plant_ns.capacity())
-                    plant_ns.push_back(std::chrono::duration<double, std::nano>(p1 - p0).count());
-            }
-            if (!robot.q().allFinite() || !robot.qd().allFinite()) {
-                reason = "plant state is NaN or Inf";
-            }
-            if (!robot.powered() && reason.empty()) reason = robot.trip_reason();
-            if (tick % log_every == 0 || !reason.empty()) {
-                // (5.19) on the true state at this instant: 1/2 qd^T H qd + 1/2 kp e^2
-                const double e = true_normal_error(robot, controller.torus());
-                const double V = robot.kinetic_energy() + 0.5 * kp * e * e;
-                const Vec3 &fu = robot.hand_force();
-                std::fprintf(log, "%.6f", robot.time());
-                for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.q()[i]);
-                for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.qd()[i]);
-                for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", out.tau[i]);
-                std::fprintf(log, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g",
-                             out.x_r[0], out.x_r[1], out.x_r[2], out.x_vd[0], out.x_vd[1],
-                             out.x_vd[2], out.theta[0], out.theta[1], out.e_normal);
-                std::fprintf(log, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%d\n",
-                             out.display_force[0], out.display_force[1], out.display_force[2],
-                             fu[0], fu[1], fu[2], out.ft_filtered_force[0],
-                             out.ft_filtered_force[1], out.ft_filtered_force[2], V,
-                             out.wall ? 1 : 0);
-            }
-            if (tick % progress_every == 0)
-                std::fprintf(stderr, "progress %.3f\n", static_cast<double>(tick) / ticks);
-            if (!reason.empty()) break;
-        }
-        const double wall_s =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-        std::fclose(log);
-        std::fprintf(stderr, "progress 1.000\n");
-        std::string why = reason;
-        for (auto &c : why)
-            if (c == '"' || c == '\\') c = '\'';
-        std::printf("{\"status\": \"%s\", \"reason\": \"%s\", \"t_end\": %.6f, "
-                    "\"controller_ns_median\": %.1f, \"controller_ns_p99\": %.1f, "
-                    "\"plant_ns_median\": %.1f, \"wall_s\": %.3f, \"realtime_factor\": %.2f, "
-                    "\"steps\": %ld}\n",
-                    reason.empty() ? "ok" : "stopped", why.c_str(), robot.time(),
-                    percentile(ctrl_ns, 0.5), percentile(ctrl_ns, 0.99),
-                    percentile(plant_ns, 0.5), wall_s, robot.time() / wall_s, tick);
-        return reason.empty() ? 0 : 3;
+        open_log();
+        torus_header(log);
+        return run_loop<Controller, ControlOutput>(tm, controller, robot, log, torus_row,
+                                                   cfg.num("gains.kp"), &controller.torus());
     } catch (const std::exception &e) {
         std::fprintf(stderr, "%s\n", e.what());
         return 2;

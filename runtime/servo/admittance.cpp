@@ -1,0 +1,162 @@
+// The admittance display of the dumbbell; see admittance.hpp.
+#include "admittance.hpp"
+
+#include <cmath>
+#include <stdexcept>
+
+namespace servo {
+
+static Mat3 quat_rot(const dbh_config &cfg, const dbh_state &s)
+{
+    double r[9];
+    check(dbh_rotation(&cfg, &s, r), "dbh_rotation");
+    return Eigen::Map<const RowMat3>(r);
+}
+
+static Vec3 log_so3(const Mat3 &R)
+{
+    const Eigen::AngleAxisd aa(R);
+    return aa.angle() * aa.axis();
+}
+
+AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
+    : pp_(PUMA560_PARAMS_DEFAULT), kp_(cfg.num("admittance.kp")), kv_(cfg.num("admittance.kv")),
+      kc_(cfg.num("admittance.kc")), eps_(cfg.num("admittance.dls_eps")),
+      lambda_(cfg.num("admittance.dls_lambda")), period_(1.0 / cfg.num("controller_rate")),
+      jitter_limit_(cfg.num("safety.jitter_limit")), box_(cfg.num("dumbbell.box")),
+      k_box_(cfg.num("dumbbell.k_box")), d_box_(cfg.num("dumbbell.d_box")), tau_limit_(vec6(cfg, "robot.torque_limit")),
+      q_lower_(vec6(cfg, "robot.joint_lower")), q_upper_(vec6(cfg, "robot.joint_upper")),
+      ft_limit_(vec6(cfg, "ft.limit"))
+{
+    dbh_config_default(&dcfg_);
+    dcfg_.model.m_D = cfg.num("dumbbell.m_D");
+    dcfg_.model.m_w1 = cfg.num("dumbbell.m_w1");
+    dcfg_.model.m_w2 = cfg.num("dumbbell.m_w2");
+    dcfg_.model.r = cfg.num("dumbbell.r");
+    dcfg_.model.R = cfg.num("dumbbell.R");
+    dcfg_.model.L = cfg.num("dumbbell.L");
+    dcfg_.model.g = cfg.num("dumbbell.g");
+    dcfg_.model.z_s = cfg.num("dumbbell.z_s");
+    const std::string surface = cfg.str("dumbbell.surface");
+    dcfg_.surface = surface == "none" ? DBH_SURFACE_NONE
+                    : surface == "rolling" ? DBH_SURFACE_ROLLING
+                    : surface == "frictionless" ? DBH_SURFACE_FRICTIONLESS : -1;
+    const char *field = nullptr;
+    if (dbh_check_config(&dcfg_, &field) != DBH_OK)
+        throw std::runtime_error(std::string("dumbbell configuration: ") + field);
+    // the dumbbell starts at the handle: axle centre at the flange origin, D = flange axes
+    const Pose ps = pose(pp_, q0);
+    const Eigen::Quaterniond q(ps.R);
+    for (int i = 0; i < 3; ++i) ds_.pos[i] = ps.x[i];
+    ds_.quat[0] = q.w(); ds_.quat[1] = q.x(); ds_.quat[2] = q.y(); ds_.quat[3] = q.z();
+    ds_.phi[0] = ds_.phi[1] = 0.0;
+    for (double &u : ds_.u) u = 0.0;
+    ds_.contacts = 0;
+    ds_.t = 0.0;
+    dbh_info info;
+    check(dbh_settle(&dcfg_, &ds_, &info), "dbh_settle");
+    box_centre_ = ps.x;
+    a_ft_ = 1.0 - std::exp(-2.0 * M_PI * cfg.num("ft.cutoff") * period_);
+    a_vel_ = 1.0 - std::exp(-2.0 * M_PI * cfg.num("velocity.cutoff") * period_);
+    q_prev_ = q_d_ = q0;
+    qd_est_.setZero();
+    qd_d_.setZero();
+    ft_f_.setZero();
+}
+
+// J^+ x by damped least squares: the damping rises smoothly from 0 as the smallest singular
+// value falls below eps (Nakamura & Hanafusa), so q_d stays bounded at singularities.
+Vec6 AdmittanceController::pinv_times(const RowMat6 &J, const Vec6 &x, double &sigma_min) const
+{
+    Eigen::JacobiSVD<Mat6> svd(J, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    const Vec6 &s = svd.singularValues();
+    sigma_min = s[5];
+    const double l2 = sigma_min >= eps_ ? 0.0
+                      : lambda_ * lambda_ * (1.0 - (sigma_min / eps_) * (sigma_min / eps_));
+    Vec6 y = svd.matrixU().transpose() * x;
+    for (int i = 0; i < 6; ++i) y[i] *= s[i] / (s[i] * s[i] + l2);
+    return svd.matrixV() * y;
+}
+
+void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOutput &out)
+{
+    out.stop = false;
+    out.reason.clear();
+    auto stop = [&](const std::string &why) {
+        out.stop = true;
+        out.reason = why;
+        out.tau.setZero();
+    };
+    if (!in.q_encoder.allFinite() || !in.ft.allFinite()) return stop("sensor reading is NaN or Inf");
+    if (!first_ && std::fabs(dt - period_) > jitter_limit_)
+        return stop("sample-period jitter: period " + std::to_string(dt) + " s");
+    for (int i = 0; i < 6; ++i) {
+        if (std::fabs(in.ft[i]) >= ft_limit_[i])
+            return stop("force/torque transducer at its range on axis " + std::to_string(i + 1));
+        if (in.q_encoder[i] < q_lower_[i] || in.q_encoder[i] > q_upper_[i])
+            return stop("joint " + std::to_string(i + 1) + " outside its limits");
+    }
+    const Vec6 &q = in.q_encoder;
+    if (!first_) qd_est_ += a_vel_ * ((q - q_prev_) / dt - qd_est_);
+    q_prev_ = q;
+    ft_f_ += (first_ ? 1.0 : a_ft_) * (in.ft - ft_f_);
+    first_ = false;
+    const Pose ps = pose(pp_, q);
+
+    // -- the dumbbell under the user's wrench (filtered transducer) and the virtual box --
+    const Vec3 pos(ds_.pos[0], ds_.pos[1], ds_.pos[2]);
+    const Mat3 R_d0 = quat_rot(dcfg_, ds_);
+    Vec3 force = ps.R * ft_f_.head<3>();                 // base frame, at D* = the handle
+    out.force = force;
+    const Vec3 lo = box_centre_.array() - box_, hi = box_centre_.array() + box_;
+    // the virtual box (7.1): a spring-damper wall on each face the dumbbell is beyond
+    const Vec3 beyond = pos.cwiseMax(lo).cwiseMin(hi) - pos;
+    const Vec3 v(ds_.u[3], ds_.u[4], ds_.u[5]);
+    for (int i = 0; i < 3; ++i)
+        if (beyond[i] != 0.0) force[i] += k_box_ * beyond[i] - d_box_ * v[i];
+    const Vec3 moment = R_d0.transpose() * (ps.R * ft_f_.tail<3>());   // D components
+    dbh_info info;
+    const int st = dbh_step(&dcfg_, &ds_, force.data(), moment.data(), dt, &info);
+    if (st != DBH_OK) return stop(std::string("dumbbell: ") + dbh_status_message(st));
+
+    // -- desired flange motion = the dumbbell's (4.2)-(4.5), drift corrected --
+    const Vec3 x_d(ds_.pos[0], ds_.pos[1], ds_.pos[2]);
+    const Mat3 R_d = quat_rot(dcfg_, ds_);
+    const Pose pd = pose(pp_, q_d_);
+    Vec6 twist;                                          // flange frame of q_d
+    twist.head<3>() = pd.R.transpose() * Vec3(ds_.u[3], ds_.u[4], ds_.u[5]);
+    twist.tail<3>() = pd.R.transpose() * (R_d * Vec3(ds_.u[0], ds_.u[1], ds_.u[2]));
+    Vec6 err;                                            // pose error of q_d, flange frame
+    err.head<3>() = pd.R.transpose() * (x_d - pd.x);
+    err.tail<3>() = log_so3(pd.R.transpose() * R_d);
+    double sigma_min = 0.0;
+    const Vec6 qd_d = pinv_times(pd.J, twist + kc_ * err, sigma_min);
+    const Vec6 qdd_d = (qd_d - qd_d_) / dt;
+    q_d_ += qd_d * dt;
+    qd_d_ = qd_d;
+
+    // -- computed torque with PD (4.7), cancelling the user's wrench (F_r = -ft) --
+    double H[36], cq[6], g[6], f[6];
+    check(puma560_inertia(&pp_, q.data(), H), "puma560_inertia");
+    check(puma560_coriolis_vector(&pp_, q.data(), qd_est_.data(), cq), "puma560_coriolis_vector");
+    check(puma560_gravity(&pp_, q.data(), g), "puma560_gravity");
+    check(puma560_friction(&pp_, qd_est_.data(), f), "puma560_friction");
+    const Vec6 a = qdd_d + kp_ * (q_d_ - q) + kv_ * (qd_d_ - qd_est_);
+    Vec6 tau = Eigen::Map<const RowMat6>(H) * a + Eigen::Map<const Vec6>(cq) +
+               Eigen::Map<const Vec6>(f) + Eigen::Map<const Vec6>(g) - ps.J.transpose() * ft_f_;
+    if (!tau.allFinite()) return stop("commanded torque is NaN or Inf");
+    out.tau = tau.cwiseMax(-tau_limit_).cwiseMin(tau_limit_);
+
+    double T = 0.0, V = 0.0;
+    dbh_energy(&dcfg_, &ds_, &T, &V);
+    out.energy = T + V;
+    out.x_r = ps.x;
+    out.x_d = x_d;
+    out.e_pos = (x_d - ps.x).norm();
+    out.e_rot = Eigen::AngleAxisd(ps.R.transpose() * R_d).angle();
+    out.sigma_min = sigma_min;
+    out.v_d = Vec3(ds_.u[3], ds_.u[4], ds_.u[5]);
+    out.mode = info.mode;
+}
+
+}  // namespace servo

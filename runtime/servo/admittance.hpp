@@ -1,0 +1,47 @@
+// The admittance display of thesis 4.1: the user's measured wrench drives the dumbbell
+// (runtime/hybrid, every constraint mode and switch), the dumbbell's motion becomes the
+// robot's desired motion through J_r (4.2)-(4.5), and a computed-torque controller with PD
+// (4.7) makes the PUMA follow.  Built into `hapgen_admittance` (links the dumbbell too).
+#pragma once
+
+#include "servo.hpp"
+
+extern "C" {
+#include "dumbbell_hybrid.h"
+}
+
+namespace servo {
+
+struct AdmittanceOutput {
+    Vec6 tau = Vec6::Zero();        // [N m] saturated
+    Vec3 x_r, x_d;                  // [m] handle and dumbbell centre, base frame
+    double e_pos = 0.0;             // [m] |x_d - x_r|
+    double e_rot = 0.0;             // [rad] angle of R_r^T R_d
+    double sigma_min = 0.0;         // smallest singular value of J_r at q_d
+    Vec3 force;                     // [N] filtered user force on the dumbbell, base frame
+    Vec3 v_d;                       // [m/s] dumbbell velocity, base frame
+    int mode = 0;                   // dumbbell constraint mode (dbh mode index)
+    double energy = 0.0;            // [J] dumbbell T + V
+    bool stop = false;
+    std::string reason;
+};
+
+class AdmittanceController {
+public:
+    AdmittanceController(const Config &cfg, const Vec6 &q0);
+    void step(const SensorReading &in, double dt, AdmittanceOutput &out);
+
+private:
+    Vec6 pinv_times(const RowMat6 &J, const Vec6 &x, double &sigma_min) const;
+    puma560_params pp_;
+    dbh_config dcfg_;
+    dbh_state ds_;
+    double kp_, kv_, kc_, eps_, lambda_, period_, jitter_limit_, box_, k_box_, d_box_;
+    Vec3 box_centre_;
+    Vec6 tau_limit_, q_lower_, q_upper_, ft_limit_;
+    double a_ft_, a_vel_;
+    Vec6 q_prev_, qd_est_, ft_f_, q_d_, qd_d_;
+    bool first_ = true;
+};
+
+}  // namespace servo
