@@ -93,3 +93,14 @@ def test_near_the_wrist_singularity_the_inverse_degrades_gracefully(admittance, 
 def test_nan_sensor_stops_the_admittance_display(admittance, tmp_path):
     p, s, d = run(admittance, tmp_path, duration=2, fault__nan_sensor_at=1.0)
     assert p.returncode == 3 and "NaN" in s["reason"]
+
+
+def test_rotation_with_torque_feedback_tracks_the_orientation(admittance, tmp_path):
+    """7.1, Figures 7.4-7.6: a moment about the base y axis (across the axle) turns the
+    dumbbell and back; the handle's orientation follows within 0.01 rad."""
+    p, s, d = run(admittance, tmp_path, duration=3,
+                  user__script_moment="0 0 0 0  0.5 0 0 0  0.75 0 0.3 0  1 0 0 0  1.5 0 0 0  "
+                                      "1.75 0 -0.3 0  2 0 0 0")
+    assert p.returncode == 0, p.stderr
+    assert np.ptp(d["q5rad"]) > 0.3                         # the wrist really turned
+    assert d["e_rotrad"].max() < 0.01 and d["e_posm"].max() < 0.005

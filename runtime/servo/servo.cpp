@@ -29,7 +29,7 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"user.mode", "hand"}, {"user.hand_k", "300"}, {"user.hand_d", "20"},
     {"user.normal_push", "0"}, {"user.path", "circle"}, {"user.circle_center", "0 0"},
     {"user.circle_radius", "0.3 0.5"}, {"user.circle_period", "5"}, {"user.waypoints", ""},
-    {"user.script", ""},
+    {"user.script", ""}, {"user.script_moment", ""},
     {"shift.n", "12"}, {"shift.gate", "0.25"}, {"shift.channel", "0.06"},
     {"shift.travel", "0.35"}, {"shift.k_wall", "20000"}, {"shift.d_wall", "100"},
     {"shift.detent", "8"}, {"shift.detent_at", "0.25"}, {"shift.push", "2"},
@@ -185,7 +185,8 @@ SimulatedUser::SimulatedUser(const Config &cfg, const torus_params &torus)
     : mode_(cfg.str("user.mode")), path_(cfg.str("user.path")), k_(cfg.num("user.hand_k")),
       d_(cfg.num("user.hand_d")), normal_push_(cfg.num("user.normal_push")),
       period_(cfg.num("user.circle_period")), waypoints_(cfg.list("user.waypoints")),
-      script_(cfg.list("user.script")), torus_(torus)
+      script_(cfg.list("user.script")), script_moment_(cfg.list("user.script_moment")),
+      torus_(torus)
 {
     const auto c = cfg.vec("user.circle_center", 2), r = cfg.vec("user.circle_radius", 2);
     centre_ = {c[0], c[1]};
@@ -196,6 +197,8 @@ SimulatedUser::SimulatedUser(const Config &cfg, const torus_params &torus)
         throw std::runtime_error("config key user.path must be circle or waypoints");
     if (waypoints_.size() % 3) throw std::runtime_error("user.waypoints needs triples");
     if (script_.size() % 4) throw std::runtime_error("user.script needs quadruples");
+    if (script_moment_.size() % 4)
+        throw std::runtime_error("user.script_moment needs quadruples");
 }
 
 Eigen::Vector2d SimulatedUser::target_theta(double t) const
@@ -209,22 +212,30 @@ Eigen::Vector2d SimulatedUser::target_theta(double t) const
 
 Vec3 SimulatedUser::target(double t) const { return torus_point(torus_, target_theta(t)); }
 
+// Quadruples (t, a, b, c): linear in between, held outside.
+static Vec3 profile(const std::vector<double> &q, double t)
+{
+    const size_t n = q.size() / 4;
+    if (n == 0) return Vec3::Zero();
+    auto row = [&](size_t k) { return Vec3(q[4 * k + 1], q[4 * k + 2], q[4 * k + 3]); };
+    if (t <= q[0]) return row(0);
+    for (size_t k = 1; k < n; ++k)
+        if (t <= q[4 * k]) {
+            const double s = (t - q[4 * (k - 1)]) / (q[4 * k] - q[4 * (k - 1)]);
+            return row(k - 1) + s * (row(k) - row(k - 1));
+        }
+    return row(n - 1);
+}
+
+Vec3 SimulatedUser::moment(double t) const
+{
+    return mode_ == "script" ? profile(script_moment_, t) : Vec3::Zero();
+}
+
 Vec3 SimulatedUser::force(double t, const Vec3 &x, const Vec3 &v) const
 {
     if (mode_ == "none") return Vec3::Zero();
-    if (mode_ == "script") {
-        const size_t n = script_.size() / 4;
-        if (n == 0) return Vec3::Zero();
-        auto row = [&](size_t k) { return Vec3(script_[4 * k + 1], script_[4 * k + 2],
-                                               script_[4 * k + 3]); };
-        if (t <= script_[0]) return row(0);
-        for (size_t k = 1; k < n; ++k)
-            if (t <= script_[4 * k]) {
-                const double s = (t - script_[4 * (k - 1)]) / (script_[4 * k] - script_[4 * (k - 1)]);
-                return row(k - 1) + s * (row(k) - row(k - 1));
-            }
-        return row(n - 1);
-    }
+    if (mode_ == "script") return profile(script_, t);
     const double h = 1e-4;
     const Vec3 xt = target(t), vt = (target(t + h) - target(t - h)) / (2 * h);
     Vec3 f = k_ * (xt - x) + d_ * (vt - v);
@@ -263,7 +274,7 @@ void SimulatedPuma::step(double dt)
     const Vec3 v = ps.R * (ps.J * qd_).head<3>();
     f_hand_ = user_.force(t_, ps.x, v);
     F_r_.head<3>() = -(ps.R.transpose() * f_hand_);
-    F_r_.tail<3>().setZero();
+    F_r_.tail<3>() = -(ps.R.transpose() * user_.moment(t_));
     if (powered_ && t_ - last_write_ > watchdog_) {
         powered_ = false;
         trip_ = "watchdog: no torque command for " + std::to_string(t_ - last_write_) + " s";
@@ -290,7 +301,7 @@ void SimulatedPuma::read(SensorReading &out)
     if (nan_at_ >= 0 && t_ >= nan_at_) out.q_encoder[0] = std::numeric_limits<double>::quiet_NaN();
     const Pose ps = pose(p_, q_);
     out.ft.head<3>() = ps.R.transpose() * f_hand_;
-    out.ft.tail<3>().setZero();             // the hand's grip carries no moment here
+    out.ft.tail<3>() = ps.R.transpose() * user_.moment(t_);   // scripted moment, base -> flange
     for (int i = 0; i < 3; ++i) out.ft[i] += nf(rng_);
     for (int i = 3; i < 6; ++i) out.ft[i] += nm(rng_);
     if (ft_over_at_ >= 0 && t_ >= ft_over_at_) out.ft[2] = 2.0 * ft_limit_[2];

@@ -84,6 +84,7 @@ public:
     // velocity v (base frame).
     Vec3 force(double t, const Vec3 &x, const Vec3 &v) const;
     Vec3 target(double t) const;                 // [m] target point (hand modes)
+    Vec3 moment(double t) const;                 // [N m] scripted moment of the hand, base frame
 
 private:
     Eigen::Vector2d target_theta(double t) const;
@@ -91,7 +92,7 @@ private:
     double k_, d_, normal_push_;
     Eigen::Vector2d centre_, radius_;
     double period_;
-    std::vector<double> waypoints_, script_;
+    std::vector<double> waypoints_, script_, script_moment_;
     torus_params torus_;
 };
 
