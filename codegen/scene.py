@@ -27,6 +27,7 @@ from pathlib import Path
 
 from . import models as model_registry
 from . import plots as plotting
+from . import plots_dumbbell
 from .paths import BUILD, GENERATED, ROOT
 
 SCENES = ROOT / "runtime" / "scenes"
@@ -52,7 +53,7 @@ DEFAULTS = {
     "gains.kd": 100.0,                  # N s/m
     "gains.kp_orient": 50.0,            # N m/rad
     "gains.kd_orient": 2.0,             # N m s/rad
-    "robot.q0": [0.0, 0.7854, 3.1416, 0.0, 0.7854, 0.0],                # rad
+    "robot.q0": [0.0, -1.0, 0.45, 0.0, 1.1, 0.0],                       # rad
     "robot.torque_limit": [97.6, 186.4, 89.4, 24.2, 20.1, 21.3],        # N m
     "robot.joint_lower": [-2.79, -3.93, -0.79, -1.92, -1.75, -4.64],    # rad
     "robot.joint_upper": [2.79, 0.79, 3.93, 2.97, 1.75, 4.64],          # rad
@@ -88,6 +89,22 @@ DEFAULTS = {
     "fault.stall_at": -1.0,
     "fault.ft_overrange_at": -1.0,
     "fault.jitter_at": -1.0,
+    "torus.offset": 0.0,                # m, start off the torus along its normal
+    "user.script_moment": [0.0, 0.0, 0.0, 0.0],  # (t s, Mx, My, Mz N m) quadruples, base frame
+    # the admittance display of the dumbbell (display = "dumbbell", hapgen_admittance)
+    "dumbbell.m_D": 8.0, "dumbbell.m_w1": 1.0, "dumbbell.m_w2": 1.0,   # kg
+    "dumbbell.r": 0.02, "dumbbell.R": 0.06, "dumbbell.L": 0.3,        # m
+    "dumbbell.g": 0.0,                  # m/s^2 (7.1: gravity off)
+    "dumbbell.surface": "none",         # none | frictionless | rolling
+    "dumbbell.z_s": -0.3,               # m, the plane z = z_s in the robot's base frame
+    "dumbbell.box": 0.15,               # m, half-size of the virtual box round the start
+    "dumbbell.k_box": 2000.0,           # N/m
+    "dumbbell.d_box": 300.0,            # N s/m
+    "admittance.kp": 400.0,             # 1/s^2, joint PD of (4.7)
+    "admittance.kv": 40.0,              # 1/s
+    "admittance.kc": 50.0,              # 1/s, drift correction of the integrated q_d
+    "admittance.dls_eps": 0.05,         # damped least squares below this singular value
+    "admittance.dls_lambda": 0.05,
 }
 
 # [display].pattern: the H pattern's gate and channel half-widths and travel, rad.
@@ -176,7 +193,8 @@ TABLES: dict[str, dict[str, Field]] = {
         "models": Field(None, "models"),
     },
     "display": {
-        "kind": _choice("display", "torus", "shift"),
+        "kind": _choice("display", "torus", "shift", "dumbbell"),
+        "offset": _num("torus.offset", "m, along the outward normal"),
         "L1": _num("torus.L1", "m", gt=0),
         "L2": _num("torus.L2", "m", gt=0),
         "theta_start": _vec("torus.theta_start", 2, "rad"),
@@ -224,6 +242,29 @@ TABLES: dict[str, dict[str, Field]] = {
         "waypoints": Field("user.waypoints", "rows", "rad, rad, s", size=3,
                            row="[theta1, theta2, t]"),
         "script": Field("user.script", "rows", "s, N, N, N", size=4, row="[t, Fx, Fy, Fz]"),
+        "script_moment": Field("user.script_moment", "rows", "s, N m, N m, N m", size=4,
+                               row="[t, Mx, My, Mz]"),
+    },
+    "dumbbell": {
+        "m_D": _num("dumbbell.m_D", "kg", gt=0),
+        "m_w1": _num("dumbbell.m_w1", "kg", gt=0),
+        "m_w2": _num("dumbbell.m_w2", "kg", gt=0),
+        "r": _num("dumbbell.r", "m", gt=0),
+        "R": _num("dumbbell.R", "m", gt=0),
+        "L": _num("dumbbell.L", "m", gt=0),
+        "g": _num("dumbbell.g", "m/s^2", ge=0),
+        "surface": _choice("dumbbell.surface", "none", "frictionless", "rolling"),
+        "z_s": _num("dumbbell.z_s", "m, base frame"),
+        "box": _num("dumbbell.box", "m", gt=0),
+        "k_box": _num("dumbbell.k_box", "N/m", ge=0),
+        "d_box": _num("dumbbell.d_box", "N s/m", ge=0),
+    },
+    "admittance": {
+        "kp": _num("admittance.kp", "1/s^2", gt=0),
+        "kv": _num("admittance.kv", "1/s", gt=0),
+        "kc": _num("admittance.kc", "1/s", ge=0),
+        "dls_eps": _num("admittance.dls_eps", "1", gt=0),
+        "dls_lambda": _num("admittance.dls_lambda", "1", ge=0),
     },
     "safety": {
         "jitter_limit": _num("safety.jitter_limit", "s", gt=0),
@@ -244,7 +285,8 @@ TABLES: dict[str, dict[str, Field]] = {
 SHIFT_ONLY = ("pattern", "n", "gate", "channel", "travel", "k_wall", "d_wall", "detent",
               "detent_at", "push", "push_threshold")
 PATTERN_KEYS = ("gate", "channel", "travel")
-TIME_COLUMN = {"waypoints": 2, "script": 0}
+TIME_COLUMN = {"waypoints": 2, "script": 0, "script_moment": 0}
+ADMITTANCE_TARGET = "hapgen_admittance"   # display = "dumbbell"
 
 
 @dataclass
@@ -383,7 +425,16 @@ def scene_from_dict(doc: dict, label: str = "scene", path: Path | None = None) -
             fail(f"[display].channel ({cfg['shift.channel']:g} rad) must be smaller than "
                  f"[display].travel ({cfg['shift.travel']:g} rad)")
 
-    for key in ("waypoints", "script"):
+    if cfg["display"] == "dumbbell":
+        models = get("scene", "models", list(SERVO_MODELS) + ["dumbbell"])
+        if "dumbbell" not in models:
+            fail("[scene].models must include \"dumbbell\" for [display].kind = \"dumbbell\"")
+    else:
+        for tname in ("dumbbell", "admittance"):
+            if tname in doc:
+                fail(f"[{tname}] is only used with [display].kind = \"dumbbell\" (this scene "
+                     f"has kind = \"{cfg['display']}\")")
+    for key in ("waypoints", "script", "script_moment"):
         rows = get("user", key)
         if rows is None:
             continue
@@ -404,8 +455,9 @@ def scene_from_dict(doc: dict, label: str = "scene", path: Path | None = None) -
     if name is None:
         fail("[scene].name is missing: it must be " + TABLES["scene"]["name"].expected())
     out_dir = get("outputs", "dir")
+    default_models = list(SERVO_MODELS) + (["dumbbell"] if cfg["display"] == "dumbbell" else [])
     return Scene(path=path, name=name, description=get("scene", "description", ""),
-                 models=list(get("scene", "models", list(SERVO_MODELS))), config=cfg,
+                 models=list(get("scene", "models", default_models)), config=cfg,
                  out_dir=(ROOT / out_dir) if out_dir is not None else None,
                  plots=get("outputs", "plots", True))
 
@@ -465,9 +517,11 @@ def ensure_models(names) -> list[str]:
     return missing
 
 
-def build_servo(build_dir: Path = BUILD, build_type: str = "Release") -> Path:
+def build_servo(build_dir: Path = BUILD, build_type: str = "Release",
+                target: str = SERVO_TARGET) -> Path:
     """Configure the CMake project if needed (as :func:`codegen.handle.build` does) and
-    build only the target ``hapgen_servo``; return the executable."""
+    build only ``target`` (hapgen_servo, or hapgen_admittance for the dumbbell); return
+    the executable."""
     build_dir = Path(build_dir)
     if not shutil.which("cmake"):
         raise RunError("cmake is not on PATH: install CMake >= 3.16 to build hapgen_servo")
@@ -476,13 +530,13 @@ def build_servo(build_dir: Path = BUILD, build_type: str = "Release") -> Path:
     if not (build_dir / "CMakeCache.txt").exists():
         steps.append(["cmake", "-S", str(ROOT), "-B", str(build_dir), *generator,
                       f"-DCMAKE_BUILD_TYPE={build_type}"])
-    steps.append(["cmake", "--build", str(build_dir), "--target", SERVO_TARGET])
+    steps.append(["cmake", "--build", str(build_dir), "--target", target])
     for cmd in steps:
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode:
             tail = "\n".join((r.stdout + r.stderr).strip().splitlines()[-25:])
             raise RunError(f"`{' '.join(cmd)}` failed (exit {r.returncode}):\n{tail}")
-    exe = build_dir / SERVO_TARGET
+    exe = build_dir / target
     if not exe.exists():
         raise RunError(f"the build succeeded but {exe} does not exist")
     return exe
@@ -570,8 +624,11 @@ def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr) -> int
     out_dir = output_dir(scene, out)
     out_dir.mkdir(parents=True, exist_ok=True)
     ensure_models(scene.models)
-    exe = build_servo()
-    for stale in (LOG_NAME, "summary.json", "summary.md", *plotting.PLOT_FILES):
+    dumbbell = scene.config["display"] == "dumbbell"
+    plot_module = plots_dumbbell if dumbbell else plotting
+    exe = build_servo(target=ADMITTANCE_TARGET if dumbbell else SERVO_TARGET)
+    for stale in (LOG_NAME, "summary.json", "summary.md", *plotting.PLOT_FILES,
+                  *plots_dumbbell.PLOT_FILES):
         (out_dir / stale).unlink(missing_ok=True)
     config = write_config(scene, out_dir)
     print(f"scene {scene.name}: {scene.config['duration']:g} s on {exe.name}, "
@@ -585,13 +642,13 @@ def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr) -> int
         print(f"hapgen_servo failed (exit code {code}) without a result line", file=stream)
         return code if code > 0 else 1
 
-    log = plotting.read_log(out_dir / LOG_NAME)
-    summary = plotting.summarize(log, scene.config, result, scene.name)
+    log = plot_module.read_log(out_dir / LOG_NAME)
+    summary = plot_module.summarize(log, scene.config, result, scene.name)
     if plots and scene.plots:
-        for p in plotting.write_plots(log, scene.config, out_dir, title=scene.name,
-                                      result=result):
+        for p in plot_module.write_plots(log, scene.config, out_dir, title=scene.name,
+                                         result=result):
             print(f"wrote {p}", file=stream)
-    text = plotting.write_summary(summary, out_dir)
+    text = plot_module.write_summary(summary, out_dir)
     print(text)
     if code == 3 or result.get("status") == "stopped":
         print(f"SAFETY STOP at t = {result.get('t_end', float('nan')):.4f} s: "

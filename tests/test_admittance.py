@@ -104,3 +104,20 @@ def test_rotation_with_torque_feedback_tracks_the_orientation(admittance, tmp_pa
     assert p.returncode == 0, p.stderr
     assert np.ptp(d["q5rad"]) > 0.3                         # the wrist really turned
     assert d["e_rotrad"].max() < 0.01 and d["e_posm"].max() < 0.005
+
+
+@pytest.mark.parametrize("name, modes", [("dumbbell_translation", {"free"}),
+                                         ("dumbbell_rolling", {"free", "rolling_both"})])
+def test_hapgen_run_dumbbell_scenes(admittance, tmp_path, name, modes):
+    """`hapgen run` on the 7.1 scenes: plots and summary written, tracking within the
+    thesis' 5 mm, the expected constraint modes visited."""
+    from codegen import scene
+    from codegen.paths import ROOT
+
+    code = scene.run(ROOT / "runtime" / "scenes" / f"{name}.toml", out=tmp_path)
+    assert code == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["tracking_max"] < 0.005
+    assert set(summary["modes"]) == modes
+    for png in ("cartesian_motion.png", "tracking.png"):
+        assert (tmp_path / png).stat().st_size > 10_000

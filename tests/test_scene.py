@@ -27,7 +27,10 @@ user.hand_d user.normal_push user.path user.circle_center user.circle_radius
 user.circle_period user.waypoints user.script shift.n shift.gate shift.channel
 shift.travel shift.k_wall shift.d_wall shift.detent shift.detent_at shift.push
 shift.push_threshold safety.jitter_limit safety.watchdog fault.nan_sensor_at
-fault.stall_at fault.ft_overrange_at fault.jitter_at""".split()
+fault.stall_at fault.ft_overrange_at fault.jitter_at torus.offset user.script_moment
+dumbbell.m_D dumbbell.m_w1 dumbbell.m_w2 dumbbell.r dumbbell.R dumbbell.L dumbbell.g
+dumbbell.surface dumbbell.z_s dumbbell.box dumbbell.k_box dumbbell.d_box admittance.kp
+admittance.kv admittance.kc admittance.dls_eps admittance.dls_lambda""".split()
 
 CSV_HEADER = ("t[s]," + ",".join(f"q{i}[rad]" for i in range(1, 7)) + ","
               + ",".join(f"qd{i}[rad/s]" for i in range(1, 7)) + ","
@@ -67,8 +70,8 @@ BAD_TORUS = [
     (_set("robot", "torque_limit", [1, 1, 1, 1, 1, 0]),
      "[robot].torque_limit must be a list of 6 numbers > 0 (N m)"),
     (_set("gainz", "kp", 1.0), "unknown table [gainz]; a scene has the tables [scene], "
-                               "[display], [gains], [robot], [sensor], [user], [safety], "
-                               "[fault], [outputs]"),
+                               "[display], [gains], [robot], [sensor], [user], [dumbbell], "
+                               "[admittance], [safety], [fault], [outputs]"),
     (_set("gains", "kpp", 1.0), "unknown key [gains].kpp; [gains] has the keys kp, kd, "
                                 "kp_orient, kd_orient"),
     (_set("scene", "plant_rate", 2500), "[scene].controller_rate (1000 Hz) must divide "
@@ -83,7 +86,7 @@ BAD_TORUS = [
     (_set("scene", "models", ["torus"]), 'including "puma560" and "torus"'),
     (_set("scene", "name", "my scene"), "[scene].name must be a non-empty name"),
     (_set("display", "kind", "sphere"), '[display].kind must be one of "torus", "shift", '
-                                        'got "sphere"'),
+                                        '"dumbbell", got "sphere"'),
     (_set("display", "L2", 0.3), "[display].L2 (tube radius, 0.3 m) must be smaller than "
                                  "[display].L1"),
     (_set("display", "pattern", "wide"), '[display].pattern is only used with kind = "shift"'),

@@ -1,0 +1,145 @@
+"""Figures and figures of merit of an admittance run (display = dumbbell, 4.1 and 7.1),
+from the CSV log of ``hapgen_admittance``.
+
+* :func:`read_log` — the CSV as ``{column name without unit: numpy array}``;
+* :func:`summarize` — tracking error of the handle against the dumbbell (the thesis
+  reports below 0.005 m), orientation error, the constraint modes visited, the dumbbell's
+  energy against the work of the user's force, joint torques against their limits, timing;
+* :func:`write_plots` — PNGs like Figures 7.1-7.23: for each axis x, y, z the user's force,
+  the dumbbell's velocity, and the dumbbell's and the handle's positions; and the tracking
+  errors with the constraint mode.
+
+Units: m, s, N, rad, J, as in the CSV header.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from . import plots
+
+COLUMNS = (["t"] + [f"q{i}" for i in range(1, 7)] + [f"tau{i}" for i in range(1, 7)]
+           + ["x", "y", "z", "xd", "yd", "zd", "e_pos", "e_rot", "vd_x", "vd_y", "vd_z",
+              "F_x", "F_y", "F_z", "sigma_min", "mode", "E"])
+MODE_NAMES = ("free", "rigid", "locked", "sliding_w1", "sliding_w2", "sliding_both",
+              "rolling_w1", "rolling_w2", "rolling_both")
+THESIS_TRACKING = 0.005          # m, 7.1
+PLOT_FILES = ("cartesian_motion.png", "tracking.png")
+
+
+def read_log(path) -> dict[str, np.ndarray]:
+    path = Path(path)
+    with path.open() as fh:
+        names = [re.sub(r"\[.*\]$", "", h.strip()) for h in fh.readline().strip().split(",")]
+    missing = [c for c in COLUMNS if c not in names]
+    if missing:
+        raise ValueError(f"{path}: the log lacks the columns {', '.join(missing)}")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {name: data[:, i] for i, name in enumerate(names)}
+
+
+def work_of_user(log) -> np.ndarray:
+    """Cumulative work of the (filtered, measured) user force on the dumbbell, J."""
+    p = sum(log[f"F_{a}"] * log[f"vd_{a}"] for a in "xyz")
+    return np.concatenate([[0.0], np.cumsum(np.diff(log["t"]) * 0.5 * (p[1:] + p[:-1]))])
+
+
+def summarize(log: dict, config: dict, result: dict | None = None, name: str = "") -> dict:
+    result = result or {}
+    limits = config["robot.torque_limit"]
+    taus = [{"joint": j, "max": plots._max_abs(log[f"tau{j}"]), "limit": limits[j - 1],
+             "fraction_of_limit": plots._max_abs(log[f"tau{j}"]) / limits[j - 1]}
+            for j in range(1, 7)]
+    modes = sorted({MODE_NAMES[int(m)] for m in log["mode"]}) if len(log["mode"]) else []
+    energy = log["E"] - log["E"][0] if len(log["E"]) else log["E"]
+    return {
+        "scene": name, "display": "dumbbell", "status": result.get("status", ""),
+        "reason": result.get("reason", ""), "t_end": result.get("t_end"),
+        "rows": int(len(log["t"])),
+        "tracking_max": plots._max_abs(log["e_pos"]), "thesis_tracking": THESIS_TRACKING,
+        "orientation_error_max": plots._max_abs(log["e_rot"]),
+        "modes": modes,
+        "energy_change": float(energy[-1]) if len(energy) else float("nan"),
+        "work_of_user": float(work_of_user(log)[-1]) if len(energy) else float("nan"),
+        "sigma_min": float(np.min(log["sigma_min"])) if len(energy) else float("nan"),
+        "tau": taus,
+        **{k: result.get(k) for k in ("controller_ns_median", "controller_ns_p99",
+                                      "plant_ns_median", "wall_s", "realtime_factor", "steps")},
+    }
+
+
+def summary_markdown(s: dict) -> str:
+    g = plots._g
+    status = (s["status"] or "n/a") + (f" ({s['reason']})" if s["reason"] else "")
+    lines = [f"# Scene {s['scene']}: summary", "",
+             f"display: dumbbell (admittance); status: {status}; t_end = {g(s['t_end'])} s; "
+             f"{s['rows']} log rows", "", "| figure of merit | value |", "|---|---|",
+             f"| max tracking error abs(x_d - x_r) | {g(s['tracking_max'])} m (thesis 7.1: "
+             f"below {s['thesis_tracking']:g} m) |",
+             f"| max orientation error | {g(s['orientation_error_max'])} rad |",
+             f"| constraint modes visited | {', '.join(s['modes'])} |",
+             f"| dumbbell energy change / work of the user's force | {g(s['energy_change'])} "
+             f"/ {g(s['work_of_user'])} J |",
+             f"| smallest singular value of J_r | {g(s['sigma_min'])} |",
+             f"| controller: median / p99 | {g(s['controller_ns_median'], '.0f')} / "
+             f"{g(s['controller_ns_p99'], '.0f')} ns |",
+             f"| plant step: median | {g(s['plant_ns_median'], '.0f')} ns |",
+             f"| real-time factor | {g(s['realtime_factor'], '.3g')} |",
+             "", "| joint | max abs(tau) | limit | of limit |", "|---|---|---|---|"]
+    for j in s["tau"]:
+        lines.append(f"| {j['joint']} | {g(j['max'])} N m | {j['limit']:g} N m | "
+                     f"{g(j['fraction_of_limit'], '.1%')} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_summary(summary: dict, out_dir) -> str:
+    import json
+    out_dir = Path(out_dir)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    text = summary_markdown(summary)
+    (out_dir / "summary.md").write_text(text)
+    return text
+
+
+def write_plots(log: dict, config: dict, out_dir, title: str = "", result=None) -> list[Path]:
+    from matplotlib.figure import Figure
+
+    out_dir = Path(out_dir)
+    t = log["t"]
+    fig = Figure(figsize=(13, 9), constrained_layout=True)
+    axes = fig.subplots(3, 3, sharex=True)
+    for row, a in enumerate("xyz"):
+        axes[row, 0].plot(t, log[f"F_{a}"])
+        axes[row, 0].set_ylabel(f"F_{a} [N]")
+        axes[row, 1].plot(t, log[f"vd_{a}"])
+        axes[row, 1].set_ylabel(f"v_{a} [m/s]")
+        axes[row, 2].plot(t, log[f"{a}d"], label="dumbbell")
+        axes[row, 2].plot(t, log[a], "--", label="handle")
+        axes[row, 2].set_ylabel(f"{a} [m]")
+    axes[0, 0].set_title("(a) user's force (filtered)")
+    axes[0, 1].set_title("(b) dumbbell velocity")
+    axes[0, 2].set_title("(c) position: dumbbell and handle")
+    axes[0, 2].legend()
+    for ax in axes[2]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(f"{title}: Cartesian motion (cf. Figures 7.1-7.3, 7.13-7.15, 7.20-7.22)")
+    p1 = out_dir / PLOT_FILES[0]
+    fig.savefig(p1, dpi=110)
+
+    fig = Figure(figsize=(11, 6), constrained_layout=True)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    ax1.plot(t, 1000 * log["e_pos"], label="position error [mm]")
+    ax1.plot(t, 1000 * log["e_rot"], label="orientation error [mrad]")
+    ax1.axhline(1000 * THESIS_TRACKING, color="k", ls=":", label="thesis bound 5 mm")
+    ax1.legend()
+    ax1.set_ylabel("tracking error")
+    ax2.step(t, log["mode"], where="post")
+    ax2.set_yticks(range(len(MODE_NAMES)), MODE_NAMES)
+    ax2.set_ylabel("constraint mode")
+    ax2.set_xlabel("t [s]")
+    fig.suptitle(f"{title}: handle against dumbbell, and the dumbbell's constraint mode")
+    p2 = out_dir / PLOT_FILES[1]
+    fig.savefig(p2, dpi=110)
+    return [p1, p2]
