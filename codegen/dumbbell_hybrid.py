@@ -91,11 +91,16 @@ class Run:
     projection_loss: float
 
 
+# dbh integrator indices (DBH_RK4 = 0, ...)
+INTEGRATORS = ("rk4", "euler", "semi_implicit_euler", "midpoint")
+
+
 class Hybrid:
     def __init__(self, params: dict | None = None, wheels: str = "free",
                  surface: str = "rolling", gap_tol: float = 1e-9, max_events: int = 8,
                  release_force: float = 1e-9, correct_drift: bool = True,
-                 bilateral: bool = False, build_dir=BUILD, rebuild: bool = True):
+                 bilateral: bool = False, integrator: str = "rk4", build_dir=BUILD,
+                 rebuild: bool = True):
         if rebuild:
             handle.build(build_dir)
         self.spec = handle.spec("dumbbell")
@@ -115,7 +120,7 @@ class Hybrid:
             _fields_ = [("model", Params), ("wheels", C.c_int), ("surface", C.c_int),
                         ("gap_tol", C.c_double), ("max_events", C.c_int),
                         ("release_force", C.c_double), ("correct_drift", C.c_int),
-                        ("bilateral", C.c_int)]
+                        ("bilateral", C.c_int), ("integrator", C.c_int)]
 
         self.lib = C.CDLL(str(handle.library("dumbbell", "_hybrid", build_dir)))
         lib = self.lib
@@ -133,6 +138,9 @@ class Hybrid:
         self.config.release_force = release_force
         self.config.correct_drift = int(correct_drift)
         self.config.bilateral = int(bilateral)
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+        self.config.integrator = INTEGRATORS.index(integrator)
         field = C.c_char_p()
         st = lib.dbh_check_config(C.byref(self.config), C.byref(field))
         if st:

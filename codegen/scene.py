@@ -98,6 +98,9 @@ DEFAULTS = {
     "dumbbell.surface": "none",         # none | frictionless | rolling
     "dumbbell.z_s": -0.3,               # m, the plane z = z_s in the robot's base frame
     "dumbbell.box": 0.15,               # m, half-size of the virtual box round the start
+    "dumbbell.angle_box": 1.0,          # rad, half-size of the angular box round the start
+    "dumbbell.k_angle_box": 5.0,        # N m/rad
+    "dumbbell.d_angle_box": 0.5,        # N m s/rad
     "dumbbell.k_box": 2000.0,           # N/m
     "dumbbell.d_box": 300.0,            # N s/m
     "admittance.kp": 400.0,             # 1/s^2, joint PD of (4.7)
@@ -105,6 +108,11 @@ DEFAULTS = {
     "admittance.kc": 50.0,              # 1/s, drift correction of the integrated q_d
     "admittance.dls_eps": 0.05,         # damped least squares below this singular value
     "admittance.dls_lambda": 0.05,
+    "dumbbell.integrator": "rk4",       # rk4 | euler | semi_implicit_euler | midpoint
+    "safety.passivity_limit": 0.5,      # J, energy the display may generate before it stops
+    "user.grip_path": [0.0, 0.0, 0.0, 0.0],  # (t s, dx, dy, dz m) quadruples: the grip's motion
+    "user.hand_k_rot": 2.0,             # N m/rad, the grip's rotational stiffness
+    "user.hand_d_rot": 0.05,            # N m s/rad
 }
 
 # [display].pattern: the H pattern's gate and channel half-widths and travel, rad.
@@ -231,7 +239,11 @@ TABLES: dict[str, dict[str, Field]] = {
         "velocity_cutoff": _num("velocity.cutoff", "Hz", gt=0),
     },
     "user": {
-        "mode": _choice("user.mode", "none", "script", "hand"),
+        "mode": _choice("user.mode", "none", "script", "hand", "grip"),
+        "grip_path": Field("user.grip_path", "rows", "s, m, m, m", size=4,
+                           row="[t, dx, dy, dz]"),
+        "hand_k_rot": _num("user.hand_k_rot", "N m/rad", ge=0),
+        "hand_d_rot": _num("user.hand_d_rot", "N m s/rad", ge=0),
         "hand_k": _num("user.hand_k", "N/m", ge=0),
         "hand_d": _num("user.hand_d", "N s/m", ge=0),
         "normal_push": _num("user.normal_push", "N, outward +"),
@@ -256,8 +268,13 @@ TABLES: dict[str, dict[str, Field]] = {
         "surface": _choice("dumbbell.surface", "none", "frictionless", "rolling"),
         "z_s": _num("dumbbell.z_s", "m, base frame"),
         "box": _num("dumbbell.box", "m", gt=0),
+        "angle_box": _num("dumbbell.angle_box", "rad", gt=0),
+        "k_angle_box": _num("dumbbell.k_angle_box", "N m/rad", ge=0),
+        "d_angle_box": _num("dumbbell.d_angle_box", "N m s/rad", ge=0),
         "k_box": _num("dumbbell.k_box", "N/m", ge=0),
         "d_box": _num("dumbbell.d_box", "N s/m", ge=0),
+        "integrator": _choice("dumbbell.integrator", "rk4", "euler", "semi_implicit_euler",
+                              "midpoint"),
     },
     "admittance": {
         "kp": _num("admittance.kp", "1/s^2", gt=0),
@@ -269,6 +286,7 @@ TABLES: dict[str, dict[str, Field]] = {
     "safety": {
         "jitter_limit": _num("safety.jitter_limit", "s", gt=0),
         "watchdog": _num("safety.watchdog", "s", gt=0),
+        "passivity_limit": _num("safety.passivity_limit", "J", gt=0),
     },
     "fault": {
         "nan_sensor_at": _num("fault.nan_sensor_at", FAULT_UNIT),
@@ -285,7 +303,7 @@ TABLES: dict[str, dict[str, Field]] = {
 SHIFT_ONLY = ("pattern", "n", "gate", "channel", "travel", "k_wall", "d_wall", "detent",
               "detent_at", "push", "push_threshold")
 PATTERN_KEYS = ("gate", "channel", "travel")
-TIME_COLUMN = {"waypoints": 2, "script": 0, "script_moment": 0}
+TIME_COLUMN = {"waypoints": 2, "script": 0, "script_moment": 0, "grip_path": 0}
 ADMITTANCE_TARGET = "hapgen_admittance"   # display = "dumbbell"
 
 

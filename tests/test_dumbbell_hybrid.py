@@ -234,3 +234,28 @@ def test_small_masses_integrate_without_nan(build_dir):
     run = sim.run(s, H, 500)
     assert np.isfinite(run.u).all()
     assert np.abs(run.energy - run.energy[0]).max() < 1e-6 * run.energy[0]
+
+
+@pytest.mark.parametrize("integrator, order", [("euler", 1), ("semi_implicit_euler", 1),
+                                               ("midpoint", 2), ("rk4", 4)])
+def test_integrators_converge_at_their_order(build_dir, integrator, order):
+    """Free flight under a constant force and moment, tumbling with spinning wheels: the
+    state error after 0.4 s against RK4 at 1e-5 s falls by 2^order when the step halves
+    (the observed order within 0.3 of the method's)."""
+    def final(h, integ):
+        sim = sim_(build_dir, params={"g": 0.0}, surface="none", integrator=integ)
+        s = sim.state(pos=[0, 0, 0.5], rot=di.rz(0.3) @ di.rx(0.4),
+                      u=[1.0, -2.0, 0.7, 0.1, 0.2, -0.1, 5.0, -3.0])
+        for _ in range(round(0.4 / h)):
+            sim.step(s, (1.0, -0.5, 2.0), (0.02, 0.01, -0.03), h)
+        return np.concatenate([s.array("pos"), s.array("quat"), s.array("u")])
+
+    ref = final(1e-5, "rk4")
+    hs = (4e-3, 2e-3) if order < 4 else (2e-2, 1e-2)
+    e1, e2 = (np.abs(final(h, integrator) - ref).max() for h in hs)
+    assert abs(np.log2(e1 / e2) - order) < 0.3, (e1, e2)
+
+
+def test_unknown_integrator_is_refused_by_name(build_dir):
+    with pytest.raises(ValueError, match="integrator must be one of"):
+        sim_(build_dir, integrator="leapfrog")

@@ -65,6 +65,7 @@ void dbh_config_default(dbh_config *cfg)
     cfg->release_force = 1e-9;
     cfg->correct_drift = 1;
     cfg->bilateral = 0;
+    cfg->integrator = DBH_RK4;
 }
 
 int dbh_check_config(const dbh_config *cfg, const char **field)
@@ -83,6 +84,8 @@ int dbh_check_config(const dbh_config *cfg, const char **field)
         bad = "max_events (>= 1)";
     else if (!(cfg->release_force >= 0.0) || !isfinite(cfg->release_force))
         bad = "release_force (N, finite and >= 0)";
+    else if (cfg->integrator < DBH_RK4 || cfg->integrator > DBH_MIDPOINT)
+        bad = "integrator (0 rk4, 1 euler, 2 semi_implicit_euler, 3 midpoint)";
     if (field) *field = bad;
     return bad ? DBH_BAD_CONFIG : DBH_OK;
 }
@@ -104,6 +107,22 @@ const char *dbh_status_message(int status)
 const char *dbh_mode_name(int mode)
 {
     return mode >= 0 && mode < DBH_N_MODES ? MODES[mode].name : "invalid";
+}
+
+static const char *const INTEGRATORS[] = {"rk4", "euler", "semi_implicit_euler", "midpoint"};
+
+const char *dbh_integrator_name(int integrator)
+{
+    return integrator >= DBH_RK4 && integrator <= DBH_MIDPOINT ? INTEGRATORS[integrator]
+                                                               : "invalid";
+}
+
+int dbh_integrator(const char *name)
+{
+    int i;
+    for (i = DBH_RK4; i <= DBH_MIDPOINT; i++)
+        if (name && strcmp(name, INTEGRATORS[i]) == 0) return i;
+    return -1;
 }
 
 int dbh_mode_dof(int mode) { return mode >= 0 && mode < DBH_N_MODES ? MODES[mode].dof : -1; }
@@ -175,18 +194,47 @@ static int derivative(const dbh_config *cfg, const mode_entry *m, const double *
     return DBH_OK;
 }
 
-static int rk4(const dbh_config *cfg, const mode_entry *m, double *y, const double *force,
-               const double *moment, double h)
+/* One step of the configured method; y = [pos, quat, phi, v] as in derivative(). */
+static int integrate(const dbh_config *cfg, const mode_entry *m, double *y,
+                     const double *force, const double *moment, double h)
 {
     double k[4][STATE_MAX], tmp[STATE_MAX], cf[6];
     const double c[4] = {0.0, 0.5, 0.5, 1.0};
     int n = 9 + m->dof, i, j, st;
-    for (j = 0; j < 4; j++) {
-        for (i = 0; i < n; i++) tmp[i] = j ? y[i] + c[j] * h * k[j - 1][i] : y[i];
-        st = derivative(cfg, m, tmp, force, moment, k[j], cf);
+    switch (cfg->integrator) {
+    case DBH_EULER:
+        st = derivative(cfg, m, y, force, moment, k[0], cf);
         if (st) return st;
+        for (i = 0; i < n; i++) y[i] += h * k[0][i];
+        break;
+    case DBH_SEMI_IMPLICIT_EULER:
+        /* speeds first; then the pose moves with the rates of the new speeds */
+        st = derivative(cfg, m, y, force, moment, k[0], cf);
+        if (st) return st;
+        memcpy(tmp, y, (size_t)n * sizeof(double));
+        for (i = 9; i < n; i++) tmp[i] += h * k[0][i];
+        st = derivative(cfg, m, tmp, force, moment, k[1], cf);
+        if (st) return st;
+        for (i = 0; i < 9; i++) tmp[i] += h * k[1][i];
+        memcpy(y, tmp, (size_t)n * sizeof(double));
+        break;
+    case DBH_MIDPOINT:
+        st = derivative(cfg, m, y, force, moment, k[0], cf);
+        if (st) return st;
+        for (i = 0; i < n; i++) tmp[i] = y[i] + 0.5 * h * k[0][i];
+        st = derivative(cfg, m, tmp, force, moment, k[1], cf);
+        if (st) return st;
+        for (i = 0; i < n; i++) y[i] += h * k[1][i];
+        break;
+    default:
+        for (j = 0; j < 4; j++) {
+            for (i = 0; i < n; i++) tmp[i] = j ? y[i] + c[j] * h * k[j - 1][i] : y[i];
+            st = derivative(cfg, m, tmp, force, moment, k[j], cf);
+            if (st) return st;
+        }
+        for (i = 0; i < n; i++)
+            y[i] += h / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i]);
     }
-    for (i = 0; i < n; i++) y[i] += h / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i]);
     return all_finite(y, n) ? DBH_OK : DBH_BAD_STATE;
 }
 
@@ -290,7 +338,7 @@ static int advance(const dbh_config *cfg, int mode, dbh_state *s, const double *
     memcpy(y + 3, s->quat, 4 * sizeof(double));
     memcpy(y + 7, s->phi, 2 * sizeof(double));
     memcpy(y + 9, v, (size_t)m->dof * sizeof(double));
-    st = rk4(cfg, m, y, force, moment, h);
+    st = integrate(cfg, m, y, force, moment, h);
     if (st) return st;
     memcpy(s->pos, y, 3 * sizeof(double));
     memcpy(s->quat, y + 3, 4 * sizeof(double));

@@ -34,6 +34,10 @@ extern "C" {
 
 enum { DBH_WHEELS_FREE = 0, DBH_WHEELS_RIGID = 1, DBH_WHEELS_LOCKED = 2 };
 enum { DBH_SURFACE_NONE = 0, DBH_SURFACE_FRICTIONLESS = 1, DBH_SURFACE_ROLLING = 2 };
+/* One-step methods for the mode's ODE (all explicit, one force sample per step):
+ * Euler (1st order), semi-implicit Euler (speeds first, then the pose from the new speeds;
+ * symplectic for a separable system), explicit midpoint (2nd order) and classical RK4. */
+enum { DBH_RK4 = 0, DBH_EULER = 1, DBH_SEMI_IMPLICIT_EULER = 2, DBH_MIDPOINT = 3 };
 
 /* Mode indices (the generated function sets). */
 enum {
@@ -62,6 +66,8 @@ typedef struct {
                                project the speeds (default); 0: measure the raw drift */
     int bilateral;          /* 1: the contact set never changes (no impacts, no releases):
                                the current mode as a model of its own; default 0 */
+    int integrator;         /* DBH_RK4 (default), DBH_EULER, DBH_SEMI_IMPLICIT_EULER or
+                               DBH_MIDPOINT */
 } dbh_config;
 
 typedef struct {
@@ -88,6 +94,9 @@ void dbh_config_default(dbh_config *cfg);
 int dbh_check_config(const dbh_config *cfg, const char **field);
 const char *dbh_status_message(int status);
 const char *dbh_mode_name(int mode);
+const char *dbh_integrator_name(int integrator);
+/* DBH_RK4 etc. for "rk4", "euler", "semi_implicit_euler", "midpoint"; -1 otherwise. */
+int dbh_integrator(const char *name);
 int dbh_mode_dof(int mode);
 /* The mode of a contact set (bits as dbh_state.contacts) under cfg, or -1. */
 int dbh_mode(const dbh_config *cfg, int contacts);

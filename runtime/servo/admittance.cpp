@@ -24,9 +24,11 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
       kc_(cfg.num("admittance.kc")), eps_(cfg.num("admittance.dls_eps")),
       lambda_(cfg.num("admittance.dls_lambda")), period_(1.0 / cfg.num("controller_rate")),
       jitter_limit_(cfg.num("safety.jitter_limit")), box_(cfg.num("dumbbell.box")),
-      k_box_(cfg.num("dumbbell.k_box")), d_box_(cfg.num("dumbbell.d_box")), tau_limit_(vec6(cfg, "robot.torque_limit")),
+      k_box_(cfg.num("dumbbell.k_box")), d_box_(cfg.num("dumbbell.d_box")),
+      angle_box_(cfg.num("dumbbell.angle_box")), k_angle_(cfg.num("dumbbell.k_angle_box")),
+      d_angle_(cfg.num("dumbbell.d_angle_box")), tau_limit_(vec6(cfg, "robot.torque_limit")),
       q_lower_(vec6(cfg, "robot.joint_lower")), q_upper_(vec6(cfg, "robot.joint_upper")),
-      ft_limit_(vec6(cfg, "ft.limit"))
+      ft_limit_(vec6(cfg, "ft.limit")), passivity_limit_(cfg.num("safety.passivity_limit"))
 {
     dbh_config_default(&dcfg_);
     dcfg_.model.m_D = cfg.num("dumbbell.m_D");
@@ -37,6 +39,10 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
     dcfg_.model.L = cfg.num("dumbbell.L");
     dcfg_.model.g = cfg.num("dumbbell.g");
     dcfg_.model.z_s = cfg.num("dumbbell.z_s");
+    dcfg_.integrator = dbh_integrator(cfg.str("dumbbell.integrator").c_str());
+    if (dcfg_.integrator < 0)
+        throw std::runtime_error("config key dumbbell.integrator must be rk4, euler, "
+                                 "semi_implicit_euler or midpoint");
     const std::string surface = cfg.str("dumbbell.surface");
     dcfg_.surface = surface == "none" ? DBH_SURFACE_NONE
                     : surface == "rolling" ? DBH_SURFACE_ROLLING
@@ -56,6 +62,10 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
     dbh_info info;
     check(dbh_settle(&dcfg_, &ds_, &info), "dbh_settle");
     box_centre_ = ps.x;
+    R_start_ = ps.R;
+    double T0 = 0.0, V0 = 0.0;
+    dbh_energy(&dcfg_, &ds_, &T0, &V0);
+    stored0_ = T0 + V0;
     a_ft_ = 1.0 - std::exp(-2.0 * M_PI * cfg.num("ft.cutoff") * period_);
     a_vel_ = 1.0 - std::exp(-2.0 * M_PI * cfg.num("velocity.cutoff") * period_);
     q_prev_ = q_d_ = q0;
@@ -102,6 +112,9 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     ft_f_ += (first_ ? 1.0 : a_ft_) * (in.ft - ft_f_);
     first_ = false;
     const Pose ps = pose(pp_, q);
+    // passivity observer (Hannaford & Ryu): the work the user's measured wrench does on the
+    // handle, against what the virtual dumbbell and box store
+    port_work_ += ft_f_.dot(ps.J * qd_est_) * dt;
 
     // -- the dumbbell under the user's wrench (filtered transducer) and the virtual box --
     const Vec3 pos(ds_.pos[0], ds_.pos[1], ds_.pos[2]);
@@ -114,7 +127,18 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     const Vec3 v(ds_.u[3], ds_.u[4], ds_.u[5]);
     for (int i = 0; i < 3; ++i)
         if (beyond[i] != 0.0) force[i] += k_box_ * beyond[i] - d_box_ * v[i];
-    const Vec3 moment = R_d0.transpose() * (ps.R * ft_f_.tail<3>());   // D components
+    const double box_energy = 0.5 * k_box_ * beyond.squaredNorm();
+    // the angular box (7.1, the spikes of Figures 7.10-7.12 and 7.19): a spring-damper on
+    // each component of the rotation vector from the start orientation beyond angle_box
+    const Vec3 w_base = R_d0 * Vec3(ds_.u[0], ds_.u[1], ds_.u[2]);
+    const Vec3 rv = log_so3(R_d0 * R_start_.transpose());
+    Vec3 moment_base = ps.R * ft_f_.tail<3>();
+    const Vec3 rv_beyond = rv.cwiseMax(Vec3::Constant(-angle_box_))
+                               .cwiseMin(Vec3::Constant(angle_box_)) - rv;
+    for (int i = 0; i < 3; ++i)
+        if (rv_beyond[i] != 0.0) moment_base[i] += k_angle_ * rv_beyond[i] - d_angle_ * w_base[i];
+    out.moment = moment_base;
+    const Vec3 moment = R_d0.transpose() * moment_base;                   // D components
     dbh_info info;
     const int st = dbh_step(&dcfg_, &ds_, force.data(), moment.data(), dt, &info);
     if (st != DBH_OK) return stop(std::string("dumbbell: ") + dbh_status_message(st));
@@ -150,12 +174,24 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     double T = 0.0, V = 0.0;
     dbh_energy(&dcfg_, &ds_, &T, &V);
     out.energy = T + V;
+    out.port_work = port_work_;
+    out.dissipated = port_work_ - (T + V + box_energy - stored0_);
+    if (out.dissipated < -passivity_limit_)
+        return stop("passivity observer: the display generated " +
+                    std::to_string(-out.dissipated) + " J (safety.passivity_limit " +
+                    std::to_string(passivity_limit_) + " J): the virtual mass or inertia is "
+                    "too small for this sample rate and these gains");
     out.x_r = ps.x;
     out.x_d = x_d;
     out.e_pos = (x_d - ps.x).norm();
     out.e_rot = Eigen::AngleAxisd(ps.R.transpose() * R_d).angle();
     out.sigma_min = sigma_min;
     out.v_d = Vec3(ds_.u[3], ds_.u[4], ds_.u[5]);
+    out.w_d = R_d * Vec3(ds_.u[0], ds_.u[1], ds_.u[2]);
+    out.rot_d = log_so3(R_d * R_start_.transpose());
+    out.rot_r = log_so3(ps.R * R_start_.transpose());
+    out.spin[0] = ds_.u[6] - ds_.u[0];
+    out.spin[1] = ds_.u[7] - ds_.u[0];
     out.mode = info.mode;
 }
 

@@ -20,8 +20,15 @@ struct AdmittanceOutput {
     double sigma_min = 0.0;         // smallest singular value of J_r at q_d
     Vec3 force;                     // [N] filtered user force on the dumbbell, base frame
     Vec3 v_d;                       // [m/s] dumbbell velocity, base frame
+    Vec3 moment;                    // [N m] filtered user moment (+ angular box), base frame
+    Vec3 w_d;                       // [rad/s] dumbbell angular velocity, base frame
+    Vec3 rot_d, rot_r;              // [rad] rotation vectors of dumbbell and handle from the
+                                    // start orientation, base frame
+    double spin[2] = {0.0, 0.0};    // [rad/s] wheel spins relative to the axle (u7 - u1, u8 - u1)
     int mode = 0;                   // dumbbell constraint mode (dbh mode index)
     double energy = 0.0;            // [J] dumbbell T + V
+    double port_work = 0.0;         // [J] work of the measured wrench on the handle so far
+    double dissipated = 0.0;        // [J] port work - stored energy change (passivity observer)
     bool stop = false;
     std::string reason;
 };
@@ -37,9 +44,12 @@ private:
     dbh_config dcfg_;
     dbh_state ds_;
     double kp_, kv_, kc_, eps_, lambda_, period_, jitter_limit_, box_, k_box_, d_box_;
+    double angle_box_, k_angle_, d_angle_;
     Vec3 box_centre_;
+    Mat3 R_start_;
     Vec6 tau_limit_, q_lower_, q_upper_, ft_limit_;
-    double a_ft_, a_vel_;
+    double a_ft_, a_vel_, passivity_limit_;
+    double port_work_ = 0.0, stored0_ = 0.0;
     Vec6 q_prev_, qd_est_, ft_f_, q_d_, qd_d_;
     bool first_ = true;
 };

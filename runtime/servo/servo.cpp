@@ -29,18 +29,21 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"user.mode", "hand"}, {"user.hand_k", "300"}, {"user.hand_d", "20"},
     {"user.normal_push", "0"}, {"user.path", "circle"}, {"user.circle_center", "0 0"},
     {"user.circle_radius", "0.3 0.5"}, {"user.circle_period", "5"}, {"user.waypoints", ""},
-    {"user.script", ""}, {"user.script_moment", ""},
+    {"user.script", ""}, {"user.script_moment", ""}, {"user.grip_path", ""},
+    {"user.hand_k_rot", "2"}, {"user.hand_d_rot", "0.05"},
     {"shift.n", "12"}, {"shift.gate", "0.25"}, {"shift.channel", "0.06"},
     {"shift.travel", "0.35"}, {"shift.k_wall", "20000"}, {"shift.d_wall", "100"},
     {"shift.detent", "8"}, {"shift.detent_at", "0.25"}, {"shift.push", "2"},
     {"shift.push_threshold", "3"},
     {"safety.jitter_limit", "0.0005"}, {"safety.watchdog", "0.005"},
+    {"safety.passivity_limit", "0.5"}, {"dumbbell.integrator", "rk4"},
     {"fault.nan_sensor_at", "-1"}, {"fault.stall_at", "-1"}, {"fault.ft_overrange_at", "-1"},
     {"fault.jitter_at", "-1"},
     // the admittance display of the dumbbell (hapgen_admittance, 4.1 and 7.1)
     {"dumbbell.m_D", "8"}, {"dumbbell.m_w1", "1"}, {"dumbbell.m_w2", "1"},
     {"dumbbell.r", "0.02"}, {"dumbbell.R", "0.06"}, {"dumbbell.L", "0.3"},
     {"dumbbell.g", "0"}, {"dumbbell.surface", "none"}, {"dumbbell.z_s", "-0.3"},
+    {"dumbbell.angle_box", "1.0"}, {"dumbbell.k_angle_box", "5"}, {"dumbbell.d_angle_box", "0.5"},
     {"dumbbell.box", "0.15"}, {"dumbbell.k_box", "2000"}, {"dumbbell.d_box", "300"},
     {"admittance.kp", "400"}, {"admittance.kv", "40"}, {"admittance.kc", "50"},
     {"admittance.dls_eps", "0.05"}, {"admittance.dls_lambda", "0.05"},
@@ -184,21 +187,33 @@ static torus_params place_torus(const Config &cfg, const Vec6 &q0)
 SimulatedUser::SimulatedUser(const Config &cfg, const torus_params &torus)
     : mode_(cfg.str("user.mode")), path_(cfg.str("user.path")), k_(cfg.num("user.hand_k")),
       d_(cfg.num("user.hand_d")), normal_push_(cfg.num("user.normal_push")),
+      k_rot_(cfg.num("user.hand_k_rot")), d_rot_(cfg.num("user.hand_d_rot")),
       period_(cfg.num("user.circle_period")), waypoints_(cfg.list("user.waypoints")),
       script_(cfg.list("user.script")), script_moment_(cfg.list("user.script_moment")),
-      torus_(torus)
+      grip_path_(cfg.list("user.grip_path")), torus_(torus)
 {
     const auto c = cfg.vec("user.circle_center", 2), r = cfg.vec("user.circle_radius", 2);
     centre_ = {c[0], c[1]};
     radius_ = {r[0], r[1]};
-    if (mode_ != "none" && mode_ != "hand" && mode_ != "script")
-        throw std::runtime_error("config key user.mode must be none, hand or script");
+    if (mode_ != "none" && mode_ != "hand" && mode_ != "script" && mode_ != "grip")
+        throw std::runtime_error("config key user.mode must be none, hand, script or grip");
     if (path_ != "circle" && path_ != "waypoints")
         throw std::runtime_error("config key user.path must be circle or waypoints");
     if (waypoints_.size() % 3) throw std::runtime_error("user.waypoints needs triples");
     if (script_.size() % 4) throw std::runtime_error("user.script needs quadruples");
     if (script_moment_.size() % 4)
         throw std::runtime_error("user.script_moment needs quadruples");
+    if (grip_path_.size() % 4)
+        throw std::runtime_error("user.grip_path needs quadruples (t s, dx m, dy m, dz m)");
+    for (const char *key : {"user.hand_k", "user.hand_d", "user.hand_k_rot", "user.hand_d_rot"})
+        if (!(cfg.num(key) >= 0.0))
+            throw std::runtime_error(std::string("config key ") + key + " must be >= 0");
+}
+
+void SimulatedUser::set_grip(const Vec3 &x0, const Mat3 &R0)
+{
+    grip_x0_ = x0;
+    grip_R0_ = R0;
 }
 
 Eigen::Vector2d SimulatedUser::target_theta(double t) const
@@ -227,15 +242,25 @@ static Vec3 profile(const std::vector<double> &q, double t)
     return row(n - 1);
 }
 
-Vec3 SimulatedUser::moment(double t) const
+Vec3 SimulatedUser::grip_point(double t) const { return grip_x0_ + profile(grip_path_, t); }
+
+Vec3 SimulatedUser::moment(double t, const Mat3 &R, const Vec3 &w) const
 {
-    return mode_ == "script" ? profile(script_moment_, t) : Vec3::Zero();
+    if (mode_ == "script") return profile(script_moment_, t);
+    if (mode_ != "grip") return Vec3::Zero();
+    const Eigen::AngleAxisd aa(grip_R0_ * R.transpose());     // rotation from R to R0
+    return k_rot_ * aa.angle() * aa.axis() - d_rot_ * w + profile(script_moment_, t);
 }
 
 Vec3 SimulatedUser::force(double t, const Vec3 &x, const Vec3 &v) const
 {
     if (mode_ == "none") return Vec3::Zero();
     if (mode_ == "script") return profile(script_, t);
+    if (mode_ == "grip") {
+        const double h = 1e-4;
+        const Vec3 vg = (grip_point(t + h) - grip_point(t - h)) / (2 * h);
+        return k_ * (grip_point(t) - x) + d_ * (vg - v) + profile(script_, t);
+    }
     const double h = 1e-4;
     const Vec3 xt = target(t), vt = (target(t + h) - target(t - h)) / (2 * h);
     Vec3 f = k_ * (xt - x) + d_ * (vt - v);
@@ -271,10 +296,11 @@ void SimulatedPuma::step(double dt)
 {
     // the hand's force, held over the plant step
     const Pose ps = pose(p_, q_);
-    const Vec3 v = ps.R * (ps.J * qd_).head<3>();
-    f_hand_ = user_.force(t_, ps.x, v);
+    const Vec6 twist = ps.J * qd_;                       // flange frame
+    f_hand_ = user_.force(t_, ps.x, ps.R * twist.head<3>());
+    m_hand_ = user_.moment(t_, ps.R, ps.R * twist.tail<3>());
     F_r_.head<3>() = -(ps.R.transpose() * f_hand_);
-    F_r_.tail<3>() = -(ps.R.transpose() * user_.moment(t_));
+    F_r_.tail<3>() = -(ps.R.transpose() * m_hand_);
     if (powered_ && t_ - last_write_ > watchdog_) {
         powered_ = false;
         trip_ = "watchdog: no torque command for " + std::to_string(t_ - last_write_) + " s";
@@ -301,7 +327,7 @@ void SimulatedPuma::read(SensorReading &out)
     if (nan_at_ >= 0 && t_ >= nan_at_) out.q_encoder[0] = std::numeric_limits<double>::quiet_NaN();
     const Pose ps = pose(p_, q_);
     out.ft.head<3>() = ps.R.transpose() * f_hand_;
-    out.ft.tail<3>() = ps.R.transpose() * user_.moment(t_);   // scripted moment, base -> flange
+    out.ft.tail<3>() = ps.R.transpose() * m_hand_;       // base -> flange
     for (int i = 0; i < 3; ++i) out.ft[i] += nf(rng_);
     for (int i = 3; i < 6; ++i) out.ft[i] += nm(rng_);
     if (ft_over_at_ >= 0 && t_ >= ft_over_at_) out.ft[2] = 2.0 * ft_limit_[2];

@@ -76,7 +76,10 @@ public:
 // -- the simulated user -----------------------------------------------------------------------
 
 // A hand that pulls the handle towards a moving target on the torus (spring and damper, plus
-// an optional push along the surface normal), or a scripted force profile.
+// an optional push along the surface normal), a scripted force profile, or (mode "grip", for
+// the admittance display) a hand holding the handle: translational and rotational springs and
+// dampers towards the grip pose (the handle's start pose, moved by user.grip_path), plus the
+// scripted force and moment on top.
 class SimulatedUser {
 public:
     SimulatedUser(const Config &cfg, const torus_params &torus);
@@ -84,15 +87,22 @@ public:
     // velocity v (base frame).
     Vec3 force(double t, const Vec3 &x, const Vec3 &v) const;
     Vec3 target(double t) const;                 // [m] target point (hand modes)
-    Vec3 moment(double t) const;                 // [N m] scripted moment of the hand, base frame
+    // Moment of the hand [N m], base frame, for handle orientation R and angular velocity w
+    // [rad/s] (base frame).
+    Vec3 moment(double t, const Mat3 &R, const Vec3 &w) const;
+    // The pose the grip holds at t = 0 (the handle's start pose).
+    void set_grip(const Vec3 &x0, const Mat3 &R0);
+    Vec3 grip_point(double t) const;             // [m] where the grip pulls the handle
 
 private:
     Eigen::Vector2d target_theta(double t) const;
     std::string mode_, path_;
-    double k_, d_, normal_push_;
+    double k_, d_, normal_push_, k_rot_, d_rot_;
     Eigen::Vector2d centre_, radius_;
     double period_;
-    std::vector<double> waypoints_, script_, script_moment_;
+    std::vector<double> waypoints_, script_, script_moment_, grip_path_;
+    Vec3 grip_x0_ = Vec3::Zero();
+    Mat3 grip_R0_ = Mat3::Identity();
     torus_params torus_;
 };
 
@@ -112,6 +122,7 @@ public:
     const Vec6 &q() const { return q_; }
     const Vec6 &qd() const { return qd_; }
     const Vec3 &hand_force() const { return f_hand_; }
+    const Vec3 &hand_moment() const { return m_hand_; }
     bool powered() const { return powered_; }
     const std::string &trip_reason() const { return trip_; }
     double kinetic_energy() const;               // [J] 1/2 qd^T H qd (true state)
@@ -122,7 +133,7 @@ private:
     puma560_params p_;
     const SimulatedUser &user_;
     Vec6 q_, qd_, tau_, F_r_;
-    Vec3 f_hand_ = Vec3::Zero();
+    Vec3 f_hand_ = Vec3::Zero(), m_hand_ = Vec3::Zero();
     double t_ = 0.0, last_write_ = 0.0, watchdog_, enc_res_;
     Vec6 ft_limit_;
     double noise_f_, noise_m_;

@@ -75,7 +75,10 @@ void dumbbell_header(FILE *f)
     for (int i = 1; i <= 6; ++i) std::fprintf(f, ",q%d[rad]", i);
     for (int i = 1; i <= 6; ++i) std::fprintf(f, ",tau%d[N m]", i);
     std::fprintf(f, ",x[m],y[m],z[m],xd[m],yd[m],zd[m],e_pos[m],e_rot[rad],vd_x[m/s],"
-                    "vd_y[m/s],vd_z[m/s],F_x[N],F_y[N],F_z[N],sigma_min[1],mode[1],E[J]\n");
+                    "vd_y[m/s],vd_z[m/s],F_x[N],F_y[N],F_z[N],sigma_min[1],mode[1],E[J],"
+                    "W_user[J],D[J],Fu_x[N],Fu_y[N],Fu_z[N],Mu_x[N m],Mu_y[N m],Mu_z[N m],M_x[N m],"
+                    "M_y[N m],M_z[N m],wd_x[rad/s],wd_y[rad/s],wd_z[rad/s],rd_x[rad],rd_y[rad],"
+                    "rd_z[rad],rr_x[rad],rr_y[rad],rr_z[rad],spin1[rad/s],spin2[rad/s]\n");
 }
 
 void dumbbell_row(FILE *log, const SimulatedPuma &robot, const AdmittanceOutput &out, double)
@@ -84,9 +87,15 @@ void dumbbell_row(FILE *log, const SimulatedPuma &robot, const AdmittanceOutput 
     for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.q()[i]);
     for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", out.tau[i]);
     std::fprintf(log, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,"
-                 "%.9g,%d,%.9g\n", out.x_r[0], out.x_r[1], out.x_r[2], out.x_d[0], out.x_d[1],
+                 "%.9g,%d,%.9g,%.9g", out.x_r[0], out.x_r[1], out.x_r[2], out.x_d[0], out.x_d[1],
                  out.x_d[2], out.e_pos, out.e_rot, out.v_d[0], out.v_d[1], out.v_d[2],
-                 out.force[0], out.force[1], out.force[2], out.sigma_min, out.mode, out.energy);
+                 out.force[0], out.force[1], out.force[2], out.sigma_min, out.mode, out.energy,
+                 out.port_work);
+    const Vec3 &fu = robot.hand_force(), &mu = robot.hand_moment();
+    std::fprintf(log, ",%.9g", out.dissipated);
+    for (const Vec3 *v : {&fu, &mu, &out.moment, &out.w_d, &out.rot_d, &out.rot_r})
+        std::fprintf(log, ",%.9g,%.9g,%.9g", (*v)[0], (*v)[1], (*v)[2]);
+    std::fprintf(log, ",%.9g,%.9g\n", out.spin[0], out.spin[1]);
 }
 #endif
 
@@ -211,6 +220,8 @@ int main(int argc, char **argv)
             AdmittanceController controller(cfg, q0);
             torus_params tp = TORUS_PARAMS_DEFAULT;     // the hand's target modes need one
             SimulatedUser user(cfg, tp);
+            const Pose p0 = pose(PUMA560_PARAMS_DEFAULT, q0);
+            user.set_grip(p0.x, p0.R);                   // the hand holds the handle's start pose
             SimulatedPuma robot(cfg, user, q0);
             open_log();
             dumbbell_header(log);
