@@ -91,7 +91,14 @@ def cmd_drift(args) -> int:
 
 def cmd_bench(args) -> int:
     """Our C against CasADi's C, per function: ns per call (median over 15 batches, with the
-    fastest and slowest batch), operation counts, and the largest difference of the outputs."""
+    fastest and slowest batch), operation counts, and the largest difference of the outputs.
+    With --report DIR: the full speed-against-error report (codegen/bench_report.py)."""
+    if args.report:
+        from . import bench_report
+        argv = ["--out", args.report, "--reps", str(args.reps), "--points", str(args.points)]
+        for m in args.model or []:
+            argv += ["--model", m]
+        return bench_report.main(argv)
     import json
     import subprocess
 
@@ -194,6 +201,11 @@ def main(argv=None) -> int:
     bn = sub.add_parser("bench", help="time our generated C against CasADi's generated C")
     bn.add_argument("--reps", type=int, default=2000, help="calls per batch (default 2000)")
     bn.add_argument("--model", action="append", choices=sorted(models.MODELS))
+    bn.add_argument("--report", metavar="DIR", help="write the speed-against-error report "
+                    "(report.md, bench.csv, bench.json, <model>.png) into DIR: every backend "
+                    "(our C, CasADi C, CasADi VM, numpy, numeric RNEA) against mpmath")
+    bn.add_argument("--points", type=int, default=20,
+                    help="random points per function for the error of --report (default 20)")
     bn.set_defaults(fn=cmd_bench)
 
     d = sub.add_parser("drift", help="energy, momentum and constraint drift of every "
@@ -216,6 +228,17 @@ def main(argv=None) -> int:
                     "else out/<scene name>/)")
     rn.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     rn.set_defaults(fn=cmd_run)
+
+    from . import stability, wall_map
+    st = sub.add_parser("stability", help="smallest stable virtual mass and inertia of the "
+                        "admittance display against sample rate and integrator (7.1)")
+    stability.add_arguments(st)
+    st.set_defaults(fn=stability.run_args)
+
+    wm = sub.add_parser("wall-map", help="largest stable virtual-wall stiffness against "
+                        "sample rate and virtual damping; writes wall_map.{csv,json,md,png}")
+    wall_map.add_arguments(wm)
+    wm.set_defaults(fn=wall_map.run_args)
 
     args = p.parse_args(argv)
     if getattr(args, "command", None) == "drift" and not args.step:

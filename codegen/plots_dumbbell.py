@@ -6,8 +6,10 @@ from the CSV log of ``hapgen_admittance``.
   reports below 0.005 m), orientation error, the constraint modes visited, the dumbbell's
   energy against the work of the user's force, joint torques against their limits, timing;
 * :func:`write_plots` — PNGs like Figures 7.1-7.23: for each axis x, y, z the user's force,
-  the dumbbell's velocity, and the dumbbell's and the handle's positions; and the tracking
-  errors with the constraint mode.
+  the dumbbell's velocity, and the dumbbell's and the handle's positions (7.1-7.3, 7.7-7.9,
+  7.13-7.18, 7.20-7.22); the same for the moment, angular velocity and orientation (7.4-7.6,
+  7.10-7.12, 7.19, 7.23); the tracking errors with the constraint mode and the passivity
+  observer; and the path seen from above with the wheel spins (rolling, steering, lift-off).
 
 Units: m, s, N, rad, J, as in the CSV header.
 """
@@ -22,11 +24,13 @@ from . import plots
 
 COLUMNS = (["t"] + [f"q{i}" for i in range(1, 7)] + [f"tau{i}" for i in range(1, 7)]
            + ["x", "y", "z", "xd", "yd", "zd", "e_pos", "e_rot", "vd_x", "vd_y", "vd_z",
-              "F_x", "F_y", "F_z", "sigma_min", "mode", "E"])
+              "F_x", "F_y", "F_z", "sigma_min", "mode", "E", "W_user", "D", "M_x", "M_y", "M_z",
+              "wd_x", "wd_y", "wd_z", "rd_x", "rd_y", "rd_z", "rr_x", "rr_y", "rr_z", "spin1",
+              "spin2"])
 MODE_NAMES = ("free", "rigid", "locked", "sliding_w1", "sliding_w2", "sliding_both",
               "rolling_w1", "rolling_w2", "rolling_both")
 THESIS_TRACKING = 0.005          # m, 7.1
-PLOT_FILES = ("cartesian_motion.png", "tracking.png")
+PLOT_FILES = ("cartesian_motion.png", "tracking.png", "angular_motion.png", "plane_view.png")
 
 
 def read_log(path) -> dict[str, np.ndarray]:
@@ -61,6 +65,13 @@ def summarize(log: dict, config: dict, result: dict | None = None, name: str = "
         "tracking_max": plots._max_abs(log["e_pos"]), "thesis_tracking": THESIS_TRACKING,
         "orientation_error_max": plots._max_abs(log["e_rot"]),
         "modes": modes,
+        "mode_sequence": [MODE_NAMES[int(m)] for i, m in enumerate(log["mode"])
+                          if i == 0 or m != log["mode"][i - 1]],
+        "passivity_min": float(np.min(log["D"])) if len(log["D"]) else float("nan"),
+        "angle_max": float(np.max(np.abs([log[f"rd_{a}"] for a in "xyz"]))) if len(log["t"])
+        else float("nan"),
+        "spin_max": float(np.max(np.abs([log["spin1"], log["spin2"]]))) if len(log["t"])
+        else float("nan"),
         "energy_change": float(energy[-1]) if len(energy) else float("nan"),
         "work_of_user": float(work_of_user(log)[-1]) if len(energy) else float("nan"),
         "sigma_min": float(np.min(log["sigma_min"])) if len(energy) else float("nan"),
@@ -80,6 +91,11 @@ def summary_markdown(s: dict) -> str:
              f"below {s['thesis_tracking']:g} m) |",
              f"| max orientation error | {g(s['orientation_error_max'])} rad |",
              f"| constraint modes visited | {', '.join(s['modes'])} |",
+             f"| mode sequence | {' > '.join(s['mode_sequence'][:12])} |",
+             f"| passivity observer, smallest D (< 0: energy generated) | "
+             f"{g(s['passivity_min'])} J |",
+             f"| largest rotation from the start / wheel spin | {g(s['angle_max'])} rad / "
+             f"{g(s['spin_max'])} rad/s |",
              f"| dumbbell energy change / work of the user's force | {g(s['energy_change'])} "
              f"/ {g(s['work_of_user'])} J |",
              f"| smallest singular value of J_r | {g(s['sigma_min'])} |",
@@ -135,6 +151,9 @@ def write_plots(log: dict, config: dict, out_dir, title: str = "", result=None) 
     ax1.axhline(1000 * THESIS_TRACKING, color="k", ls=":", label="thesis bound 5 mm")
     ax1.legend()
     ax1.set_ylabel("tracking error")
+    ax1b = ax1.twinx()
+    ax1b.plot(t, log["D"], color="tab:red", lw=0.8)
+    ax1b.set_ylabel("passivity observer D [J]", color="tab:red")
     ax2.step(t, log["mode"], where="post")
     ax2.set_yticks(range(len(MODE_NAMES)), MODE_NAMES)
     ax2.set_ylabel("constraint mode")
@@ -142,4 +161,43 @@ def write_plots(log: dict, config: dict, out_dir, title: str = "", result=None) 
     fig.suptitle(f"{title}: handle against dumbbell, and the dumbbell's constraint mode")
     p2 = out_dir / PLOT_FILES[1]
     fig.savefig(p2, dpi=110)
-    return [p1, p2]
+
+    fig = Figure(figsize=(13, 9), constrained_layout=True)
+    axes = fig.subplots(3, 3, sharex=True)
+    for row, a in enumerate("xyz"):
+        axes[row, 0].plot(t, log[f"M_{a}"])
+        axes[row, 0].set_ylabel(f"M_{a} [N m]")
+        axes[row, 1].plot(t, log[f"wd_{a}"])
+        axes[row, 1].set_ylabel(f"omega_{a} [rad/s]")
+        axes[row, 2].plot(t, log[f"rd_{a}"], label="dumbbell")
+        axes[row, 2].plot(t, log[f"rr_{a}"], "--", label="handle")
+        axes[row, 2].set_ylabel(f"rotation about {a} [rad]")
+    axes[0, 0].set_title("(a) user's moment (filtered, + angular box)")
+    axes[0, 1].set_title("(b) dumbbell angular velocity")
+    axes[0, 2].set_title("(c) orientation from the start: dumbbell and handle")
+    axes[0, 2].legend()
+    for ax in axes[2]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(f"{title}: angular motion (cf. Figures 7.4-7.6, 7.10-7.12, 7.19, 7.23)")
+    p3 = out_dir / PLOT_FILES[2]
+    fig.savefig(p3, dpi=110)
+
+    fig = Figure(figsize=(12, 5), constrained_layout=True)
+    ax1, ax2 = fig.subplots(1, 2)
+    ax1.plot(log["xd"], log["yd"], label="dumbbell centre")
+    ax1.plot(log["x"], log["y"], "--", label="handle")
+    ax1.set_xlabel("x [m]")
+    ax1.set_ylabel("y [m]")
+    ax1.set_aspect("equal", adjustable="datalim")
+    ax1.legend()
+    ax1.set_title("path seen from above")
+    ax2.plot(t, log["spin1"], label="wheel 1")
+    ax2.plot(t, log["spin2"], "--", label="wheel 2")
+    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel("wheel angular velocity about the axle [rad/s]")
+    ax2.legend()
+    ax2.set_title("wheel spins (kept in free flight)")
+    fig.suptitle(f"{title}: rolling, steering and lift-off (cf. Figures 7.13-7.23)")
+    p4 = out_dir / PLOT_FILES[3]
+    fig.savefig(p4, dpi=110)
+    return [p1, p2, p3, p4]

@@ -109,6 +109,9 @@ DEFAULTS = {
     "admittance.dls_eps": 0.05,         # damped least squares below this singular value
     "admittance.dls_lambda": 0.05,
     "dumbbell.integrator": "rk4",       # rk4 | euler | semi_implicit_euler | midpoint
+    "admittance.min_mass_1kHz": 0.0076,  # kg: refused below this x 1000/rate (hapgen stability)
+    "admittance.min_inertia_1kHz": 7.6e-5,  # kg m^2: ... x (1000/rate)^1.25
+    "dumbbell.wheels": "free",          # free | rigid | locked (rigid, locked: surface none)
     "safety.passivity_limit": 0.5,      # J, energy the display may generate before it stops
     "user.grip_path": [0.0, 0.0, 0.0, 0.0],  # (t s, dx, dy, dz m) quadruples: the grip's motion
     "user.hand_k_rot": 2.0,             # N m/rad, the grip's rotational stiffness
@@ -273,6 +276,7 @@ TABLES: dict[str, dict[str, Field]] = {
         "d_angle_box": _num("dumbbell.d_angle_box", "N m s/rad", ge=0),
         "k_box": _num("dumbbell.k_box", "N/m", ge=0),
         "d_box": _num("dumbbell.d_box", "N s/m", ge=0),
+        "wheels": _choice("dumbbell.wheels", "free", "rigid", "locked"),
         "integrator": _choice("dumbbell.integrator", "rk4", "euler", "semi_implicit_euler",
                               "midpoint"),
     },
@@ -282,6 +286,9 @@ TABLES: dict[str, dict[str, Field]] = {
         "kc": _num("admittance.kc", "1/s", ge=0),
         "dls_eps": _num("admittance.dls_eps", "1", gt=0),
         "dls_lambda": _num("admittance.dls_lambda", "1", ge=0),
+        "min_mass_1kHz": _num("admittance.min_mass_1kHz", "kg, x 1000/rate; 0: off", ge=0),
+        "min_inertia_1kHz": _num("admittance.min_inertia_1kHz",
+                                 "kg m^2, x (1000/rate)^1.25; 0: off", ge=0),
     },
     "safety": {
         "jitter_limit": _num("safety.jitter_limit", "s", gt=0),

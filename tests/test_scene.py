@@ -32,7 +32,8 @@ dumbbell.m_D dumbbell.m_w1 dumbbell.m_w2 dumbbell.r dumbbell.R dumbbell.L dumbbe
 dumbbell.surface dumbbell.z_s dumbbell.box dumbbell.k_box dumbbell.d_box admittance.kp
 admittance.kv admittance.kc admittance.dls_eps admittance.dls_lambda dumbbell.integrator
 safety.passivity_limit user.grip_path user.hand_k_rot user.hand_d_rot dumbbell.angle_box
-dumbbell.k_angle_box dumbbell.d_angle_box""".split()
+dumbbell.k_angle_box dumbbell.d_angle_box dumbbell.wheels admittance.min_mass_1kHz
+admittance.min_inertia_1kHz""".split()
 
 CSV_HEADER = ("t[s]," + ",".join(f"q{i}[rad]" for i in range(1, 7)) + ","
               + ",".join(f"qd{i}[rad/s]" for i in range(1, 7)) + ","

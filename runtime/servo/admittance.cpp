@@ -43,6 +43,9 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
     if (dcfg_.integrator < 0)
         throw std::runtime_error("config key dumbbell.integrator must be rk4, euler, "
                                  "semi_implicit_euler or midpoint");
+    const std::string wheels = cfg.str("dumbbell.wheels");
+    dcfg_.wheels = wheels == "free" ? DBH_WHEELS_FREE : wheels == "rigid" ? DBH_WHEELS_RIGID
+                   : wheels == "locked" ? DBH_WHEELS_LOCKED : -1;
     const std::string surface = cfg.str("dumbbell.surface");
     dcfg_.surface = surface == "none" ? DBH_SURFACE_NONE
                     : surface == "rolling" ? DBH_SURFACE_ROLLING
@@ -50,6 +53,32 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
     const char *field = nullptr;
     if (dbh_check_config(&dcfg_, &field) != DBH_OK)
         throw std::runtime_error(std::string("dumbbell configuration: ") + field);
+    // Refuse a dumbbell lighter than the display can render at this rate: the smallest
+    // stable mass and inertia scale as rate^-1 and rate^-1.25 (hapgen stability, default
+    // hand and gains; the limits carry a factor 2 of margin).  0 turns the check off.
+    {
+        const double rate = cfg.num("controller_rate");
+        const double m_min = cfg.num("admittance.min_mass_1kHz") * 1000.0 / rate;
+        const double I_min = cfg.num("admittance.min_inertia_1kHz") * std::pow(1000.0 / rate, 1.25);
+        const double mass = dcfg_.model.m_D + dcfg_.model.m_w1 + dcfg_.model.m_w2;
+        double M[36];
+        const double eye[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+        check(dumbbell_rigid_mass_matrix(&dcfg_.model, eye, M), "dumbbell_rigid_mass_matrix");
+        const Mat3 I_D = Eigen::Map<const RowMat6>(M).topLeftCorner<3, 3>();
+        const double inertia = Eigen::SelfAdjointEigenSolver<Mat3>(I_D).eigenvalues()[0];
+        if (mass < m_min)
+            throw std::runtime_error(
+                "dumbbell mass m_D + m_w1 + m_w2 = " + std::to_string(mass) + " kg is below " +
+                std::to_string(m_min) + " kg, the smallest the display renders stably at " +
+                std::to_string(rate) + " Hz (admittance.min_mass_1kHz); raise the masses or "
+                "controller_rate");
+        if (inertia < I_min)
+            throw std::runtime_error(
+                "dumbbell's smallest principal inertia " + std::to_string(inertia) +
+                " kg m^2 is below " + std::to_string(I_min) + " kg m^2, the smallest the "
+                "display renders at " + std::to_string(rate) + " Hz (admittance."
+                "min_inertia_1kHz); raise the masses or sizes, or controller_rate");
+    }
     // the dumbbell starts at the handle: axle centre at the flange origin, D = flange axes
     const Pose ps = pose(pp_, q0);
     const Eigen::Quaterniond q(ps.R);
@@ -155,7 +184,9 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     err.tail<3>() = log_so3(pd.R.transpose() * R_d);
     double sigma_min = 0.0;
     const Vec6 qd_d = pinv_times(pd.J, twist + kc_ * err, sigma_min);
-    const Vec6 qdd_d = (qd_d - qd_d_) / dt;
+    // an impact jumps the dumbbell's velocity: no robot can follow a step in velocity, so
+    // its (infinite) acceleration is left out of the feed-forward and the PD takes it up
+    const Vec6 qdd_d = info.impacts ? Vec6::Zero().eval() : Vec6((qd_d - qd_d_) / dt);
     q_d_ += qd_d * dt;
     qd_d_ = qd_d;
 
@@ -190,8 +221,8 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     out.w_d = R_d * Vec3(ds_.u[0], ds_.u[1], ds_.u[2]);
     out.rot_d = log_so3(R_d * R_start_.transpose());
     out.rot_r = log_so3(ps.R * R_start_.transpose());
-    out.spin[0] = ds_.u[6] - ds_.u[0];
-    out.spin[1] = ds_.u[7] - ds_.u[0];
+    out.spin[0] = ds_.u[6];
+    out.spin[1] = ds_.u[7];
     out.mode = info.mode;
 }
 

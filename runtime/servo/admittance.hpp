@@ -24,7 +24,7 @@ struct AdmittanceOutput {
     Vec3 w_d;                       // [rad/s] dumbbell angular velocity, base frame
     Vec3 rot_d, rot_r;              // [rad] rotation vectors of dumbbell and handle from the
                                     // start orientation, base frame
-    double spin[2] = {0.0, 0.0};    // [rad/s] wheel spins relative to the axle (u7 - u1, u8 - u1)
+    double spin[2] = {0.0, 0.0};    // [rad/s] wheel angular velocities about the axle (u7, u8)
     int mode = 0;                   // dumbbell constraint mode (dbh mode index)
     double energy = 0.0;            // [J] dumbbell T + V
     double port_work = 0.0;         // [J] work of the measured wrench on the handle so far

@@ -37,6 +37,8 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"shift.push_threshold", "3"},
     {"safety.jitter_limit", "0.0005"}, {"safety.watchdog", "0.005"},
     {"safety.passivity_limit", "0.5"}, {"dumbbell.integrator", "rk4"},
+    {"dumbbell.wheels", "free"},
+    {"admittance.min_mass_1kHz", "0.0076"}, {"admittance.min_inertia_1kHz", "7.6e-5"},
     {"fault.nan_sensor_at", "-1"}, {"fault.stall_at", "-1"}, {"fault.ft_overrange_at", "-1"},
     {"fault.jitter_at", "-1"},
     // the admittance display of the dumbbell (hapgen_admittance, 4.1 and 7.1)
