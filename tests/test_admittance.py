@@ -257,11 +257,11 @@ def test_through_the_shoulder_singularity_the_inverse_degrades_gracefully(admitt
 
 def test_smallest_stable_mass_both_sides_and_the_observer_stops(admittance):
     """The loop with a gripping hand (codegen/stability.py): well above the boundaries
-    found by `hapgen stability` (translation ~3.6 g, rotation ~3.8e-5 kg m^2 at 1 kHz) the
+    found by `hapgen stability` (1 kHz: translation 3.6 g; rotation 74 g, 3.8e-5 kg m^2) the
     display is stable, well below it is not; a translational instability generates energy
     and the passivity observer stops it safely (exit 3, named) long before anything is NaN."""
     from codegen import stability as st
-    for axis, good, bad in (("translation", 0.01, 1e-4), ("rotation", 0.3, 0.01)):
+    for axis, good, bad in (("translation", 0.01, 1e-4), ("rotation", 0.3, 0.002)):
         assert st.run_trial(st.Trial(axis, 1000, "rk4", 1.0)).stable
         assert st.run_trial(st.Trial(axis, 1000, "rk4", good)).stable
         assert not st.run_trial(st.Trial(axis, 1000, "rk4", bad)).stable
@@ -287,3 +287,21 @@ def test_a_dumbbell_below_the_stable_range_is_refused(admittance, tmp_path, keys
     cfg.write_text("".join(f"{k.replace('__', '.')} = {v}\n" for k, v in keys.items()))
     p = subprocess.run([str(admittance), str(cfg)], capture_output=True, text=True)
     assert p.returncode == 2 and field in p.stderr, p.stderr
+
+
+def test_minimum_mass_search_gives_the_same_boundary_locally_and_on_dask(admittance):
+    """The minimum-mass search as independent tasks: a small study (two cells, three
+    bisection steps) gives the identical boundary on local processes and on a local Dask
+    cluster; the boundary lies inside the bracket the search reports."""
+    distributed = pytest.importorskip("dask.distributed")
+    from codegen import stability as st
+    kw = dict(rates=(1000,), integrators=("euler", "rk4"), axes=("translation",), steps=3)
+    local = st.study(**kw)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        on_dask = st.study(**kw, scheduler=cluster.scheduler_address)
+    assert local == on_dask
+    for b in local:
+        assert b.scale_unstable < b.scale_min
+        assert st.run_trial(st.Trial(b.axis, b.rate, b.integrator, b.scale_min)).stable
+        assert not st.run_trial(st.Trial(b.axis, b.rate, b.integrator, b.scale_unstable)).stable
