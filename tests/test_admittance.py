@@ -90,9 +90,17 @@ def test_near_the_wrist_singularity_the_inverse_degrades_gracefully(admittance, 
     assert d["e_posm"].max() < 0.01
 
 
-def test_nan_sensor_stops_the_admittance_display(admittance, tmp_path):
-    p, s, d = run(admittance, tmp_path, duration=2, fault__nan_sensor_at=1.0)
-    assert p.returncode == 3 and "NaN" in s["reason"]
+@pytest.mark.parametrize("fault, reason", [("nan_sensor_at", "NaN"),
+                                           ("ft_overrange_at", "transducer at its range"),
+                                           ("jitter_at", "jitter"), ("stall_at", "watchdog")])
+def test_faults_stop_the_admittance_display(admittance, tmp_path, fault, reason):
+    """The runtime's safety guards hold for the admittance display too: an injected fault at
+    1 s stops the robot within 0.1 s (exit 3) with the reason, and no torque is NaN."""
+    p, s, d = run(admittance, tmp_path, duration=2, **{f"fault__{fault}": 1.0})
+    assert p.returncode == 3 and reason in s["reason"], s
+    assert 1.0 <= s["t_end"] < 1.1
+    taus = np.stack([d[f"tau{i}N_m"] for i in range(1, 7)], axis=1)
+    assert np.isfinite(taus).all()
 
 
 def test_rotation_with_torque_feedback_tracks_the_orientation(admittance, tmp_path):
