@@ -240,6 +240,20 @@ def main(argv=None) -> int:
     wall_map.add_arguments(wm)
     wm.set_defaults(fn=wall_map.run_args)
 
+    from . import integrators_report
+    ig = sub.add_parser("integrators", help="integrators (Euler, semi-implicit Euler, "
+                        "midpoint, RK4, implicit midpoint) for every dumbbell mode and the "
+                        "PUMA plant: cost per simulated second against error, energy and "
+                        "constraint drift, largest stable step; writes integrators.{md,csv,json}")
+    integrators_report.add_arguments(ig)
+    ig.set_defaults(fn=integrators_report.run_args)
+
+    from . import pruning
+    pr = sub.add_parser("prune", help="prune the PUMA 560's H, g and C qd to a scene's "
+                        "workspace by accuracy; writes prune.{md,csv,json,png}")
+    pruning.add_arguments(pr)
+    pr.set_defaults(fn=pruning.run_args)
+
     args = p.parse_args(argv)
     if getattr(args, "command", None) == "drift" and not args.step:
         args.step = [1e-3, 1e-4]

@@ -110,7 +110,9 @@ class ReferenceEvaluator(_Base):
         f = self.spec.function(function)
         values = dict(zip(input_symbols(f), np.concatenate(self._inputs(f, inputs))))
         values.update(zip(param_symbols(self.spec.params), self.param_vector(params)))
-        subs = {s: sp.Float(repr(float(v)), self.digits + 10) for s, v in values.items()}
+        # the exact binary value of each double (a decimal repr can be half an ulp off,
+        # which near a singularity is amplified far above the reference's accuracy)
+        subs = {s: sp.Float(float(v), self.digits + 10) for s, v in values.items()}
 
         def ev(e):
             return sp.sympify(e).evalf(self.digits, subs=subs)

@@ -98,9 +98,6 @@ DEFAULTS = {
     "dumbbell.surface": "none",         # none | frictionless | rolling
     "dumbbell.z_s": -0.3,               # m, the plane z = z_s in the robot's base frame
     "dumbbell.box": 0.15,               # m, half-size of the virtual box round the start
-    "dumbbell.angle_box": 1.0,          # rad, half-size of the angular box round the start
-    "dumbbell.k_angle_box": 5.0,        # N m/rad
-    "dumbbell.d_angle_box": 0.5,        # N m s/rad
     "dumbbell.k_box": 2000.0,           # N/m
     "dumbbell.d_box": 300.0,            # N s/m
     "admittance.kp": 400.0,             # 1/s^2, joint PD of (4.7)
@@ -109,13 +106,17 @@ DEFAULTS = {
     "admittance.dls_eps": 0.05,         # damped least squares below this singular value
     "admittance.dls_lambda": 0.05,
     "dumbbell.integrator": "rk4",       # rk4 | euler | semi_implicit_euler | midpoint
-    "admittance.min_mass_1kHz": 0.0076,  # kg: refused below this x 1000/rate (hapgen stability)
-    "admittance.min_inertia_1kHz": 7.6e-5,  # kg m^2: ... x (1000/rate)^1.25
-    "dumbbell.wheels": "free",          # free | rigid | locked (rigid, locked: surface none)
     "safety.passivity_limit": 0.5,      # J, energy the display may generate before it stops
     "user.grip_path": [0.0, 0.0, 0.0, 0.0],  # (t s, dx, dy, dz m) quadruples: the grip's motion
     "user.hand_k_rot": 2.0,             # N m/rad, the grip's rotational stiffness
     "user.hand_d_rot": 0.05,            # N m s/rad
+    "dumbbell.angle_box": 1.0,          # rad, half-size of the angular box round the start
+    "dumbbell.k_angle_box": 5.0,        # N m/rad
+    "dumbbell.d_angle_box": 0.5,        # N m s/rad
+    "dumbbell.wheels": "free",          # free | rigid | locked (rigid, locked: surface none)
+    "admittance.min_mass_1kHz": 0.0076,  # kg: refused below this x 1000/rate (hapgen stability)
+    "admittance.min_inertia_1kHz": 7.6e-5,  # kg m^2: ... x (1000/rate)^1.25
+    "robot.friction_comp_velocity": 0.001,  # rad/s, Coulomb step of the compensation
 }
 
 # [display].pattern: the H pattern's gate and channel half-widths and travel, rad.
@@ -233,6 +234,7 @@ TABLES: dict[str, dict[str, Field]] = {
         "joint_lower": _vec("robot.joint_lower", 6, "rad"),
         "joint_upper": _vec("robot.joint_upper", 6, "rad"),
         "encoder_resolution": _num("robot.encoder_resolution", "rad per count", gt=0),
+        "friction_comp_velocity": _num("robot.friction_comp_velocity", "rad/s", gt=0),
     },
     "sensor": {
         "noise_force": _num("ft.noise_force", "N", ge=0),
@@ -301,6 +303,14 @@ TABLES: dict[str, dict[str, Field]] = {
         "ft_overrange_at": _num("fault.ft_overrange_at", FAULT_UNIT),
         "jitter_at": _num("fault.jitter_at", FAULT_UNIT),
     },
+    # the accuracy the scene needs of the PUMA model (issue 7): the generator prunes H, g
+    # and C qd to the scene's workspace (codegen/pruning.py) and the run checks the pruned
+    # model against the full one along its own trajectory
+    "accuracy": {
+        "tolerance": Field(None, "number", "kg m^2 for H, N m for g and C qd", ge=0),
+        "relative": Field(None, "bool"),
+        "workspace": _choice(None, "scene", "trajectory"),
+    },
     "outputs": {
         "dir": Field(None, "text", "relative to the repository root"),
         "plots": Field(None, "bool"),
@@ -324,6 +334,7 @@ class Scene:
     config: dict
     out_dir: Path | None        # [outputs].dir, resolved against the repository root
     plots: bool
+    accuracy: dict | None = None  # [accuracy]: tolerance, relative, workspace
 
 
 # -- validation ---------------------------------------------------------------
@@ -484,7 +495,9 @@ def scene_from_dict(doc: dict, label: str = "scene", path: Path | None = None) -
     return Scene(path=path, name=name, description=get("scene", "description", ""),
                  models=list(get("scene", "models", default_models)), config=cfg,
                  out_dir=(ROOT / out_dir) if out_dir is not None else None,
-                 plots=get("outputs", "plots", True))
+                 plots=get("outputs", "plots", True),
+                 accuracy=({k: get("accuracy", k) for k in ("tolerance", "relative", "workspace")
+                            if get("accuracy", k) is not None} if "accuracy" in doc else None))
 
 
 def load_scene(path) -> Scene:
@@ -642,6 +655,29 @@ def output_dir(scene: Scene, out=None) -> Path:
     return scene.out_dir or ROOT / "out" / scene.name
 
 
+def check_accuracy(scene: Scene, out_dir: Path, stream=sys.stderr) -> dict:
+    """[accuracy]: prune the PUMA model to the scene's tolerance and workspace and check it
+    along the run's own log; writes accuracy.{json,md}."""
+    from . import pruning
+    if scene.config["display"] == "dumbbell":
+        raise SceneError("[accuracy] applies to the PUMA model of the torus and shift displays")
+    acc = scene.accuracy
+    res = pruning.check_scene_log(
+        out_dir / LOG_NAME, tol=acc.get("tolerance", 1e-3), scene=scene.config,
+        relative=acc.get("relative", False),
+        workspace="trajectory" if acc.get("workspace") == "trajectory" else None)
+    res = json.loads(json.dumps(res, default=lambda o: o.item() if hasattr(o, "item") else str(o)))
+    (out_dir / "accuracy.json").write_text(json.dumps(res, indent=1) + "\n")
+    met = all(r["ok"] for r in res["functions"].values())
+    print(f"[accuracy] tolerance {acc.get('tolerance', 1e-3):g}: "
+          f"{'met' if met else 'NOT met'} along the run by the pruned PUMA model "
+          f"({', '.join(f'{k} {v[0]}/{v[1]} terms' for k, v in res.get('terms', {}).items())})",
+          file=stream)
+    (out_dir / "accuracy.md").write_text(pruning.trajectory_markdown(res) + "\n")
+    print(f"wrote {out_dir / 'accuracy.md'}", file=stream)
+    return res
+
+
 def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr) -> int:
     """``hapgen run``: validate, regenerate missing models, build hapgen_servo, run it,
     plot and summarise.  Returns the executable's exit code (3: safety stop)."""
@@ -669,6 +705,8 @@ def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr) -> int
 
     log = plot_module.read_log(out_dir / LOG_NAME)
     summary = plot_module.summarize(log, scene.config, result, scene.name)
+    if scene.accuracy is not None:
+        summary["accuracy"] = check_accuracy(scene, out_dir, stream)
     if plots and scene.plots:
         for p in plot_module.write_plots(log, scene.config, out_dir, title=scene.name,
                                          result=result):

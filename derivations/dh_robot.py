@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from .graph import Graph  # noqa: F401  (re-exported: robot_spec uses it)
-from .spec import Param
+from .spec import Guard, Param
 
 AXES = "xyz"
 INERTIA = ("xx", "yy", "zz", "xy", "yz", "xz")
@@ -391,4 +391,16 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
                      [q_arg, qd_arg, tau_arg, f_arg],
                      [Output.from_matrix("qdd", qdd_fd, "rad/s^2", "n")], locals=uses(qdd_fd)),
     ]
+    # Guards: a NaN or Inf input (or one above 1e150) is refused, and so is v_s <= 0
+    # wherever the smoothed Coulomb step enters (v_s < 0 would turn friction into a motor).
+    v_s = _sym("v_s")
+    for f in functions:
+        inputs = [s for a in f.inputs for s in a.symbols]
+        f.guards.insert(0, Guard("INPUT_NOT_FINITE", 1, sp.Float(1e300) - sum(s**2 for s in inputs),
+                                 "an input is NaN or infinite (or absurdly large)"))
+        used = set().union(*(e.free_symbols for o in f.outputs for e in o.exprs),
+                           *(e.free_symbols for _, e in f.locals))
+        if v_s in used:
+            f.guards.append(Guard("V_S_NOT_POSITIVE", 2, v_s,
+                                  "parameter v_s (rad/s) must be > 0"))
     return ModelSpec(name=name, doc=doc, source=source, params=spec_params, functions=functions)

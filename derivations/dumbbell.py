@@ -106,6 +106,7 @@ K_F = sp.Matrix([0, 0, 1])
 
 # status codes
 G_NOT_FINITE, G_ROT, G_PIVOT, G_AXLE_VERTICAL, G_COS_BETA, G_QUAT, G_PARAM = 1, 2, 4, 5, 6, 7, 10
+G_EULER_NOT_UNIQUE = 8     # its own code: a status code has one message model-wide
 
 
 @dataclass(frozen=True)
@@ -311,8 +312,13 @@ def _tidy(e):
 
 # -- the spec --------------------------------------------------------------------------
 
-def _not_finite_guard(*args) -> Guard:
-    total = sum((s**2 for a in args for s in a.symbols), sp.S.Zero)
+def _not_finite_guard(*args, params: bool = False) -> Guard:
+    """Fails for a NaN or Inf (or > 1e150) among the arguments' symbols, and with
+    ``params`` among the model's parameters too (gravity enters the forcing)."""
+    symbols = [s for a in args for s in a.symbols]
+    if params:
+        symbols += [sp.Symbol(p.name, real=True) for p in PARAMS]
+    total = sum((s**2 for s in symbols), sp.S.Zero)
     return Guard("INPUT_NOT_FINITE", G_NOT_FINITE, sp.Float(1e300) - total,
                  "an input is NaN or infinite (or absurdly large)")
 
@@ -360,7 +366,8 @@ def _mode_functions(mode: Mode, rot_s, free: ModeEquations) -> list[FunctionSpec
     forcing = eq.forcing.xreplace(sub_v)
     u_of_v = eq.u_of_v.xreplace(sub_v)
     name = mode.name
-    base = [_not_finite_guard(ROT, v_arg), _rot_guard(rot_s)] + _param_guards()
+    base = [_not_finite_guard(ROT, v_arg, FORCE, MOMENT, params=True), _rot_guard(rot_s)] \
+        + _param_guards()
     contact = bool(mode.contacts)
     if contact:
         base.append(_axle_guard(rot_s))
@@ -493,7 +500,7 @@ def _orientation_functions(rot_s) -> list[FunctionSpec]:
                      "[-pi/2, pi/2].", "(3.10)", [ROT],
                      [Output.from_matrix("euler", euler_inv, "rad", "[alpha, beta, gamma]")],
                      [_not_finite_guard(ROT), _rot_guard(rot_s),
-                      Guard("COS_BETA_ZERO", G_COS_BETA,
+                      Guard("EULER_NOT_UNIQUE", G_EULER_NOT_UNIQUE,
                             rot_s[0, 0]**2 + rot_s[1, 0]**2 - eps**2,
                             "cos(beta) = 0 (within eps): alpha and gamma are not unique")]),
         FunctionSpec("rotation_quaternion", "^F R^D of the quaternion quat/|quat|.",

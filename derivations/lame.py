@@ -20,10 +20,20 @@ from .torus_printed import Comparison
 
 
 def push_back(p, centre, a2, b2, n):
-    """The derived push-back point on L2 (numpy)."""
+    """The derived push-back point on L2 (numpy): P_d = P0 + (P - P0) rho^(-1/n) with
+    rho = |dx/a2|^n + |dy/b2|^n.  The powers are taken of the ratios to their largest,
+    m = max(|dx/a2|, |dy/b2|), so rho^(-1/n) = (1/m) (sum of ratios^n)^(-1/n) with the sum
+    in [1, 2]: no overflow or underflow even for n = 1e4."""
+    if not (np.isfinite(n) and n > 1):
+        raise ValueError(f"Lame exponent n = {n}: must be finite and > 1 (a smooth convex "
+                         "curve)")
     d = np.asarray(p, float) - np.asarray(centre, float)
-    rho = abs(d[0] / a2) ** n + abs(d[1] / b2) ** n
-    return np.asarray(centre, float) + d * rho ** (-1.0 / n)
+    u = np.abs([d[0] / a2, d[1] / b2])
+    m = u.max()
+    if not m > 0:
+        raise ValueError(f"P = {tuple(p)} is at the curve's centre: no ray to push along")
+    total = np.sum((u / m) ** n)
+    return np.asarray(centre, float) + d * (total ** (-1.0 / n) / m)
 
 
 def push_back_printed(p, centre, a2, b2, n):

@@ -58,6 +58,7 @@ GUARD_AXIS = 1
 GUARD_CENTRE_CIRCLE = 2
 GUARD_L2 = 3
 GUARD_RING = 4
+GUARD_NOT_FINITE = 5
 
 
 def rot_x(a):
@@ -139,7 +140,11 @@ def trig_at_closest_point(x_r, theta_symbols) -> dict:
 def closest_point_guards(x_r) -> list[Guard]:
     dx, dy, dz = _offsets(x_r)
     rho = sp.sqrt(dx**2 + dz**2)
+    # first, so that a NaN is named as such and not as the axis test it also fails
+    finite = sp.Float(1e300) - sum(s**2 for s in (*x_r, *(p.symbol for p in PARAMS)))
     return [
+        Guard("INPUT_NOT_FINITE", GUARD_NOT_FINITE, finite,
+              "x_r or a parameter is NaN or infinite (or absurdly large)"),
         Guard("L2_NOT_POSITIVE", GUARD_L2, L2,
               "parameter L2 (tube radius, m) must be > 0"),
         Guard("NOT_A_RING_TORUS", GUARD_RING, L1 - L2,

@@ -230,9 +230,9 @@ def test_no_switch_injects_energy(scene_runs, name):
 
 
 def test_near_the_elbow_singularity_the_inverse_degrades_gracefully(admittance, tmp_path):
-    """Arm nearly stretched (q3 = 1.35 rad); the dumbbell is pushed outward along the
-    direction joint 3 moves the flange, onto the workspace boundary (sigma_min of J_r ~ 0)
-    and back: damped least squares keeps torques low and the error bounded (it grows only
+    """Arm nearly folded (q3 = 1.35 rad; the elbow singularity is at 1.6178); the dumbbell
+    is pushed along the direction joint 3 moves the flange, onto the folded-arm boundary
+    of the workspace (sigma_min of J_r ~ 0) and back: damped least squares keeps torques low and the error bounded (it grows only
     while the dumbbell is past the reach), and the handle is back on the dumbbell at the end."""
     v = np.array([-0.954, 0.0, -0.298]) * 2.0
     script = (f"0 0 0 0  0.5 0 0 0  1.0 {v[0]} {v[1]} {v[2]}  1.5 0 0 0  2.0 0 0 0  "

@@ -33,7 +33,7 @@ dumbbell.surface dumbbell.z_s dumbbell.box dumbbell.k_box dumbbell.d_box admitta
 admittance.kv admittance.kc admittance.dls_eps admittance.dls_lambda dumbbell.integrator
 safety.passivity_limit user.grip_path user.hand_k_rot user.hand_d_rot dumbbell.angle_box
 dumbbell.k_angle_box dumbbell.d_angle_box dumbbell.wheels admittance.min_mass_1kHz
-admittance.min_inertia_1kHz""".split()
+admittance.min_inertia_1kHz robot.friction_comp_velocity""".split()
 
 CSV_HEADER = ("t[s]," + ",".join(f"q{i}[rad]" for i in range(1, 7)) + ","
               + ",".join(f"qd{i}[rad/s]" for i in range(1, 7)) + ","
@@ -74,7 +74,7 @@ BAD_TORUS = [
      "[robot].torque_limit must be a list of 6 numbers > 0 (N m)"),
     (_set("gainz", "kp", 1.0), "unknown table [gainz]; a scene has the tables [scene], "
                                "[display], [gains], [robot], [sensor], [user], [dumbbell], "
-                               "[admittance], [safety], [fault], [outputs]"),
+                               "[admittance], [safety], [fault], [accuracy], [outputs]"),
     (_set("gains", "kpp", 1.0), "unknown key [gains].kpp; [gains] has the keys kp, kd, "
                                 "kp_orient, kd_orient"),
     (_set("scene", "plant_rate", 2500), "[scene].controller_rate (1000 Hz) must divide "
@@ -493,6 +493,7 @@ def test_hapgen_run_torus_end_to_end(servo, tmp_path):
                         "runtime/scenes/torus.toml", "--out", str(out)],
                        cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
+    run_stderr = r.stderr
     assert "# Scene torus: summary" in r.stdout and "100%" in r.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["t_end"] == pytest.approx(10.0)
@@ -506,6 +507,16 @@ def test_hapgen_run_torus_end_to_end(servo, tmp_path):
         assert (out / name).stat().st_size > 0
     log = plots.read_log(out / "servo.csv")
     assert np.isfinite(log["e_normal"]).all()
+    # [accuracy] tolerance = 1e-3: the PUMA model pruned to the scene's workspace meets it
+    # along the scene's own run (against the full generated model at every logged state)
+    acc = json.loads((out / "accuracy.json").read_text())
+    assert acc["n_points"] == 10000 and acc["n_outside"] == 0
+    for fn in ("inertia", "gravity", "coriolis_vector"):
+        r = acc["functions"][fn]
+        assert r["tol"] == pytest.approx(1e-3) and r["max_abs_error"] <= 1e-3 and r["ok"]
+    kept, full = acc["terms"]["inertia"]
+    assert kept < full                        # something was pruned
+    assert "tolerance 0.001: met" in run_stderr
 
 
 def test_hapgen_run_reports_a_safety_stop(servo, tmp_path):

@@ -30,6 +30,8 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
       q_lower_(vec6(cfg, "robot.joint_lower")), q_upper_(vec6(cfg, "robot.joint_upper")),
       ft_limit_(vec6(cfg, "ft.limit")), passivity_limit_(cfg.num("safety.passivity_limit"))
 {
+    pf_ = pp_;
+    pf_.v_s = friction_comp_velocity(cfg);
     dbh_config_default(&dcfg_);
     dcfg_.model.m_D = cfg.num("dumbbell.m_D");
     dcfg_.model.m_w1 = cfg.num("dumbbell.m_w1");
@@ -195,7 +197,7 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     check(puma560_inertia(&pp_, q.data(), H), "puma560_inertia");
     check(puma560_coriolis_vector(&pp_, q.data(), qd_est_.data(), cq), "puma560_coriolis_vector");
     check(puma560_gravity(&pp_, q.data(), g), "puma560_gravity");
-    check(puma560_friction(&pp_, qd_est_.data(), f), "puma560_friction");
+    check(puma560_friction(&pf_, qd_est_.data(), f), "puma560_friction");
     const Vec6 a = qdd_d + kp_ * (q_d_ - q) + kv_ * (qd_d_ - qd_est_);
     Vec6 tau = Eigen::Map<const RowMat6>(H) * a + Eigen::Map<const Vec6>(cq) +
                Eigen::Map<const Vec6>(f) + Eigen::Map<const Vec6>(g) - ps.J.transpose() * ft_f_;
@@ -210,8 +212,9 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     if (out.dissipated < -passivity_limit_)
         return stop("passivity observer: the display generated " +
                     std::to_string(-out.dissipated) + " J (safety.passivity_limit " +
-                    std::to_string(passivity_limit_) + " J): the virtual mass or inertia is "
-                    "too small for this sample rate and these gains");
+                    std::to_string(passivity_limit_) + " J): the virtual dumbbell's mass or "
+                    "inertia, or a virtual box's stiffness (dumbbell.k_box, k_angle_box), is "
+                    "beyond what this sample rate and these gains render");
     out.x_r = ps.x;
     out.x_d = x_d;
     out.e_pos = (x_d - ps.x).norm();

@@ -40,7 +40,7 @@ public:
 
 private:
     Vec6 pinv_times(const RowMat6 &J, const Vec6 &x, double &sigma_min) const;
-    puma560_params pp_;
+    puma560_params pp_, pf_;   // pf_: v_s of the friction compensation
     dbh_config dcfg_;
     dbh_state ds_;
     double kp_, kv_, kc_, eps_, lambda_, period_, jitter_limit_, box_, k_box_, d_box_;

@@ -22,7 +22,7 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"robot.torque_limit", "97.6 186.4 89.4 24.2 20.1 21.3"},
     {"robot.joint_lower", "-2.79 -3.93 -0.79 -1.92 -1.75 -4.64"},
     {"robot.joint_upper", "2.79 0.79 3.93 2.97 1.75 4.64"},
-    {"robot.encoder_resolution", "1e-5"},
+    {"robot.encoder_resolution", "1e-5"}, {"robot.friction_comp_velocity", "0.001"},
     {"ft.noise_force", "0.1"}, {"ft.noise_torque", "0.005"},
     {"ft.limit", "133 133 266 11.3 11.3 11.3"}, {"ft.cutoff", "30"},
     {"velocity.cutoff", "200"},
@@ -182,6 +182,14 @@ static torus_params place_torus(const Config &cfg, const Vec6 &q0)
     tp.y_C = c[1];
     tp.z_C = c[2];
     return tp;
+}
+
+double friction_comp_velocity(const Config &cfg)
+{
+    const double v = cfg.num("robot.friction_comp_velocity");
+    if (!(v > 0.0) || !std::isfinite(v))
+        throw std::runtime_error("config key robot.friction_comp_velocity must be > 0 (rad/s)");
+    return v;
 }
 
 // -- the simulated user ---------------------------------------------------------------------
@@ -366,15 +374,24 @@ Controller::Controller(const Config &cfg, const Vec6 &q0)
       tau_limit_(vec6(cfg, "robot.torque_limit")), q_lower_(vec6(cfg, "robot.joint_lower")),
       q_upper_(vec6(cfg, "robot.joint_upper")), ft_limit_(vec6(cfg, "ft.limit"))
 {
+    pf_ = pp_;
+    pf_.v_s = friction_comp_velocity(cfg);
     const std::string display = cfg.str("display");
     if (display != "torus" && display != "shift")
         throw std::runtime_error("config key display must be torus, shift or dumbbell");
+    if (shift_ && !(std::isfinite(n_) && n_ >= 2.0))
+        throw std::runtime_error("config key shift.n (the Lame exponent) must be finite and "
+                                 ">= 2, got " + cfg.str("shift.n"));
     a_ft_ = 1.0 - std::exp(-2.0 * M_PI * cfg.num("ft.cutoff") * period_);
     a_vel_ = 1.0 - std::exp(-2.0 * M_PI * cfg.num("velocity.cutoff") * period_);
     // the handle's orientation relative to the virtual end point frame, kept constant
     const Pose ps = pose(pp_, q0);
     double theta[2], xvd[3], Rv[9], S[36], Je[36];
-    check(torus_impedance_terms(&tp_, ps.x.data(), theta, xvd, Rv, S, Je), "torus_impedance_terms");
+    const int st = torus_impedance_terms(&tp_, ps.x.data(), theta, xvd, Rv, S, Je);
+    if (st != TORUS_OK)
+        throw std::runtime_error(std::string("the handle's start pose has no nearest torus "
+                                             "point: ") + torus_status_message(st) +
+                                 " (move it with torus.offset or robot.q0)");
     R_offset_ = Eigen::Map<const RowMat3>(Rv).transpose() * ps.R;
     q_prev_ = q0;
     qd_est_.setZero();
@@ -445,7 +462,7 @@ void Controller::step(const SensorReading &in, double dt, ControlOutput &out)
     // -- torques (5.16): J_r^T wrench + friction and gravity compensation --
     double g[6], f[6];
     check(puma560_gravity(&pp_, q.data(), g), "puma560_gravity");
-    check(puma560_friction(&pp_, qd_est_.data(), f), "puma560_friction");
+    check(puma560_friction(&pf_, qd_est_.data(), f), "puma560_friction");
     Vec6 tau = ps.J.transpose() * wrench + Eigen::Map<const Vec6>(g) + Eigen::Map<const Vec6>(f);
     if (!finite(tau)) return stop("commanded torque is NaN or Inf");
     out.tau = tau.cwiseMax(-tau_limit_).cwiseMin(tau_limit_);
@@ -484,12 +501,15 @@ void Controller::shift_forces(const Eigen::Vector2d &theta, const Vec3 &v_r, con
     f_wall.setZero();
     for (const Lame &c : curves) {
         const double dx = x - c.x0, dy = y - c.y0;
-        const double rho = std::pow(std::fabs(dx / c.a), n_) + std::pow(std::fabs(dy / c.b), n_);
-        const bool violated = c.inside_allowed ? rho > 1.0 : rho < 1.0;
-        if (!violated || rho <= 0.0) continue;
-        // push back along the ray from the curve's centre: the point of L2 with the slope
-        // of L1 at P (4.26)-(4.28); the scale is rho^(-1/n), cf. (4.29) and ERRATA.md
-        const double s = std::pow(rho, -1.0 / n_);
+        // rho = |dx/a|^n + |dy/b|^n = m^n sum, m the larger ratio: powers of ratios <= 1,
+        // so neither overflows nor underflows for large n (derivations/lame.py)
+        const double ux = std::fabs(dx / c.a), uy = std::fabs(dy / c.b), m = std::max(ux, uy);
+        if (!(m > 0.0)) continue;                    // at the centre: no ray
+        // the push-back scale rho^(-1/n): the point of L2 on the ray from the curve's
+        // centre with the slope of L1 at P (4.26)-(4.28), cf. (4.29) and ERRATA.md
+        const double s = std::pow(std::pow(ux / m, n_) + std::pow(uy / m, n_), -1.0 / n_) / m;
+        const bool violated = c.inside_allowed ? s < 1.0 : s > 1.0;   // rho > 1: outside
+        if (!violated) continue;
         const Eigen::Vector2d target(c.y0 + s * dy, c.x0 + s * dx);
         f_wall += k_wall_ * (torus_point(tp_, target) - e_now);
         wall = true;

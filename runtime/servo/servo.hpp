@@ -56,6 +56,13 @@ struct Pose {
     RowMat6 J;
 };
 Pose pose(const puma560_params &p, const Vec6 &q);
+// The controllers compensate friction with the Coulomb step smoothed over this speed
+// [rad/s] (robot.friction_comp_velocity; default 1e-3, the plant's v_s).  A velocity
+// estimate from a quantised encoder moves in steps of resolution x rate (1e-2 rad/s at
+// 1e-5 rad and 1 kHz), so at rest the compensation buzzes by the Coulomb level; a wider
+// step (e.g. 0.02) removes the buzz but leaves the handle ~1.5 mm short of the torus at
+// rest, held by the uncompensated friction (tests/test_hard_cases.py).
+double friction_comp_velocity(const Config &cfg);
 
 // -- the robot interface --------------------------------------------------------------------
 
@@ -170,7 +177,7 @@ public:
 private:
     void shift_forces(const Eigen::Vector2d &theta, const Vec3 &v_r, const Mat3 &R_v,
                       const Vec3 &f_user, Vec3 &f_wall, bool &wall) const;
-    puma560_params pp_;
+    puma560_params pp_, pf_;   // pf_: v_s of the friction compensation
     torus_params tp_;
     double kp_, kd_, kpo_, kdo_, period_, jitter_limit_;
     bool shift_;
