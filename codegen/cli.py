@@ -94,11 +94,7 @@ def cmd_bench(args) -> int:
     fastest and slowest batch), operation counts, and the largest difference of the outputs.
     With --report DIR: the full speed-against-error report (codegen/bench_report.py)."""
     if args.report:
-        from . import bench_report
-        argv = ["--out", args.report, "--reps", str(args.reps), "--points", str(args.points)]
-        for m in args.model or []:
-            argv += ["--model", m]
-        return bench_report.main(argv)
+        return bench_full_report(args)
     import json
     import subprocess
 
@@ -132,6 +128,34 @@ def cmd_bench(args) -> int:
     report = "\n".join(lines) + "\n"
     (out_dir / "report.md").write_text(report)
     print(report + f"\n(written to {out_dir}/report.md and <model>.json)")
+    return 0
+
+
+def bench_full_report(args) -> int:
+    """`hapgen bench --report DIR`: every generated function on every backend against
+    50-digit mpmath (report.md), then the integrators (integrators/) and the sampled-data
+    wall map (wall_map/), linked from report.md."""
+    from pathlib import Path
+
+    from . import bench_report, integrators_report, wall_map
+    out = Path(args.report)
+    argv = ["--out", str(out), "--reps", str(args.reps), "--points", str(args.points)]
+    for m in args.model or []:
+        argv += ["--model", m]
+    code = bench_report.main(argv)
+    if code or args.functions_only:
+        return code
+    ig = integrators_report.write_report(out / "integrators", quick=args.quick)
+    wm = wall_map.write_map(out / "wall_map")
+    with open(out / "report.md", "a") as f:
+        f.write("\n## Integrators\n\nCost per simulated second against error, energy and "
+                "constraint drift, largest stable step, for every dumbbell mode and the PUMA "
+                f"plant: [integrators/integrators.md](integrators/{ig.name}).\n\n")
+        f.write("## Sampled-data virtual walls\n\nThe largest stable wall stiffness against "
+                "sample rate and virtual damping (simulated; with the passivity bound and the "
+                "exact limit): [wall_map/wall_map.md](wall_map/wall_map.md).\n\n")
+        f.write(wm["markdown"] + "\n")
+    print(f"report: {out / 'report.md'} (integrators/, wall_map/)")
     return 0
 
 
@@ -206,6 +230,10 @@ def main(argv=None) -> int:
                     "(our C, CasADi C, CasADi VM, numpy, numeric RNEA) against mpmath")
     bn.add_argument("--points", type=int, default=20,
                     help="random points per function for the error of --report (default 20)")
+    bn.add_argument("--quick", action="store_true",
+                    help="--report: the integrators on fewer steps and shorter runs")
+    bn.add_argument("--functions-only", action="store_true",
+                    help="--report: only the functions (no integrators, no wall map)")
     bn.set_defaults(fn=cmd_bench)
 
     d = sub.add_parser("drift", help="energy, momentum and constraint drift of every "
