@@ -32,6 +32,14 @@ class Comparison:
     point: str
     residual: float
     inverted: bool = False   # True: a residual near 0 is what shows the print is wrong
+    # For a residual whose digits are round-off (an exactly zero quantity, or one over it),
+    # ERRATA.md records this bound instead of the digits, e.g. "<= 1e-15" or ">= 1e+10":
+    # BLAS kernels, libm and CPUs change the digits, not the bound.
+    bound: str | None = None
+
+    def within_bound(self) -> bool:
+        op, value = self.bound.split()
+        return self.residual <= float(value) if op == "<=" else self.residual >= float(value)
 
 
 def _derived():
@@ -148,8 +156,10 @@ def compare() -> list[Comparison]:
                             ("cos(theta1) < 0", X_BEHIND, True),
                             ("cos(theta1) = 0", X_SIDE, False)):
         r = np.abs(printed_jvr(x) - np.asarray(d["J_vr"](x), float)).max()
+        # at cos(theta1) = 0 the error is 1 / (the round-off left in cos(theta1))
         out.append(Comparison("(3.139)-(3.143)", agrees, f"J_vr, {name}",
-                              f"{pt}, x_r = {_fmt(x)} m", r))
+                              f"{pt}, x_r = {_fmt(x)} m", r,
+                              bound=None if agrees or name != "cos(theta1) = 0" else ">= 1e+10"))
     sxw = S[:3, 3:]
     out.append(Comparison("(5.33)", False, "lower-left block of S equals S_xw",
                           "theta = (0.3, 0.4) rad; max|S_wx - S_xw|",
@@ -173,7 +183,8 @@ def compare() -> list[Comparison]:
     out.append(Comparison("(5.45), (5.54)", False, "J_e^-T exists (needs the smallest "
                           "singular value of J_e > 0)", "x_r = E(0.3, 0.4) on the torus; "
                           "smallest singular value of J_e",
-                          np.linalg.svd(je, compute_uv=False).min(), inverted=True))
+                          np.linalg.svd(je, compute_uv=False).min(), inverted=True,
+                          bound="<= 1e-15"))
     twist = np.array([0.0, 0.0, 0.0, 0.1, 0.2, 0.3])
     out.append(Comparison("(5.31)", False, "angular rows of De_dot = J_e Dx_dot_r are zero",
                           "x_r = E(0.3, 0.4), Dx_dot_r = (0, 0, 0, 0.1, 0.2, 0.3); "
@@ -186,5 +197,6 @@ def format_table(rows: list[Comparison]) -> str:
              "-----------------|--------|------------|------|------"]
     for r in rows:
         lines.append(f"{r.equation:<16} | {'yes' if r.agrees else 'NO':<6} | "
-                     f"{r.residual:<10.3g} | {r.what} | {r.point}")
+                     f"{f'{r.residual:.3g}' if r.bound is None else r.bound:<10} | {r.what} | "
+                     f"{r.point}")
     return "\n".join(lines)
