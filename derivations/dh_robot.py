@@ -279,13 +279,37 @@ def friction(robot: DHRobot, qd) -> sp.Matrix:
 
 # -- the spec --------------------------------------------------------------------
 
-def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = False):
+FORMS = ("recursive", "lagrange")
+
+
+def spec_params(robot: DHRobot, folded: bool = False) -> list[Param]:
+    """The parameter struct: every parameter of ``params`` that is not a structural zero
+    (``dh_recursive.structural_zeros``); folded, only g0 and v_s."""
+    from .dh_recursive import structural_zeros
+    zeros = structural_zeros(robot)
+    kept = [p for p in params(robot) if p.symbol not in zeros]
+    return [p for p in kept if p.name in ("g0", "v_s")] if folded else kept
+
+
+def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = False,
+               form: str = "recursive", forward: str = "ldl"):
     """Every function of (3.1)-(3.5) for ``robot`` as a ModelSpec.
 
-    ``folded``: substitute the numbers of every parameter except g0 and v_s (which stay in
-    the struct so that gravity can be turned off and the friction step tuned)."""
+    ``form``: "recursive" (what is emitted: Newton-Euler, composite rigid bodies and the
+    flange-acceleration recursion of ``dh_recursive``) or "lagrange" (the derivation of
+    record: H from the link Jacobians, C from its Christoffel symbols, g = dP/dq), with the
+    same functions, parameters and guards.  ``forward`` ("ldl" or "aba"): the recursive
+    forward dynamics, LDL^T of the composite-rigid-body H with the Newton-Euler bias, or
+    the articulated-body algorithm.  ``folded``: substitute the numbers of every parameter
+    except g0 and v_s (which stay in the struct so that gravity can be turned off and the
+    friction step tuned)."""
+    from . import dh_recursive as rec
     from .spec import Argument, FunctionSpec, ModelSpec, Output
 
+    if form not in FORMS:
+        raise ValueError(f"form: expected one of {FORMS}, got {form!r}")
+    if forward not in ("ldl", "aba"):
+        raise ValueError(f"forward: expected 'ldl' or 'aba', got {forward!r}")
     n = robot.n
     q_arg = Argument("q", (n,), "rad", "joint angles")
     qd_arg = Argument("qd", (n,), "rad/s", "joint velocities")
@@ -295,59 +319,77 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
                      "environment, in the flange frame (3.5)")
     q, qd, qdd, tau, f_r = (a.symbols for a in (q_arg, qd_arg, qdd_arg, tau_arg, f_arg))
 
-    all_params = params(robot)
-    kept = {"g0", "v_s"}
-    spec_params = [p for p in all_params if p.name in kept] if folded else all_params
-    numbers = {p.symbol: sp.Float(p.default, 17) for p in all_params if p.name not in kept}
+    zeros = rec.structural_zeros(robot)
+    spec_ps = spec_params(robot, folded)
+    kept = {p.symbol for p in spec_ps}
+    numbers = dict(zeros)
+    if folded:
+        numbers.update({p.symbol: sp.Float(p.default, 17) for p in params(robot)
+                        if p.symbol not in kept and p.symbol not in zeros})
 
     def fx(e):
-        return e.xreplace(numbers) if folded else e
+        return sp.sympify(e).xreplace(numbers)
 
     kin = kinematics(robot, q)
-    h = fx(mass_matrix(robot, q))
-    g = fx(gravity_vector(robot, q))
     fr = fx(friction(robot, qd))
     jr = fx(kin.Jr)
     j0 = fx(kin.J0)
     t06 = fx(kin.R.row_join(kin.p).col_join(sp.Matrix([[0, 0, 0, 1]])))
     pe = fx(potential_energy(robot, q))
+    g0 = _sym("g0")
+    zero = [0] * n
 
-    # One graph for everything: H (CSE'd), its derivatives, J_r, and the solve of the
-    # forward dynamics; each function takes the locals it needs from it.
+    # One graph for everything; each function takes the locals it needs from it, so the
+    # functions of a model share their recursions' locals.
     gr = Graph("w")
-    hr = sp.Matrix(n, n, gr.add(list(h)))
     jrr = sp.Matrix(6, n, gr.add(list(jr)))
-    dh = [hr.applyfunc(lambda e, v=v: gr.diff(e, v)) for v in q]
-    c_mat = christoffel(dh, qd)
-    hdot = sum((dh[i] * qd[i] for i in range(n)), sp.zeros(n, n))
-    cq = c_mat * sp.Matrix(qd)
-    jq = jrr * sp.Matrix(qd)
-    jdot_qd = sp.Matrix([sum(gr.diff(jq[r], qk) * qdk for qk, qdk in zip(q, qd)) for r in range(6)])
-
-    # inverse dynamics: tau = H qdd + C qd + f + g + J_r^T F_r  (3.5)
-    tau_id = hr * sp.Matrix(qdd) + cq + fr + g + jrr.T * sp.Matrix(f_r)
-
-    # forward dynamics: qdd = H^-1 (tau - C qd - f - g - J_r^T F_r) by an unrolled
-    # Cholesky factorisation H = L L^T on the graph (H is positive definite)
-    rhs = sp.Matrix(gr.add(list(sp.Matrix(tau) - cq - fr - g - jrr.T * sp.Matrix(f_r))))
-    L = sp.zeros(n, n)
-    for j in range(n):
-        diag = hr[j, j] - sum(L[j, k] ** 2 for k in range(j))
-        L[j, j] = gr._new(sp.sqrt(diag), "_L")
-        for i in range(j + 1, n):
-            L[i, j] = gr._new((hr[i, j] - sum(L[i, k] * L[j, k] for k in range(j))) / L[j, j],
-                              "_L")
-    y = [None] * n
-    for i in range(n):
-        y[i] = gr._new((rhs[i] - sum(L[i, k] * y[k] for k in range(i))) / L[i, i], "_y")
-    x = [None] * n
-    for i in reversed(range(n)):
-        x[i] = gr._new((y[i] - sum(L[k, i] * x[k] for k in range(i + 1, n))) / L[i, i], "_x")
-    qdd_fd = sp.Matrix(x)
+    if form == "lagrange":
+        h = fx(mass_matrix(robot, q))
+        g = fx(gravity_vector(robot, q))
+        hr = sp.Matrix(n, n, gr.add(list(h)))
+        dh = [hr.applyfunc(lambda e, v=v: gr.diff(e, v)) for v in q]
+        c_mat = christoffel(dh, qd)
+        hdot = sum((dh[i] * qd[i] for i in range(n)), sp.zeros(n, n))
+        cq = c_mat * sp.Matrix(qd)
+        jq = jrr * sp.Matrix(qd)
+        jdot_qd = sp.Matrix([sum(gr.diff(jq[r], qk) * qdk for qk, qdk in zip(q, qd))
+                             for r in range(6)])
+        tau_id = hr * sp.Matrix(qdd) + cq + fr + g + jrr.T * sp.Matrix(f_r)
+        bias = cq + fr + g + jrr.T * sp.Matrix(f_r)
+        qdd_fd, pivots = gr.spd_solve(hr, sp.Matrix(gr.add(list(sp.Matrix(tau) - bias))))
+        fd_doc = "by an unrolled LDL^T factorisation of H (Lagrange form)"
+    else:
+        ch = rec.chain(robot, zeros)
+        for jt in ch.joints:
+            jt.pos, jt.mass, jt.com = fx(jt.pos), fx(jt.mass), fx(jt.com)
+            jt.inertia, jt.armature = fx(jt.inertia), fx(jt.armature)
+        ch.flange_pos = fx(ch.flange_pos)
+        b = rec.Builder(gr)
+        hr = rec.crba(b, ch, q)
+        c_mat_dh = [hr.applyfunc(lambda e, v=v: gr.diff(e, v)) for v in q]
+        c_mat = christoffel(c_mat_dh, qd)
+        hdot = rec.time_derivative(b, hr, dict(zip(q, qd)))
+        cq = sp.Matrix(rec.rnea(b, ch, q, qd, zero, 0))
+        g = sp.Matrix(rec.rnea(b, ch, q, zero, zero, g0))
+        jdot_qd = rec.flange_acceleration(b, ch, q, qd)
+        tau_id = sp.Matrix(rec.rnea(b, ch, q, qd, qdd, g0, f_r)) + fr
+        if forward == "ldl":
+            bias = sp.Matrix(rec.rnea(b, ch, q, qd, zero, g0, f_r)) + fr
+            rhs = b.vec(sp.Matrix(tau) - bias)
+            qdd_fd, pivots = gr.spd_solve(hr, rhs)
+            fd_doc = ("by an unrolled LDL^T factorisation of the composite-rigid-body H with "
+                      "the Newton-Euler bias")
+        else:
+            qdd_list, pivots = rec.aba(b, ch, q, qd, list(b.vec(sp.Matrix(tau) - fr)), g0, f_r)
+            qdd_fd = sp.Matrix(qdd_list)
+            fd_doc = "by the articulated-body algorithm"
 
     def uses(*mats):
         return gr.needed([e for m in mats for e in m])
 
+    how = {"recursive": {"H": "composite-rigid-body algorithm", "ID": "recursive Newton-Euler"},
+           "lagrange": {"H": "sum of the link Jacobians' inertias", "ID": "H qdd + C qd + ..."}}
+    how = how[form]
     twist = "6xn, rows [v; w]"
     functions = [
         FunctionSpec("fkine", "Pose of the flange frame in the base frame, 0_6T.", "(3.1)-(3.3)",
@@ -361,38 +403,55 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
                      [Output.from_matrix("J_r", jrr, "m/rad (rows 1-3), 1", f"{twist}, flange frame")],
                      locals=uses(jrr)),
         FunctionSpec("jacobian_dot_qd", "Jdot_r qd, the velocity-product term of the flange "
-                     "acceleration in the flange frame (d/dt of the components of J_r).",
+                     "acceleration in the flange frame (d/dt of the components of J_r)"
+                     + (", by the velocity and acceleration recursion at qdd = 0."
+                        if form == "recursive" else "."),
                      "(4.4)-(4.5)", [q_arg, qd_arg],
                      [Output.from_matrix("Jdot_qd", jdot_qd, "m/s^2, rad/s^2", "6")],
                      locals=uses(jdot_qd)),
-        FunctionSpec("inertia", "Joint-space inertia matrix H(q), armature included.", "(3.5)",
+        FunctionSpec("inertia", f"Joint-space inertia matrix H(q), armature included, by the "
+                     f"{how['H']}.", "(3.5)",
                      [q_arg], [Output.from_matrix("H", hr, "kg m^2", "nxn, symmetric positive "
                                                   "definite")], locals=uses(hr)),
         FunctionSpec("coriolis", "C(q, qd) from the Christoffel symbols of H.", "(3.5), (5.41)",
                      [q_arg, qd_arg], [Output.from_matrix("C", c_mat, "kg m^2/s", "nxn")],
                      locals=uses(c_mat)),
-        FunctionSpec("coriolis_vector", "C(q, qd) qd.", "(3.5)", [q_arg, qd_arg],
-                     [Output.from_matrix("Cqd", cq, "N m", "n")], locals=uses(cq)),
-        FunctionSpec("inertia_dot", "dH/dt along qd.", "(5.41)", [q_arg, qd_arg],
+        FunctionSpec("coriolis_vector", "C(q, qd) qd" + (", by recursive Newton-Euler at "
+                     "qdd = 0 without gravity." if form == "recursive" else "."), "(3.5)",
+                     [q_arg, qd_arg], [Output.from_matrix("Cqd", cq, "N m", "n")],
+                     locals=uses(cq)),
+        FunctionSpec("inertia_dot", "dH/dt along qd" + (" (forward-mode derivative of the "
+                     "composite-rigid-body recursion)." if form == "recursive" else "."),
+                     "(5.41)", [q_arg, qd_arg],
                      [Output.from_matrix("Hdot", hdot, "kg m^2/s", "nxn")],
                      locals=uses(hdot)),
-        FunctionSpec("gravity", "g(q) = dP/dq.", "(3.5)", [q_arg],
-                     [Output.from_matrix("g", g, "N m", "n")]),
+        FunctionSpec("gravity", "g(q) = dP/dq" + (", by recursive Newton-Euler at qd = qdd "
+                     "= 0." if form == "recursive" else "."), "(3.5)", [q_arg],
+                     [Output.from_matrix("g", g, "N m", "n")], locals=uses(g)),
         FunctionSpec("potential_energy", "Potential energy P(q) of the links in gravity.",
                      "(3.5)", [q_arg], [Output.from_matrix("P", sp.Matrix([pe]), "J", "1")]),
         FunctionSpec("friction", "Joint friction f(qd): viscous plus Coulomb, separate values "
                      "for each direction, the Coulomb step smoothed by tanh(qd/v_s).",
                      "(3.5), APPENDIX", [qd_arg], [Output.from_matrix("f", fr, "N m", "n")]),
-        FunctionSpec("inverse_dynamics", "tau = H qdd + C qd + f + g + J_r^T F_r.", "(3.5)",
+        FunctionSpec("inverse_dynamics", f"tau = H qdd + C qd + f + g + J_r^T F_r, by "
+                     f"{how['ID']}.", "(3.5)",
                      [q_arg, qd_arg, qdd_arg, f_arg],
                      [Output.from_matrix("tau", tau_id, "N m", "n")], locals=uses(tau_id)),
-        FunctionSpec("forward_dynamics", "qdd = H^-1 (tau - C qd - f - g - J_r^T F_r), by an "
-                     "unrolled Cholesky factorisation of H.", "(3.5)",
+        FunctionSpec("forward_dynamics", "qdd = H^-1 (tau - C qd - f - g - J_r^T F_r), "
+                     + fd_doc + ".", "(3.5)",
                      [q_arg, qd_arg, tau_arg, f_arg],
-                     [Output.from_matrix("qdd", qdd_fd, "rad/s^2", "n")], locals=uses(qdd_fd)),
+                     [Output.from_matrix("qdd", qdd_fd, "rad/s^2", "n")],
+                     locals=uses(qdd_fd, pivots)),
     ]
-    # Guards: a NaN or Inf input (or one above 1e150) is refused, and so is v_s <= 0
-    # wherever the smoothed Coulomb step enters (v_s < 0 would turn friction into a motor).
+    _add_guards(functions, spec_ps, {"forward_dynamics": pivots})
+    return ModelSpec(name=name, doc=doc, source=source, params=spec_ps, functions=functions)
+
+
+def _add_guards(functions, spec_ps, pivots: dict) -> None:
+    """A NaN or Inf input or parameter (or one above 1e150) is refused, and so are
+    v_s <= 0 wherever the smoothed Coulomb step enters (v_s < 0 would turn friction into a
+    motor), a non-positive mass or armature, and, in the forward dynamics, an H that is not
+    positive definite (a pivot of its factorisation <= 0)."""
     v_s = _sym("v_s")
     for f in functions:
         inputs = [s for a in f.inputs for s in a.symbols]
@@ -400,7 +459,18 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
                                  "an input is NaN or infinite (or absurdly large)"))
         used = set().union(*(e.free_symbols for o in f.outputs for e in o.exprs),
                            *(e.free_symbols for _, e in f.locals))
+        ps = [p.symbol for p in spec_ps if p.symbol in used]
+        if ps:
+            f.guards.append(Guard("PARAMS_NOT_FINITE", 3, sp.Float(1e300) - sum(s**2 for s in ps),
+                                  "a parameter is NaN or infinite (or absurdly large)"))
+        positive = [s for s in ps if s.name.startswith(("m_", "Ja_"))]
+        if positive:
+            f.guards.append(Guard("MASS_NOT_POSITIVE", 4, sp.Min(*positive),
+                                  "parameters m_i (kg) and Ja_i (kg m^2) must be > 0"))
         if v_s in used:
             f.guards.append(Guard("V_S_NOT_POSITIVE", 2, v_s,
                                   "parameter v_s (rad/s) must be > 0"))
-    return ModelSpec(name=name, doc=doc, source=source, params=spec_params, functions=functions)
+        if f.name in pivots:
+            f.guards.append(Guard("H_NOT_POSITIVE_DEFINITE", 5, sp.Min(*pivots[f.name]),
+                                  "H(q) is not positive definite (inertia parameters that "
+                                  "are not a physical robot)"))
