@@ -202,11 +202,52 @@ def _is_zero(v):
 @dataclass
 class Motion:
     """Per joint frame: angular velocity and acceleration, the origin's velocity and
-    (classical) acceleration, all in the joint's own frame."""
+    (classical) acceleration, all in the joint's own frame, and U = [dw]x + [w]x^2, the
+    map from a point fixed in the link (from the origin) to its acceleration less the
+    origin's (Khalil's trick: one 3x3 shared by the centre of mass and the next joint)."""
     w: list
     dw: list
     v: list
     dv: list
+    U: list
+
+
+def _products(b: Builder, w):
+    """{(i, j): w_i w_j} for i <= j, each a local (or 0)."""
+    return {(i, j): b.scalar(w[i] * w[j], "_ww") for i in range(3) for j in range(i, 3)}
+
+
+def _u_matrix(b: Builder, w, dw):
+    ww = _products(b, w)
+    sq = {i: ww[i, i] for i in range(3)}
+    return sp.Matrix([
+        [-(sq[1] + sq[2]), ww[0, 1] - dw[2], ww[0, 2] + dw[1]],
+        [ww[0, 1] + dw[2], -(sq[0] + sq[2]), ww[1, 2] - dw[0]],
+        [ww[0, 2] - dw[1], ww[1, 2] + dw[0], -(sq[0] + sq[1])],
+    ]).applyfunc(lambda e: b.scalar(e, "_U") if e != 0 else e)
+
+
+def _gyroscopic(b: Builder, inertia, w):
+    """w x (I w) as a linear combination of the products w_i w_j (which U already has):
+    for a diagonal I it is ((I_zz - I_yy) w_y w_z, ...)."""
+    ww = _products(b, w)
+    out = []
+    for comp in _cross(w, inertia * w):
+        comp, total = sp.expand(comp), 0
+        for (i, j), product in ww.items():
+            monomial = sp.expand(w[i] * w[j])
+            if monomial != 0:
+                coeff = _coefficient(comp, monomial)
+                if coeff != 0:
+                    total += b.scalar(sp.factor_terms(coeff)) * product
+        out.append(total)
+    return sp.Matrix(out)
+
+
+def _coefficient(expr, monomial):
+    """Coefficient of the monomial (a product of two atoms, with a sign) in ``expr``."""
+    c, atoms = monomial.as_coeff_Mul()
+    return sp.Poly(expr, *sorted(atoms.free_symbols, key=str)).coeff_monomial(atoms) / c
 
 
 def forward_pass(b: Builder, ch: Chain, q, qd, qdd, base_acc, velocity=False) -> Motion:
@@ -215,12 +256,13 @@ def forward_pass(b: Builder, ch: Chain, q, qd, qdd, base_acc, velocity=False) ->
     origin ([0, 0, g0] puts gravity in, as an upward acceleration of the base)."""
     w, dw = sp.zeros(3, 1), sp.zeros(3, 1)
     v, dv = sp.zeros(3, 1), sp.Matrix(base_acc)
-    out = Motion([], [], [], [])
+    u = sp.zeros(3, 3)
+    out = Motion([], [], [], [], [])
     for i, jt in enumerate(ch.joints):
         # the parent's origin acceleration carried to this joint's origin (parent frame)
         a_here = dv
         if not _is_zero(jt.pos):
-            a_here = dv + _cross(dw, jt.pos) + _cross(w, b.vec(_cross(w, jt.pos)))
+            a_here = dv + u * jt.pos
             if velocity:
                 v = b.vec(v + _cross(w, jt.pos))
         if velocity:
@@ -230,10 +272,12 @@ def forward_pass(b: Builder, ch: Chain, q, qd, qdd, base_acc, velocity=False) ->
         dv = b.to_child(jt, q[i], b.vec(a_here))
         w = b.vec(wp + Z * qd[i])
         dw = b.vec(dwp + _zcross(wp, qd[i]) + Z * qdd[i])
+        u = _u_matrix(b, w, dw)
         out.w.append(w)
         out.dw.append(dw)
         out.v.append(v)
         out.dv.append(dv)
+        out.U.append(u)
     return out
 
 
@@ -253,14 +297,10 @@ def rnea(b: Builder, ch: Chain, q, qd, qdd, g0, wrench=None) -> list:
         w, dw, dv = mo.w[i], mo.dw[i], mo.dv[i]
         # inertial force and moment (about the centre of mass) of link i
         if jt.mass != 0:
-            acc_c = dv
-            if not _is_zero(jt.com):
-                acc_c = dv + _cross(dw, jt.com) + _cross(w, b.vec(_cross(w, jt.com)))
-            force = b.vec(jt.mass * b.vec(acc_c))
+            force = b.vec(jt.mass * b.vec(dv + mo.U[i] * jt.com))
         else:
             force = sp.zeros(3, 1)
-        iw = b.vec(jt.inertia * w)
-        moment = jt.inertia * dw + _cross(w, iw)
+        moment = jt.inertia * dw + _gyroscopic(b, jt.inertia, w)
         if i + 1 < n:                                  # the child's wrench, in this frame
             nxt, qn = ch.joints[i + 1], q[i + 1]
             f_c = b.to_parent(nxt, qn, f)
@@ -296,9 +336,9 @@ def _shift(mass, h, j, p):
     return h + mass * p, j_o
 
 
-def crba(b: Builder, ch: Chain, q) -> sp.Matrix:
-    """H by the composite-rigid-body algorithm; each joint's axis passes through its frame's
-    origin, so H_ii is the zz entry of the composite's inertia there."""
+def composites(b: Builder, ch: Chain, q):
+    """Mass, first moment and inertia about each joint frame's origin of the composite body
+    of links i..n, in frame i's axes (the composite-rigid-body recursion)."""
     n = len(ch.joints)
     own = [_about_origin(jt) for jt in ch.joints]
     mass = [b.scalar(m) for m, _, _ in own]
@@ -312,6 +352,30 @@ def crba(b: Builder, ch: Chain, q) -> sp.Matrix:
         mass[i] = b.scalar(mass[i] + mass[k])
         first[i] = b.vec(first[i] + h_k)
         inert[i] = b.mat(inert[i] + j_k)
+    return mass, first, inert
+
+
+def gravity(b: Builder, ch: Chain, q, g0) -> list:
+    """g(q) from the composites' first moments: joint i holds links i..n against gravity,
+    g_i = z . (h_i x a), with a = [0, 0, g0] of the base in frame i.  Exact where the
+    physics has zeros: a joint whose axis is vertical gets exactly 0, and a joint that
+    turns a composite about the axis its mass centre lies on never enters."""
+    n = len(ch.joints)
+    _, first, _ = composites(b, ch, q)
+    acc = sp.Matrix([0, 0, g0])
+    out = []
+    for i, jt in enumerate(ch.joints):
+        acc = b.to_child(jt, q[i], acc)
+        h = first[i]
+        out.append(b.scalar(h[0] * acc[1] - h[1] * acc[0]))
+    return out
+
+
+def crba(b: Builder, ch: Chain, q) -> sp.Matrix:
+    """H by the composite-rigid-body algorithm; each joint's axis passes through its frame's
+    origin, so H_ii is the zz entry of the composite's inertia there."""
+    n = len(ch.joints)
+    _, first, inert = composites(b, ch, q)
     h = sp.zeros(n, n)
     for j in range(n):
         h[j, j] = b.scalar(inert[j][2, 2] + ch.joints[j].armature)

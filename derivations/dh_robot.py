@@ -370,7 +370,7 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
         c_mat = christoffel(c_mat_dh, qd)
         hdot = rec.time_derivative(b, hr, dict(zip(q, qd)))
         cq = sp.Matrix(rec.rnea(b, ch, q, qd, zero, 0))
-        g = sp.Matrix(rec.rnea(b, ch, q, zero, zero, g0))
+        g = sp.Matrix(rec.gravity(b, ch, q, g0))
         jdot_qd = rec.flange_acceleration(b, ch, q, qd)
         tau_id = sp.Matrix(rec.rnea(b, ch, q, qd, qdd, g0, f_r)) + fr
         if forward == "ldl":
@@ -425,8 +425,8 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
                      "(5.41)", [q_arg, qd_arg],
                      [Output.from_matrix("Hdot", hdot, "kg m^2/s", "nxn")],
                      locals=uses(hdot)),
-        FunctionSpec("gravity", "g(q) = dP/dq" + (", by recursive Newton-Euler at qd = qdd "
-                     "= 0." if form == "recursive" else "."), "(3.5)", [q_arg],
+        FunctionSpec("gravity", "g(q) = dP/dq" + (", from the first moments of the "
+                     "composite rigid bodies." if form == "recursive" else "."), "(3.5)", [q_arg],
                      [Output.from_matrix("g", g, "N m", "n")], locals=uses(g)),
         FunctionSpec("potential_energy", "Potential energy P(q) of the links in gravity.",
                      "(3.5)", [q_arg], [Output.from_matrix("P", sp.Matrix([pe]), "J", "1")]),
@@ -448,10 +448,12 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
 
 
 def _add_guards(functions, spec_ps, pivots: dict) -> None:
-    """A NaN or Inf input or parameter (or one above 1e150) is refused, and so are
-    v_s <= 0 wherever the smoothed Coulomb step enters (v_s < 0 would turn friction into a
-    motor), a non-positive mass or armature, and, in the forward dynamics, an H that is not
-    positive definite (a pivot of its factorisation <= 0)."""
+    """Every function refuses a NaN or Inf input (or one above 1e150), and returns only
+    finite outputs: a NaN, infinite or huge parameter shows in them, so one check of the
+    outputs (cheaper than one of every parameter) names it.  Also refused: v_s <= 0
+    wherever the smoothed Coulomb step enters (v_s < 0 would turn friction into a motor),
+    a mass or armature <= 0 that the function uses, and, in the forward dynamics, an H that
+    is not positive definite (a pivot of its factorisation <= 0)."""
     v_s = _sym("v_s")
     for f in functions:
         inputs = [s for a in f.inputs for s in a.symbols]
@@ -460,9 +462,6 @@ def _add_guards(functions, spec_ps, pivots: dict) -> None:
         used = set().union(*(e.free_symbols for o in f.outputs for e in o.exprs),
                            *(e.free_symbols for _, e in f.locals))
         ps = [p.symbol for p in spec_ps if p.symbol in used]
-        if ps:
-            f.guards.append(Guard("PARAMS_NOT_FINITE", 3, sp.Float(1e300) - sum(s**2 for s in ps),
-                                  "a parameter is NaN or infinite (or absurdly large)"))
         positive = [s for s in ps if s.name.startswith(("m_", "Ja_"))]
         if positive:
             f.guards.append(Guard("MASS_NOT_POSITIVE", 4, sp.Min(*positive),
@@ -474,3 +473,10 @@ def _add_guards(functions, spec_ps, pivots: dict) -> None:
             f.guards.append(Guard("H_NOT_POSITIVE_DEFINITE", 5, sp.Min(*pivots[f.name]),
                                   "H(q) is not positive definite (inertia parameters that "
                                   "are not a physical robot)"))
+        if ps:
+            outs = list(dict.fromkeys(e for o in f.outputs for e in o.exprs))  # H: 21 of 36
+            # |sum of the outputs| is NaN or inf if any output is (n + 1 operations)
+            f.guards.append(Guard("PARAMS_NOT_FINITE", 3,
+                                  sp.Float(1e300) - sp.Abs(sp.Add(*outs)),
+                                  "a parameter is NaN, infinite or so large that the result "
+                                  "is not finite"))

@@ -28,12 +28,17 @@ def robot() -> dh_robot.DHRobot:
         gravity=p["gravity"]["g"], friction_velocity=1e-3)
 
 
+# The forward dynamics emitted: "ldl" (LDL^T of the composite-rigid-body H with the Newton-Euler
+# bias) or "aba" (articulated bodies); the one `hapgen bench` measures faster (README figures).
+FORWARD = "ldl"
+
+
 def derive():
-    return dh_robot.robot_spec(robot(), "puma560", "PUMA 560 kinematics and Lagrange dynamics "
-                               "(parameters in the struct).", SOURCE)
+    return dh_robot.robot_spec(robot(), "puma560", "PUMA 560 kinematics and recursive dynamics "
+                               "(parameters in the struct).", SOURCE, forward=FORWARD)
 
 
 def derive_folded():
-    return dh_robot.robot_spec(robot(), "puma560_folded", "PUMA 560 kinematics and Lagrange "
+    return dh_robot.robot_spec(robot(), "puma560_folded", "PUMA 560 kinematics and recursive "
                                "dynamics with the parameter values folded in (g0 and v_s stay "
-                               "in the struct).", SOURCE, folded=True)
+                               "in the struct).", SOURCE, folded=True, forward=FORWARD)
