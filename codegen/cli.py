@@ -55,8 +55,9 @@ def cmd_verify(args) -> int:
     handle.build()
     results = []
     if not args.no_symbolic:
-        from derivations import robot_identities
-        results += identities.torus_symbolic() + robot_identities.symbolic()
+        from derivations import recursive_identities, robot_identities
+        results += (identities.torus_symbolic() + robot_identities.symbolic()
+                    + recursive_identities.results())
     for model in args.model or sorted(identities.CHECKS):
         for ev in handle.evaluators(model, rebuild=False):
             if args.backend and ev.name not in args.backend:
