@@ -13,7 +13,11 @@ in the same row.  Backends:
 * ``numpy``     - the spec's expressions printed by sympy's NumPyPrinter
   (:class:`codegen.evaluate.SympyEvaluator`), called once on arrays of N points;
 * ``RNEA (C)``  - for the PUMA models: a plain numeric recursive Newton-Euler in C
-  (``runtime/reference/rnea.c``), for inverse dynamics, H, g, C qd and forward dynamics.
+  (``runtime/reference/rnea.c``), for inverse dynamics, H, g, C qd and forward dynamics;
+* ``SX peer (C)``, ``Pinocchio C++`` - for the PUMA models, the peers of those five
+  functions (codegen/peers.py, codegen/peers_bench.py): CasADi SX RNEA / CRBA / ABA through
+  CasADi's C, timed in one harness interleaved with our C, and Pinocchio in C++ (a row
+  "not built: <reason>" where the pin wheel's headers cannot be compiled here).
 
 Error: for each output array y (spec shape) at a point, ``max|y - y_ref| / max(max|y_ref|,
 1e-300)`` (normwise in the max norm, so that structural zeros do not divide by zero); the
@@ -46,10 +50,14 @@ import numpy as np
 
 from .evaluate import CasadiEvaluator, CEvaluator, DomainError, SympyEvaluator, _Base
 from .paths import BUILD, GENERATED, ROOT
+from .peers_bench import TIMING as PEER_TIMING
+from .peers_bench import peers_table
 
-BACKENDS = ("our C", "CasADi C", "CasADi VM", "numpy", "RNEA (C)")
+BACKENDS = ("our C", "CasADi C", "CasADi VM", "numpy", "RNEA (C)", "SX peer (C)",
+            "Pinocchio C++")
 COLOURS = {"our C": "tab:blue", "CasADi C": "tab:orange", "CasADi VM": "tab:green",
-           "numpy": "tab:red", "RNEA (C)": "tab:purple"}
+           "numpy": "tab:red", "RNEA (C)": "tab:purple", "SX peer (C)": "tab:brown",
+           "Pinocchio C++": "tab:olive"}
 ROBOT_MODELS = ("puma560", "puma560_folded")
 # spec function -> rnea_bench `which` (runtime/reference/rnea.h)
 RNEA_FUNCTIONS = {"inverse_dynamics": 0, "inertia": 1, "gravity": 2, "coriolis_vector": 3,
@@ -71,6 +79,7 @@ TIMING = {
                 "through a volatile pointer): batches of REPS calls at one domain point; "
                 "median, fastest, slowest batch",
 }
+TIMING.update(PEER_TIMING)
 
 
 # -- building ---------------------------------------------------------------------------
@@ -389,6 +398,10 @@ def measure_model(model: str, build_dir: Path, reps: int, points: int, batch: in
     numpy_ev, ref = SympyEvaluator(spec), Mpmath50(spec, digits)
     rnea = (Rnea(build_rnea(Path(build_dir) / "reference"))
             if model in ROBOT_MODELS else None)
+    peer = None
+    if model in ROBOT_MODELS:
+        from .peers_bench import Peers
+        peer = Peers(model, build_dir, log)
     bench = _bench_executable(build_dir, model, reps)
     log(f"{model}: {len(spec.functions)} functions, set-up {time.perf_counter() - t0:.1f} s")
 
@@ -451,6 +464,8 @@ def measure_model(model: str, build_dir: Path, reps: int, points: int, batch: in
                              "H by n recursions" if f.name == "inertia" else
                              "Cholesky of H from n recursions" if f.name == "forward_dynamics"
                              else ""))
+        if peer is not None and f.name in RNEA_FUNCTIONS:
+            rows += peer.rows(f, pts, refs, skipped, reps)
     log(f"{model}: done in {time.perf_counter() - t0:.1f} s")
     return rows
 
@@ -621,12 +636,19 @@ def write_report(out_dir, models=None, reps: int = 2000, points: int = 20,
            "The C figures time repeated calls on one input (warm caches); the batched "
            "figures amortise one Python call over N points, which the C figures do not need.",
            "", "## Summary", "", "Time ratio: geometric mean over the functions of ns / ns "
-           "of our C (> 1: slower than our C); RNEA (C) over its functions only (inverse "
-           "dynamics, H, g, C qd, forward dynamics).", "",
+           "of our C (> 1: slower than our C); RNEA (C) and the peers over their functions "
+           "only (inverse dynamics, H, g, C qd, forward dynamics).", "",
            summary_table(summary), ""]
     for m in models:
         md += [f"## {m}", "", f"![{m}: ns/call against worst relative error]({m}.png)", "",
                _model_table(rows, m), ""]
+        table = peers_table(rows, m)
+        if table:
+            md += [f"### {m}: peers", "", "Our C against the peers on the same functions "
+                   "and points; 'ours ns (same run)' is our C timed in the SX peer's harness, "
+                   "interleaved with it, and both ratios use it (> 1: the peer is faster). "
+                   "Ops: sympy count_ops of our C; arithmetic SX instructions of the peer.",
+                   "", table, ""]
     path = out_dir / "report.md"
     path.write_text("\n".join(md))
     log(f"wrote {path} (+ bench.csv, bench.json, {len(models)} PNG) in "

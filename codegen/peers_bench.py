@@ -297,3 +297,100 @@ def pinocchio_run(exe: Path, robot, function_points, reps: int, out_dir: Path) -
         out = np.array(r["out"], float)
         r["out"] = out.reshape(n, n).T if r["function"] == "inertia" else out   # column-major
     return rows
+
+
+# -- rows of the speed-against-error report (codegen/bench_report.py) ----------------------
+
+SX_BACKEND, PIN_BACKEND = "SX peer (C)", "Pinocchio C++"
+TIMING = {
+    SX_BACKEND: "CasADi SX RNEA / CRBA / ABA (codegen/peers.py; symbolic parameters for "
+                "puma560, folded for puma560_folded) through CasADi's C generator, cc -O3 "
+                "-DNDEBUG; timed by peers_bench_<model> interleaved batch by batch with our C "
+                "(linked as bench_<model> links it) at the first error point: 15 batches of "
+                "REPS calls; median, fastest, slowest batch",
+    PIN_BACKEND: "runtime/reference/pinocchio_bench.cpp (g++ -O3 -DNDEBUG, header-only "
+                 "Pinocchio of the pin wheel): rnea (+ friction, flange wrench as fext), "
+                 "rnea at qdd = 0 without gravity, computeGeneralizedGravity, crba (+ lower "
+                 "triangle), aba (fext); 15 batches of REPS calls at the first error point; "
+                 "errors from the same binary's outputs",
+}
+
+
+class Peers:
+    """The two peers of one robot model, built once; :meth:`rows` measures one function."""
+
+    def __init__(self, model: str, build_dir: Path, log=print):
+        self.model, self.robot = model, robot_of(model)
+        out = Path(build_dir) / "peers"
+        self.out = out
+        self.exe = build_harness(model, build_dir, out)
+        lib, self.fns = build_sx_peer(model, out)
+        self.sx = peers.CasadiPeer(self.robot, model, PEER_MODELS[model], library=lib)
+        self.pin_exe, self.pin_reason = build_pinocchio(out)
+        if self.pin_exe is None:
+            log(f"{model}: Pinocchio C++ not built: {self.pin_reason}")
+
+    def rows(self, f, pts, refs, skipped, reps) -> list[dict]:
+        from .bench_report import _row, _worst, rel_error
+        nan3 = (float("nan"),) * 3
+        n, fname = self.robot.n, f.name
+        if not pts:
+            return [_row(self.model, fname, b, note="no error point") for b in
+                    (SX_BACKEND, PIN_BACKEND)]
+        err, refused = _worst(self.sx.call, fname, pts, refs)
+        h = harness_run(self.exe, [(fname, pack(n, pts[0]))], reps)[0]
+        fn = self.fns[fname]
+        sx = _row(self.model, fname, SX_BACKEND, (h["peer_ns"], h["peer_ns_min"],
+                                                  h["peer_ns_max"]), err, arithmetic(fn),
+                  len(pts), skipped, refused, 15 * reps,
+                  f"{fn.n_instructions()} CasADi instructions")
+        sx["ours_ns_same_run"] = h["ours_ns"]
+        if self.pin_exe is None:
+            pin = _row(self.model, fname, PIN_BACKEND, nan3, note=f"not built: "
+                       f"{self.pin_reason}")
+        else:
+            outs = pinocchio_run(self.pin_exe, self.robot, [(fname, pack(n, x)) for x in pts],
+                                 1, self.out)
+            worst = max(rel_error([o["out"]], y) for o, y in zip(outs, refs))
+            t = pinocchio_run(self.pin_exe, self.robot, [(fname, pack(n, pts[0]))], reps,
+                              self.out)[0]
+            pin = _row(self.model, fname, PIN_BACKEND, (t["ns"], t["ns_min"], t["ns_max"]),
+                       worst, None, len(pts), skipped, 0, 15 * reps)
+            pin["ours_ns_same_run"] = h["ours_ns"]
+        return [sx, pin]
+
+
+def arithmetic(fn) -> int:
+    return peers.arithmetic_ops(fn)
+
+
+def _ratio(a, b) -> str:
+    return f"{a / b:.3g}" if a == a and b == b and b > 0 else "-"
+
+
+def peers_table(rows: list[dict], model: str) -> str:
+    """Markdown: per function, our C against the SX peer and Pinocchio C++ (ns, ratio
+    ours / peer with ours from the same harness run as the SX peer, operation counts,
+    errors)."""
+    sel = [r for r in rows if r["model"] == model]
+    by = {(r["function"], r["backend"]): r for r in sel}
+    funcs = [f for f in peers.FUNCTIONS if (f, SX_BACKEND) in by]
+    if not funcs:
+        return ""
+    lines = ["| function | ours ns (same run) | SX peer ns | Pinocchio C++ ns | ours / SX peer "
+             "| ours / Pinocchio | ours ops | SX peer ops | ours err | SX peer err | "
+             "Pinocchio err |", "|" + "---|" * 11]
+    notes = []
+    for f in funcs:
+        o, s, p = by.get((f, "our C")), by[(f, SX_BACKEND)], by[(f, PIN_BACKEND)]
+        ours = s.get("ours_ns_same_run", float("nan"))
+        fmt = (lambda v: "-" if v != v else f"{v:.4g}")
+        err = (lambda r: "-" if r is None or r["worst_rel_err"] != r["worst_rel_err"]
+               else f"{r['worst_rel_err']:.1e}")
+        lines.append(f"| {f} | {fmt(ours)} | {fmt(s['ns_median'])} | {fmt(p['ns_median'])} | "
+                     f"{_ratio(ours, s['ns_median'])} | {_ratio(ours, p['ns_median'])} | "
+                     f"{(o or {}).get('ops') or '-'} | {s['ops']} | {err(o)} | {err(s)} | "
+                     f"{err(p)} |")
+        if p["note"]:
+            notes.append(f"{f} (Pinocchio C++): {p['note']}")
+    return "\n".join(lines + ([""] + [f"- {n}" for n in sorted(set(notes))] if notes else []))
