@@ -40,6 +40,7 @@ def cmd_build(args) -> int:
     return 0
 
 
+PEER_MODELS = ("puma560", "puma560_folded")   # robot models with peers (codegen/peers_bench.py)
 SLOW_BACKENDS = {"sympy->numpy": 100}   # points at most, for the large robot models
 MODEL_POINTS = {"dumbbell": 60}         # points at most: 75 identities x 9 modes each
 
@@ -126,6 +127,15 @@ def cmd_bench(args) -> int:
                          f"{r['max_abs_diff']:.1e} | {r['max_abs_output']:.1e} |")
         (out_dir / f"{model}.json").write_text(json.dumps(rows, indent=1) + "\n")
     report = "\n".join(lines) + "\n"
+    peer_models = [m for m in args.model or sorted(models.MODELS) if m in PEER_MODELS]
+    if peer_models and not args.no_peers:
+        from .peers_bench import bench_rows, bench_table
+        rows = [r for m in peer_models for r in bench_rows(m, BUILD, args.reps)]
+        (out_dir / "peers.json").write_text(json.dumps(rows, indent=1) + "\n")
+        report += ("\nPeers (codegen/peers.py): our C and the CasADi SX RNEA / CRBA / ABA "
+                   "in one harness, interleaved; Pinocchio C++; ns per call (median of 15 "
+                   "batches), one seeded domain point; ratio > 1: the peer is faster.\n\n"
+                   + bench_table(rows) + "\n")
     (out_dir / "report.md").write_text(report)
     print(report + f"\n(written to {out_dir}/report.md and <model>.json)")
     return 0
@@ -227,13 +237,15 @@ def main(argv=None) -> int:
     bn.add_argument("--model", action="append", choices=sorted(models.MODELS))
     bn.add_argument("--report", metavar="DIR", help="write the speed-against-error report "
                     "(report.md, bench.csv, bench.json, <model>.png) into DIR: every backend "
-                    "(our C, CasADi C, CasADi VM, numpy, numeric RNEA) against mpmath")
+                    "(our C, CasADi C, CasADi VM, numpy, numeric RNEA, PUMA peers) against mpmath")
     bn.add_argument("--points", type=int, default=20,
                     help="random points per function for the error of --report (default 20)")
     bn.add_argument("--quick", action="store_true",
                     help="--report: the integrators on fewer steps and shorter runs")
     bn.add_argument("--functions-only", action="store_true",
                     help="--report: only the functions (no integrators, no wall map)")
+    bn.add_argument("--no-peers", action="store_true",
+                    help="without the PUMA peers (CasADi SX RNEA/CRBA/ABA, Pinocchio C++)")
     bn.set_defaults(fn=cmd_bench)
 
     d = sub.add_parser("drift", help="energy, momentum and constraint drift of every "

@@ -394,3 +394,50 @@ def peers_table(rows: list[dict], model: str) -> str:
         if p["note"]:
             notes.append(f"{f} (Pinocchio C++): {p['note']}")
     return "\n".join(lines + ([""] + [f"- {n}" for n in sorted(set(notes))] if notes else []))
+
+
+def bench_rows(model: str, build_dir: Path, reps: int, seed: int = 0, log=print) -> list[dict]:
+    """`hapgen bench`: per peer function at one seeded domain point (q in [-pi, pi] rad,
+    qd in [-2, 2] rad/s, qdd in [-5, 5] rad/s^2, tau and F_r in [-20, 20]): ns of our C and
+    the SX peer (same harness, interleaved) and of Pinocchio C++, operation counts, and the
+    largest output differences from our C."""
+    pe = Peers(model, build_dir, log)
+    n = pe.robot.n
+    rng = np.random.default_rng(seed)
+    x = np.concatenate([rng.uniform(-np.pi, np.pi, n), rng.uniform(-2, 2, n),
+                        rng.uniform(-5, 5, n), rng.uniform(-20, 20, 6)])
+    x3 = {f: x if "qdd" in ins else np.concatenate([x[:2 * n], 4 * x[2 * n:3 * n], x[3 * n:]])
+          for f, ins in peers.FUNCTIONS.items()}          # tau in [-20, 20] for FD
+    pts = [(f, x3[f]) for f in peers.FUNCTIONS]
+    h = {r["function"]: r for r in harness_run(pe.exe, pts, reps)}
+    p = ({r["function"]: r for r in pinocchio_run(pe.pin_exe, pe.robot, pts, reps, pe.out)}
+         if pe.pin_exe is not None else {})
+    from . import handle
+    ours = handle.load(model, build_dir, rebuild=False)
+    rows = []
+    for f, ins in peers.FUNCTIONS.items():
+        args = [x3[f][k * n:(k + 1) * n] if k < 3 else x3[f][3 * n:] for k in range(len(ins))]
+        y = ours.call(f, *args)[0]
+        r = {"model": model, "function": f, "ours_ns": h[f]["ours_ns"],
+             "sx_ns": h[f]["peer_ns"], "sx_ops": arithmetic(pe.fns[f]),
+             "sx_diff": h[f]["max_abs_diff"], "max_abs_output": h[f]["max_abs_output"],
+             "pin_ns": p[f]["ns"] if p else None,
+             "pin_diff": float(np.abs(p[f]["out"] - y).max()) if p else None,
+             "pin_note": "" if p else f"not built: {pe.pin_reason}"}
+        rows.append(r)
+    return rows
+
+
+def bench_table(rows: list[dict]) -> str:
+    lines = ["| model | function | ours ns | SX peer ns | Pinocchio C++ ns | ours / SX | "
+             "ours / Pinocchio | SX peer ops | max abs diff SX | max abs diff Pinocchio | "
+             "max abs output |", "|" + "---|" * 11]
+    for r in rows:
+        pin_ns = r["pin_ns"] if r["pin_ns"] is not None else float("nan")
+        pin_cell = f"{pin_ns:.0f}" if r["pin_ns"] is not None else r["pin_note"]
+        pdiff = f"{r['pin_diff']:.1e}" if r["pin_diff"] is not None else "-"
+        lines.append(f"| {r['model']} | {r['function']} | {r['ours_ns']:.0f} | "
+                     f"{r['sx_ns']:.0f} | {pin_cell} | {_ratio(r['ours_ns'], r['sx_ns'])} | "
+                     f"{_ratio(r['ours_ns'], pin_ns)} | {r['sx_ops']} | {r['sx_diff']:.1e} | "
+                     f"{pdiff} | {r['max_abs_output']:.1e} |")
+    return "\n".join(lines)
