@@ -503,3 +503,26 @@ class CasadiPeer:
         res = np.array(self.fns[function](*[np.asarray(x, float).reshape(-1) for x in inputs],
                                            self.p).full())
         return [res.reshape(n, n).T if function == "inertia" else res.reshape(-1)]
+
+
+def main(argv=None) -> int:
+    """``python3 -m codegen.peers [--out DIR]``: emit the C of both PUMA peers (symbolic
+    parameters, folded) into DIR (default build/peers) and print their operation counts."""
+    import argparse
+
+    from derivations import puma560
+
+    from .paths import BUILD
+    ap = argparse.ArgumentParser(prog="codegen.peers", description=main.__doc__)
+    ap.add_argument("--out", type=Path, default=BUILD / "peers")
+    args = ap.parse_args(argv)
+    for model, symbolic in (("puma560", True), ("puma560_folded", False)):
+        fns = casadi_functions(puma560.robot(), model, symbolic)
+        c, h = emit_c(fns, args.out, f"peers_{model}")
+        counts = ", ".join(f"{k} {arithmetic_ops(f)}" for k, f in fns.items())
+        print(f"{c} (+ {h.name}): arithmetic SX operations: {counts}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -161,7 +161,8 @@ _HARNESS_TAIL = r"""        if (which < 0) { printf("{\"function\": \"%%s\", \"e
 def _harness_source(model: str, n: int) -> str:
     ours, peer, sel = [], [], []
     for k, (fname, nin, call, size) in enumerate(_HARNESS_CASES):
-        sel.append(f'        if (!strcmp(fn, "{fname}")) {{ which = {k}; m = {size}; nin = {nin}; }}')
+        sel.append(f'        if (!strcmp(fn, "{fname}")) '
+                   f'{{ which = {k}; m = {size}; nin = {nin}; }}')
         ours.append(f"    case {k}: {call.format(model=model)}; break;")
         peer.append(f"    case {k}: {model}_{fname}_peer(arg, res, iw, w, 0); break;")
     macros = ("#define OURS(k) do { switch (k) {\\\n" + "\\\n".join(ours) + "\\\n} } while (0)\n"

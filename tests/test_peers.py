@@ -192,7 +192,7 @@ def test_forward_dynamics_inverts_inverse_dynamics(generated):
         tau = generated.call("inverse_dynamics", x["q"], x["qd"], x["qdd"], x["F_r"])[0]
         qdd = generated.call("forward_dynamics", x["q"], x["qd"], tau, x["F_r"])[0]
         worst = max(worst, rel_err(qdd, x["qdd"]))
-    assert worst <= 1e-11, f"{worst:.1e}"
+    assert worst <= BOUND, f"{worst:.1e}"
 
 
 # -- robustness of the bench integration ---------------------------------------------------
@@ -229,3 +229,19 @@ def test_unknown_function_names_the_expected_ones(pinocchio_puma):
         pinocchio_puma.call("inverse_dynamic", np.zeros(6))
     with pytest.raises(KeyError, match="puma560"):
         peers_bench.robot_of("torus")
+
+
+def test_report_rows_without_pinocchio_cpp(monkeypatch, build_dir, pinocchio_puma):
+    """The report's peer rows when the C++ build is impossible: the SX peer is timed and
+    checked, Pinocchio C++ is a row that says why, and the peers table shows it."""
+    monkeypatch.setattr(peers_bench, "build_pinocchio", lambda out: (None, "no compiler"))
+    pe = peers_bench.Peers("puma560", build_dir, log=lambda *a: None)
+    spec = handle.spec("puma560")
+    pts = [[x["q"]] for x in states(3, 51)]
+    refs = [pinocchio_puma.call("gravity", *x) for x in pts]
+    sx, pin_row = pe.rows(spec.function("gravity"), pts, refs, 0, reps=10)
+    assert sx["backend"] == peers_bench.SX_BACKEND and sx["worst_rel_err"] <= BOUND
+    assert 0 < sx["ns_median"] < 1e6 and 0 < sx["ours_ns_same_run"] < 1e6 and sx["ops"] > 50
+    assert pin_row["note"] == "not built: no compiler" and np.isnan(pin_row["ns_median"])
+    table = peers_bench.peers_table([sx, pin_row], "puma560")
+    assert "| gravity |" in table and "not built: no compiler" in table
