@@ -646,7 +646,9 @@ def write_report(out_dir, models=None, reps: int = 2000, points: int = 20,
         if table:
             md += [f"### {m}: peers", "", "Our C against the peers on the same functions "
                    "and points; 'ours ns (same run)' is our C timed in the SX peer's harness, "
-                   "interleaved with it, and both ratios use it (> 1: the peer is faster). "
+                   "interleaved with it, and both ratios use it (> 1: the peer is faster); "
+                   "'fastest batches': the same ratios of the fastest of the 15 batches, the "
+                   "figure least disturbed by other load on the machine. "
                    "Ops: sympy count_ops of our C; arithmetic SX instructions of the peer.",
                    "", table, ""]
     path = out_dir / "report.md"

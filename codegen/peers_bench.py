@@ -345,7 +345,7 @@ class Peers:
                                                   h["peer_ns_max"]), err, arithmetic(fn),
                   len(pts), skipped, refused, 15 * reps,
                   f"{fn.n_instructions()} CasADi instructions")
-        sx["ours_ns_same_run"] = h["ours_ns"]
+        sx["ours_ns_same_run"], sx["ours_ns_same_run_min"] = h["ours_ns"], h["ours_ns_min"]
         if self.pin_exe is None:
             pin = _row(self.model, fname, PIN_BACKEND, nan3, note=f"not built: "
                        f"{self.pin_reason}")
@@ -357,7 +357,7 @@ class Peers:
                               self.out)[0]
             pin = _row(self.model, fname, PIN_BACKEND, (t["ns"], t["ns_min"], t["ns_max"]),
                        worst, None, len(pts), skipped, 0, 15 * reps)
-            pin["ours_ns_same_run"] = h["ours_ns"]
+            pin["ours_ns_same_run"], pin["ours_ns_same_run_min"] = h["ours_ns"], h["ours_ns_min"]
         return [sx, pin]
 
 
@@ -379,17 +379,19 @@ def peers_table(rows: list[dict], model: str) -> str:
     if not funcs:
         return ""
     lines = ["| function | ours ns (same run) | SX peer ns | Pinocchio C++ ns | ours / SX peer "
-             "| ours / Pinocchio | ours ops | SX peer ops | ours err | SX peer err | "
-             "Pinocchio err |", "|" + "---|" * 11]
+             "| ours / Pinocchio | same, fastest batches | ours ops | SX peer ops | ours err | "
+             "SX peer err | Pinocchio err |", "|" + "---|" * 12]
     notes = []
     for f in funcs:
         o, s, p = by.get((f, "our C")), by[(f, SX_BACKEND)], by[(f, PIN_BACKEND)]
         ours = s.get("ours_ns_same_run", float("nan"))
+        fast = s.get("ours_ns_same_run_min", float("nan"))    # least disturbed by load
         fmt = (lambda v: "-" if v != v else f"{v:.4g}")
         err = (lambda r: "-" if r is None or r["worst_rel_err"] != r["worst_rel_err"]
                else f"{r['worst_rel_err']:.1e}")
         lines.append(f"| {f} | {fmt(ours)} | {fmt(s['ns_median'])} | {fmt(p['ns_median'])} | "
                      f"{_ratio(ours, s['ns_median'])} | {_ratio(ours, p['ns_median'])} | "
+                     f"{_ratio(fast, s['ns_min'])}, {_ratio(fast, p['ns_min'])} | "
                      f"{(o or {}).get('ops') or '-'} | {s['ops']} | {err(o)} | {err(s)} | "
                      f"{err(p)} |")
         if p["note"]:
