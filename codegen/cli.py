@@ -110,10 +110,12 @@ def cmd_bench(args) -> int:
     lines = ["| model | function | ours ns/call (min-max) | CasADi C ns/call (min-max) | "
              "ours ops | CasADi instr. | max abs diff | max abs output |",
              "|---|---|---|---|---|---|---|---|"]
+    ours_ops = {}
     for model in args.model or sorted(models.MODELS):
         run = subprocess.run([str(BUILD / f"bench_{model}"), str(args.reps)], check=True,
                              capture_output=True, text=True)
         rows = [json.loads(line) for line in run.stdout.splitlines() if line.strip()]
+        ours_ops.update({(model, r["function"]): r["ours_ops"] for r in rows})
         for r in rows:
             fn = ca.Function.load(str(GENERATED / model / "casadi" / f"{model}_{r['function']}_ca.casadi"))
             r["casadi_instructions"] = int(fn.n_instructions())
@@ -135,7 +137,7 @@ def cmd_bench(args) -> int:
         report += ("\nPeers (codegen/peers.py): our C and the CasADi SX RNEA / CRBA / ABA "
                    "in one harness, interleaved; Pinocchio C++; ns per call (median of 15 "
                    "batches), one seeded domain point; ratio > 1: the peer is faster.\n\n"
-                   + bench_table(rows) + "\n")
+                   + bench_table(rows, ours_ops) + "\n")
     (out_dir / "report.md").write_text(report)
     print(report + f"\n(written to {out_dir}/report.md and <model>.json)")
     return 0

@@ -431,16 +431,20 @@ def bench_rows(model: str, build_dir: Path, reps: int, seed: int = 0, log=print)
     return rows
 
 
-def bench_table(rows: list[dict]) -> str:
+def bench_table(rows: list[dict], ours_ops=None) -> str:
+    """Markdown of :func:`bench_rows`; ``ours_ops``: {(model, function): our op count}."""
+    ours_ops = ours_ops or {}
     lines = ["| model | function | ours ns | SX peer ns | Pinocchio C++ ns | ours / SX | "
-             "ours / Pinocchio | SX peer ops | max abs diff SX | max abs diff Pinocchio | "
-             "max abs output |", "|" + "---|" * 11]
+             "ours / Pinocchio | ours ops | SX peer ops | max abs diff SX | max abs diff "
+             "Pinocchio | max abs output |", "|" + "---|" * 12]
     for r in rows:
         pin_ns = r["pin_ns"] if r["pin_ns"] is not None else float("nan")
         pin_cell = f"{pin_ns:.0f}" if r["pin_ns"] is not None else r["pin_note"]
         pdiff = f"{r['pin_diff']:.1e}" if r["pin_diff"] is not None else "-"
         lines.append(f"| {r['model']} | {r['function']} | {r['ours_ns']:.0f} | "
                      f"{r['sx_ns']:.0f} | {pin_cell} | {_ratio(r['ours_ns'], r['sx_ns'])} | "
-                     f"{_ratio(r['ours_ns'], pin_ns)} | {r['sx_ops']} | {r['sx_diff']:.1e} | "
+                     f"{_ratio(r['ours_ns'], pin_ns)} | "
+                     f"{ours_ops.get((r['model'], r['function']), '-')} | {r['sx_ops']} | "
+                     f"{r['sx_diff']:.1e} | "
                      f"{pdiff} | {r['max_abs_output']:.1e} |")
     return "\n".join(lines)
