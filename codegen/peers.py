@@ -13,8 +13,10 @@ revolute-z joints, as Pinocchio does.
 * :func:`casadi_functions` - RNEA, C qd, g, CRBA and ABA written generically on spatial
   vectors in CasADi SX, as Featherstone and Pinocchio do them (motion [v; w], force
   [f; n], rigid inertias as (m, h = m c, I about the frame origin), articulated inertias
-  6 x 6), for a symbolic parameter vector in the order of ``dh_robot.params(robot)`` or
-  with the numbers folded in.  :func:`emit_c` passes them through CasADi's C generator.
+  6 x 6), for a parameter vector ``p`` of the names given (by default every parameter, in
+  the order of ``dh_robot.params(robot)``; for a generated model, the names of its struct),
+  the numbers of all others folded in.  :func:`emit_c` passes them through CasADi's C
+  generator.
 
 Conventions (those of ``dh_robot.link_transforms``): standard DH
 T_{i-1,i} = Rz(q_i + offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i), link i's parameters in frame i,
@@ -261,20 +263,29 @@ class _Rigid:
 
 # -- CasADi SX: the robot and the algorithms -----------------------------------------------
 
+FOLDED = ("g0", "v_s")      # what the folded models keep in their struct
+
+
+def param_values(robot) -> dict:
+    """{name: value} of every parameter of ``dh_robot.params(robot)`` (SI units)."""
+    from derivations import dh_robot
+    return {p.name: float(p.default) for p in dh_robot.params(robot)}
+
+
 class SXRobot:
-    """A DHRobot with its parameters as CasADi SX: ``symbolic=True``, every parameter an
-    entry of ``self.p`` (order of ``dh_robot.params(robot)``); else the numbers folded in
-    except the names in ``kept`` (by default g0 and v_s, as in the folded spec), which stay
-    in ``self.p`` in that order."""
+    """A DHRobot with its parameters as CasADi SX: the names in ``free`` (default: all, in
+    the order of ``dh_robot.params(robot)``) are the entries of ``self.p`` in that order;
+    every other parameter is its number, folded in."""
 
-    def __init__(self, robot, symbolic: bool = True, kept=("g0", "v_s")):
-        from derivations import dh_robot
-
+    def __init__(self, robot, free=None):
         ca = _ca()
         self.robot = robot
-        names = [p.name for p in dh_robot.params(robot)]
-        values = {p.name: float(p.default) for p in dh_robot.params(robot)}
-        free = names if symbolic else [n for n in names if n in kept]
+        values = param_values(robot)
+        free = list(values) if free is None else list(free)
+        unknown = [k for k in free if k not in values]
+        if unknown:
+            raise KeyError(f"free: {unknown} are not parameters of {robot.name}; expected "
+                           f"names of dh_robot.params(robot), e.g. {list(values)[:4]}")
         self.param_names = free
         self.p = ca.SX.sym("p", len(free))
         sym = {name: self.p[k] for k, name in enumerate(free)}
@@ -439,12 +450,13 @@ def _x_motion_inv(r, p):
                       ca.horzcat(ca.SX.zeros(3, 3), r.T))
 
 
-def casadi_functions(robot, name: str, symbolic: bool = True, kept=("g0", "v_s")) -> dict:
+def casadi_functions(robot, name: str, free=None) -> dict:
     """{spec function: casadi.Function ``<name>_<function>_peer``}, inputs as the spec's
-    (q, qd, ... as column vectors) then ``p``, one output with the spec's name and shape
-    (H n x n; CasADi stores it column-major, H is symmetric)."""
+    (q, qd, ... as column vectors) then ``p`` (the parameters named in ``free``, see
+    :class:`SXRobot`), one output with the spec's name and shape (H n x n; CasADi stores it
+    column-major, H is symmetric)."""
     ca = _ca()
-    sx = SXRobot(robot, symbolic, kept)
+    sx = SXRobot(robot, free)
     n = robot.n
     args = {"q": ca.SX.sym("q", n), "qd": ca.SX.sym("qd", n), "qdd": ca.SX.sym("qdd", n),
             "tau": ca.SX.sym("tau", n), "F_r": ca.SX.sym("F_r", 6)}
@@ -487,16 +499,13 @@ class CasadiPeer:
     ``library``: their generated C compiled, via ``casadi.external``), with the spec's output
     shapes; ``params``: the parameter vector (default: the robot's values)."""
 
-    def __init__(self, robot, name: str, symbolic: bool = True, library: Path | None = None,
-                 kept=("g0", "v_s")):
-        from derivations import dh_robot
+    def __init__(self, robot, name: str, free=None, library: Path | None = None):
         ca = _ca()
-        self.robot, self.fns = robot, casadi_functions(robot, name, symbolic, kept)
+        self.robot, self.fns = robot, casadi_functions(robot, name, free)
         if library is not None:
             self.fns = {k: ca.external(f.name(), str(library)) for k, f in self.fns.items()}
-        values = {p.name: float(p.default) for p in dh_robot.params(robot)}
-        names = [p.name for p in dh_robot.params(robot)] if symbolic else list(kept)
-        self.p = np.array([values[k] for k in names])
+        values = param_values(robot)
+        self.p = np.array([values[k] for k in (values if free is None else free)])
 
     def call(self, function: str, *inputs) -> list[np.ndarray]:
         n = self.robot.n
@@ -506,8 +515,9 @@ class CasadiPeer:
 
 
 def main(argv=None) -> int:
-    """``python3 -m codegen.peers [--out DIR]``: emit the C of both PUMA peers (symbolic
-    parameters, folded) into DIR (default build/peers) and print their operation counts."""
+    """``python3 -m codegen.peers [--out DIR]``: emit the C of both PUMA peers (the
+    parameters of the puma560 and of the puma560_folded struct) into DIR (default
+    build/peers) and print their operation counts."""
     import argparse
 
     from derivations import puma560
@@ -516,8 +526,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="codegen.peers", description=main.__doc__)
     ap.add_argument("--out", type=Path, default=BUILD / "peers")
     args = ap.parse_args(argv)
-    for model, symbolic in (("puma560", True), ("puma560_folded", False)):
-        fns = casadi_functions(puma560.robot(), model, symbolic)
+    from . import handle
+    for model in ("puma560", "puma560_folded"):
+        free = [p.name for p in handle.spec(model).params]
+        fns = casadi_functions(puma560.robot(), model, free)
         c, h = emit_c(fns, args.out, f"peers_{model}")
         counts = ", ".join(f"{k} {arithmetic_ops(f)}" for k, f in fns.items())
         print(f"{c} (+ {h.name}): arithmetic SX operations: {counts}")

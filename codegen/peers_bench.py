@@ -2,8 +2,9 @@
 
 * :func:`build_sx_peer` - the CasADi SX peers (RNEA, C qd, g, CRBA, ABA) of a robot model
   through CasADi's C generator, compiled like the bench (``cc -std=c99 -O3 -DNDEBUG``) into
-  ``<out>/libpeers_<model>.so``; the symbolic-parameter peer for ``puma560``, the folded
-  one (g0 and v_s kept, as the folded spec) for ``puma560_folded``;
+  ``<out>/libpeers_<model>.so``, its parameter vector the model's struct (``puma560``:
+  the parameters, ``puma560_folded``: g0 and v_s, the rest folded in), so that the same
+  ``<model>_params`` serves our C and the peer;
 * :func:`build_harness` - one C executable that links ``libhapgen_<model>.so`` (our C, as
   ``bench_<model>`` does) and the peer library, and times both at the same input,
   interleaved batch by batch (15 batches of REPS calls, median, fastest, slowest);
@@ -34,7 +35,13 @@ CXX_FLAGS = ["-std=c++17", "-O3", "-DNDEBUG"]
 PIN_DEFINES = ["-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",
                "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "-DBOOST_FUSION_INVOKE_MAX_ARITY=12"]
 PIN_SOURCE = ROOT / "runtime" / "reference" / "pinocchio_bench.cpp"
-PEER_MODELS = {"puma560": True, "puma560_folded": False}     # model -> symbolic parameters
+PEER_MODELS = ("puma560", "puma560_folded")       # the DH-robot models with peers
+
+
+def struct_names(model: str) -> list[str]:
+    """The parameter names of the generated ``<model>_params`` struct, in order."""
+    from . import handle
+    return [p.name for p in handle.spec(model).params]
 
 
 def robot_of(model: str):
@@ -59,7 +66,7 @@ def _mark(target: Path, stamp: str) -> None:
 def build_sx_peer(model: str, out_dir: Path) -> tuple[Path, dict]:
     """(library, {function: casadi.Function}) of the SX peer of ``model``."""
     import casadi
-    fns = peers.casadi_functions(robot_of(model), model, symbolic=PEER_MODELS[model])
+    fns = peers.casadi_functions(robot_of(model), model, struct_names(model))
     out_dir = Path(out_dir)
     lib = out_dir / f"libpeers_{model}.so"
     stamp = hashlib.sha256(("".join(f.serialize() for f in fns.values()) + casadi.__version__
@@ -304,8 +311,8 @@ def pinocchio_run(exe: Path, robot, function_points, reps: int, out_dir: Path) -
 
 SX_BACKEND, PIN_BACKEND = "SX peer (C)", "Pinocchio C++"
 TIMING = {
-    SX_BACKEND: "CasADi SX RNEA / CRBA / ABA (codegen/peers.py; symbolic parameters for "
-                "puma560, folded for puma560_folded) through CasADi's C generator, cc -O3 "
+    SX_BACKEND: "CasADi SX RNEA / CRBA / ABA (codegen/peers.py; its parameter vector the "
+                "model's struct, the other parameters folded in) through CasADi's C generator, cc -O3 "
                 "-DNDEBUG; timed by peers_bench_<model> interleaved batch by batch with our C "
                 "(linked as bench_<model> links it) at the first error point: 15 batches of "
                 "REPS calls; median, fastest, slowest batch",
@@ -326,7 +333,7 @@ class Peers:
         self.out = out
         self.exe = build_harness(model, build_dir, out)
         lib, self.fns = build_sx_peer(model, out)
-        self.sx = peers.CasadiPeer(self.robot, model, PEER_MODELS[model], library=lib)
+        self.sx = peers.CasadiPeer(self.robot, model, struct_names(model), library=lib)
         self.pin_exe, self.pin_reason = build_pinocchio(out)
         if self.pin_exe is None:
             log(f"{model}: Pinocchio C++ not built: {self.pin_reason}")

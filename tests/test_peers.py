@@ -63,13 +63,21 @@ def test_generated_code_matches_pinocchio(generated, pinocchio_puma):
     assert not bad, f"{generated.spec.name}: relative error above {BOUND:g}: {bad}"
 
 
-@pytest.mark.parametrize("symbolic", [True, False], ids=["symbolic", "folded"])
-def test_casadi_sx_peers_match_pinocchio(symbolic, pinocchio_puma):
-    """The SX RNEA / CRBA / ABA (parameters symbolic or folded in) against Pinocchio."""
-    sx = peers.CasadiPeer(puma560.robot(), "puma560", symbolic)
+@pytest.mark.parametrize("model", MODELS)
+def test_casadi_sx_peers_match_pinocchio(model, pinocchio_puma):
+    """The SX RNEA / CRBA / ABA with the parameters of the model's struct symbolic (for
+    puma560_folded only g0 and v_s; the rest folded in) against Pinocchio."""
+    sx = peers.CasadiPeer(puma560.robot(), model, peers_bench.struct_names(model))
     worst = worst_against(sx.call, pinocchio_puma.call, list(peers.FUNCTIONS), N_STATES, 12)
     bad = {f: f"{w:.1e}" for f, w in worst.items() if not w <= BOUND}
-    assert not bad, f"SX peer ({'symbolic' if symbolic else 'folded'}): {bad}"
+    assert not bad, f"SX peer of {model}: {bad}"
+
+
+def test_all_symbolic_peer_matches_pinocchio(pinocchio_puma):
+    """Every parameter of dh_robot.params symbolic (nothing folded, not even zeros)."""
+    sx = peers.CasadiPeer(puma560.robot(), "puma560")
+    worst = worst_against(sx.call, pinocchio_puma.call, list(peers.FUNCTIONS), 200, 15)
+    assert max(worst.values()) <= BOUND, worst
 
 
 def test_symbolic_peer_follows_its_parameter_vector(pinocchio_puma):
@@ -80,7 +88,7 @@ def test_symbolic_peer_follows_its_parameter_vector(pinocchio_puma):
     changed = dataclasses.replace(robot, mass=robot.mass[:2] + (7.5,) + robot.mass[3:],
                                   armature=robot.armature[:1] + (2.0,) + robot.armature[2:],
                                   gravity=3.7)
-    sx = peers.CasadiPeer(robot, "puma560", True)
+    sx = peers.CasadiPeer(robot, "puma560")
     names = [p.name for p in dh_robot.params(robot)]
     sx.p[names.index("m_3")], sx.p[names.index("Ja_2")], sx.p[names.index("g0")] = 7.5, 2.0, 3.7
     ref = peers.PinocchioPeer(changed)
@@ -95,10 +103,10 @@ def test_emitted_c_of_the_peers_matches_casadi(tmp_path):
     """CasADi's C of the folded peer, compiled with the bench flags, equals the SX
     Functions (the VM) it was generated from."""
     robot = puma560.robot()
-    fns = peers.casadi_functions(robot, "puma560_folded", symbolic=False)
+    fns = peers.casadi_functions(robot, "puma560_folded", peers.FOLDED)
     lib, _ = peers_bench.build_sx_peer("puma560_folded", tmp_path)
-    vm = peers.CasadiPeer(robot, "puma560_folded", False)
-    c = peers.CasadiPeer(robot, "puma560_folded", False, library=lib)
+    vm = peers.CasadiPeer(robot, "puma560_folded", peers.FOLDED)
+    c = peers.CasadiPeer(robot, "puma560_folded", peers.FOLDED, library=lib)
     worst = worst_against(c.call, vm.call, list(fns), 50, 14)
     assert max(worst.values()) <= 1e-15, worst
     assert all(peers.arithmetic_ops(f) > 50 for f in fns.values())
@@ -157,7 +165,7 @@ def test_pinocchio_builder_matches_the_derivation(convention, n, seed):
     worst = worst_against(model.call, derived, ["inertia", "gravity", "fkine", "jacobian"],
                           200, seed, n)
     assert max(worst.values()) <= BOUND, f"{convention} DH, {n} joints: {worst}"
-    sx = peers.CasadiPeer(robot, robot.name, symbolic=True)
+    sx = peers.CasadiPeer(robot, robot.name)
     worst = worst_against(sx.call, model.call, list(peers.FUNCTIONS), 200, seed + 1, n)
     assert max(worst.values()) <= BOUND, f"SX peer, {convention} DH, {n} joints: {worst}"
 
