@@ -24,7 +24,24 @@ from .paths import TEMPLATES
 
 
 class _Printer(C99CodePrinter):
-    """C99 printer that writes small integer powers as products (exact and faster than pow)."""
+    """C99 printer that writes small integer powers as products (exact and faster than pow),
+    and Max/Min as comparisons: fmax/fmin are library calls here (their NaN rules keep gcc
+    from inlining them), 3-5 ns each, where a comparison is one maxsd/minsd.  NaN never
+    reaches them unnoticed: a NaN argument gives the other one, as fmax does, or NaN, and
+    every function's guards refuse NaN inputs and check its outputs."""
+
+    def _minmax(self, expr, op):
+        args = [self._print(a) for a in expr.args]
+        out = args[0]
+        for a in args[1:]:
+            out = f"(({out}) {op} ({a}) ? ({out}) : ({a}))"
+        return out
+
+    def _print_Max(self, expr):
+        return self._minmax(expr, ">")
+
+    def _print_Min(self, expr):
+        return self._minmax(expr, "<")
 
     def _print_Pow(self, expr):
         base, exp = expr.args

@@ -1364,17 +1364,17 @@ int puma560_folded_friction(const puma560_folded_params *p, const double qd[6], 
 {
     const double t0 = (1.0/p->v_s);
     const double t1 = tanh(qd[0]*t0);
-    const double t2 = 8.4299999999999997*fmax(0, t1) + 3.4500000000000002*fmin(0, qd[0]) + 8.2599999999999998*fmin(0, t1) + 4.9400000000000004*fmax(0, qd[0]);
+    const double t2 = 8.4299999999999997*((0) > (t1) ? (0) : (t1)) + 3.4500000000000002*((0) < (qd[0]) ? (0) : (qd[0])) + 8.2599999999999998*((0) < (t1) ? (0) : (t1)) + 4.9400000000000004*((0) > (qd[0]) ? (0) : (qd[0]));
     const double t3 = tanh(qd[1]*t0);
-    const double t4 = 12.710000000000001*fmax(0, t3) + 11.34*fmin(0, t3) + 7.6699999999999999*fmax(0, qd[1]) + 8.5299999999999994*fmin(0, qd[1]);
+    const double t4 = 12.710000000000001*((0) > (t3) ? (0) : (t3)) + 11.34*((0) < (t3) ? (0) : (t3)) + 7.6699999999999999*((0) > (qd[1]) ? (0) : (qd[1])) + 8.5299999999999994*((0) < (qd[1]) ? (0) : (qd[1]));
     const double t5 = tanh(qd[2]*t0);
-    const double t6 = 5.5700000000000003*fmin(0, t5) + 5.9299999999999997*fmax(0, t5) + 3.02*fmin(0, qd[2]) + 3.27*fmax(0, qd[2]);
+    const double t6 = 5.5700000000000003*((0) < (t5) ? (0) : (t5)) + 5.9299999999999997*((0) > (t5) ? (0) : (t5)) + 3.02*((0) < (qd[2]) ? (0) : (qd[2])) + 3.27*((0) > (qd[2]) ? (0) : (qd[2]));
     const double t7 = tanh(qd[3]*t0);
-    const double t8 = 1.29*fmin(0, t7) + 0.40999999999999998*fmax(0, qd[3]) + 0.40999999999999998*fmin(0, qd[3]) + 0.84999999999999998*fmax(0, t7);
+    const double t8 = 1.29*((0) < (t7) ? (0) : (t7)) + 0.40999999999999998*((0) > (qd[3]) ? (0) : (qd[3])) + 0.40999999999999998*((0) < (qd[3]) ? (0) : (qd[3])) + 0.84999999999999998*((0) > (t7) ? (0) : (t7));
     const double t9 = tanh(qd[4]*t0);
-    const double t10 = 1.04*fmin(0, t9) + 0.67000000000000004*fmax(0, t9) + 0.42999999999999999*fmax(0, qd[4]) + 0.42999999999999999*fmin(0, qd[4]);
+    const double t10 = 1.04*((0) < (t9) ? (0) : (t9)) + 0.67000000000000004*((0) > (t9) ? (0) : (t9)) + 0.42999999999999999*((0) > (qd[4]) ? (0) : (qd[4])) + 0.42999999999999999*((0) < (qd[4]) ? (0) : (qd[4]));
     const double t11 = tanh(qd[5]*t0);
-    const double t12 = 0.81000000000000005*fmin(0, t11) + 0.29999999999999999*fmax(0, t11) + 0.22*fmax(0, qd[5]) + 0.22*fmin(0, qd[5]);
+    const double t12 = 0.81000000000000005*((0) < (t11) ? (0) : (t11)) + 0.29999999999999999*((0) > (t11) ? (0) : (t11)) + 0.22*((0) > (qd[5]) ? (0) : (qd[5])) + 0.22*((0) < (qd[5]) ? (0) : (qd[5]));
     if (!(1.0000000000000001e+300 - (qd[0]*qd[0]) - (qd[1]*qd[1]) - (qd[2]*qd[2]) - (qd[3]*qd[3]) - (qd[4]*qd[4]) - (qd[5]*qd[5]) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(p->v_s > 0.0)) return PUMA560_FOLDED_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(t10 + t12 + t2 + t4 + t6 + t8) > 0.0)) return PUMA560_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
@@ -1562,17 +1562,17 @@ int puma560_folded_inverse_dynamics(const puma560_folded_params *p, const double
     const double w807 = w806 + 0.34999999999999998*qdd[0];
     const double t0 = (1.0/p->v_s);
     const double t1 = tanh(qd[0]*t0);
-    const double t2 = w807 + 8.4299999999999997*fmax(0, t1) + 0.78402996864200003*qdd[0] + 3.4500000000000002*fmin(0, qd[0]) + 8.2599999999999998*fmin(0, t1) + 4.9400000000000004*fmax(0, qd[0]);
+    const double t2 = w807 + 8.4299999999999997*((0) > (t1) ? (0) : (t1)) + 0.78402996864200003*qdd[0] + 3.4500000000000002*((0) < (qd[0]) ? (0) : (qd[0])) + 8.2599999999999998*((0) < (t1) ? (0) : (t1)) + 4.9400000000000004*((0) > (qd[0]) ? (0) : (qd[0]));
     const double t3 = tanh(qd[1]*t0);
-    const double t4 = w802 + 12.710000000000001*fmax(0, t3) + 11.34*fmin(0, t3) + 7.6699999999999999*fmax(0, qd[1]) + 8.5299999999999994*fmin(0, qd[1]) + 2.3248148450000001*qdd[1];
+    const double t4 = w802 + 12.710000000000001*((0) > (t3) ? (0) : (t3)) + 11.34*((0) < (t3) ? (0) : (t3)) + 7.6699999999999999*((0) > (qd[1]) ? (0) : (qd[1])) + 8.5299999999999994*((0) < (qd[1]) ? (0) : (qd[1])) + 2.3248148450000001*qdd[1];
     const double t5 = tanh(qd[2]*t0);
-    const double t6 = w789 + 5.5700000000000003*fmin(0, t5) + 5.9299999999999997*fmax(0, t5) + 0.57687333193800006*qdd[2] + 3.02*fmin(0, qd[2]) + 3.27*fmax(0, qd[2]);
+    const double t6 = w789 + 5.5700000000000003*((0) < (t5) ? (0) : (t5)) + 5.9299999999999997*((0) > (t5) ? (0) : (t5)) + 0.57687333193800006*qdd[2] + 3.02*((0) < (qd[2]) ? (0) : (qd[2])) + 3.27*((0) > (qd[2]) ? (0) : (qd[2]));
     const double t7 = tanh(qd[3]*t0);
-    const double t8 = w776 + 1.29*fmin(0, t7) + 0.19079062612368*qdd[3] + 0.40999999999999998*fmax(0, qd[3]) + 0.40999999999999998*fmin(0, qd[3]) + 0.84999999999999998*fmax(0, t7);
+    const double t8 = w776 + 1.29*((0) < (t7) ? (0) : (t7)) + 0.19079062612368*qdd[3] + 0.40999999999999998*((0) > (qd[3]) ? (0) : (qd[3])) + 0.40999999999999998*((0) < (qd[3]) ? (0) : (qd[3])) + 0.84999999999999998*((0) > (t7) ? (0) : (t7));
     const double t9 = tanh(qd[4]*t0);
-    const double t10 = w763 + 1.04*fmin(0, t9) + 0.17070629165700002*qdd[4] + 0.67000000000000004*fmax(0, t9) + 0.42999999999999999*fmax(0, qd[4]) + 0.42999999999999999*fmin(0, qd[4]);
+    const double t10 = w763 + 1.04*((0) < (t9) ? (0) : (t9)) + 0.17070629165700002*qdd[4] + 0.67000000000000004*((0) > (t9) ? (0) : (t9)) + 0.42999999999999999*((0) > (qd[4]) ? (0) : (qd[4])) + 0.42999999999999999*((0) < (qd[4]) ? (0) : (qd[4]));
     const double t11 = tanh(qd[5]*t0);
-    const double t12 = w753 + 0.19406450566800004*qdd[5] + 0.81000000000000005*fmin(0, t11) + 0.29999999999999999*fmax(0, t11) + 0.22*fmax(0, qd[5]) + 0.22*fmin(0, qd[5]);
+    const double t12 = w753 + 0.19406450566800004*qdd[5] + 0.81000000000000005*((0) < (t11) ? (0) : (t11)) + 0.29999999999999999*((0) > (t11) ? (0) : (t11)) + 0.22*((0) > (qd[5]) ? (0) : (qd[5])) + 0.22*((0) < (qd[5]) ? (0) : (qd[5]));
     if (!(1.0000000000000001e+300 - (F_r[0]*F_r[0]) - (F_r[1]*F_r[1]) - (F_r[2]*F_r[2]) - (F_r[3]*F_r[3]) - (F_r[4]*F_r[4]) - (F_r[5]*F_r[5]) - (q[0]*q[0]) - (q[1]*q[1]) - (q[2]*q[2]) - (q[3]*q[3]) - (q[4]*q[4]) - (q[5]*q[5]) - (qd[0]*qd[0]) - (qd[1]*qd[1]) - (qd[2]*qd[2]) - (qd[3]*qd[3]) - (qd[4]*qd[4]) - (qd[5]*qd[5]) - (qdd[0]*qdd[0]) - (qdd[1]*qdd[1]) - (qdd[2]*qdd[2]) - (qdd[3]*qdd[3]) - (qdd[4]*qdd[4]) - (qdd[5]*qdd[5]) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(p->v_s > 0.0)) return PUMA560_FOLDED_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(t10 + t12 + t2 + t4 + t6 + t8) > 0.0)) return PUMA560_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
@@ -1826,12 +1826,12 @@ int puma560_folded_forward_dynamics(const puma560_folded_params *p, const double
     const double w876 = w871 + 0.93300000000000005*w480 + 3.9584999999999998*w866 - 0.43180000000000002*w862 - 1.1832*w631;
     const double w877 = w865 + 0.39400000000000002*w482_ww + 0.43180000000000002*w869 + 1.1832*w867 - 0.10439999999999999*w866;
     const double w881 = w136_c*w876 + w137_s*w875;
-    const double w882 = tau[0] - w881 - 8.4299999999999997*fmax(0, tanh(qd[0]/p->v_s)) - 3.4500000000000002*fmin(0, qd[0]) - 8.2599999999999998*fmin(0, tanh(qd[0]/p->v_s)) - 4.9400000000000004*fmax(0, qd[0]);
-    const double w883 = tau[1] - w877 - 12.710000000000001*fmax(0, tanh(qd[1]/p->v_s)) - 11.34*fmin(0, tanh(qd[1]/p->v_s)) - 7.6699999999999999*fmax(0, qd[1]) - 8.5299999999999994*fmin(0, qd[1]);
-    const double w884 = tau[2] - w865 - 5.5700000000000003*fmin(0, tanh(qd[2]/p->v_s)) - 5.9299999999999997*fmax(0, tanh(qd[2]/p->v_s)) - 3.02*fmin(0, qd[2]) - 3.27*fmax(0, qd[2]);
-    const double w885 = tau[3] - w853 - 1.29*fmin(0, tanh(qd[3]/p->v_s)) - 0.40999999999999998*fmax(0, qd[3]) - 0.40999999999999998*fmin(0, qd[3]) - 0.84999999999999998*fmax(0, tanh(qd[3]/p->v_s));
-    const double w886 = tau[4] - w840 - 1.04*fmin(0, tanh(qd[4]/p->v_s)) - 0.67000000000000004*fmax(0, tanh(qd[4]/p->v_s)) - 0.42999999999999999*fmax(0, qd[4]) - 0.42999999999999999*fmin(0, qd[4]);
-    const double w887 = tau[5] - w830 - 0.81000000000000005*fmin(0, tanh(qd[5]/p->v_s)) - 0.29999999999999999*fmax(0, tanh(qd[5]/p->v_s)) - 0.22*fmax(0, qd[5]) - 0.22*fmin(0, qd[5]);
+    const double w882 = tau[0] - w881 - 8.4299999999999997*((0) > (tanh(qd[0]/p->v_s)) ? (0) : (tanh(qd[0]/p->v_s))) - 3.4500000000000002*((0) < (qd[0]) ? (0) : (qd[0])) - 8.2599999999999998*((0) < (tanh(qd[0]/p->v_s)) ? (0) : (tanh(qd[0]/p->v_s))) - 4.9400000000000004*((0) > (qd[0]) ? (0) : (qd[0]));
+    const double w883 = tau[1] - w877 - 12.710000000000001*((0) > (tanh(qd[1]/p->v_s)) ? (0) : (tanh(qd[1]/p->v_s))) - 11.34*((0) < (tanh(qd[1]/p->v_s)) ? (0) : (tanh(qd[1]/p->v_s))) - 7.6699999999999999*((0) > (qd[1]) ? (0) : (qd[1])) - 8.5299999999999994*((0) < (qd[1]) ? (0) : (qd[1]));
+    const double w884 = tau[2] - w865 - 5.5700000000000003*((0) < (tanh(qd[2]/p->v_s)) ? (0) : (tanh(qd[2]/p->v_s))) - 5.9299999999999997*((0) > (tanh(qd[2]/p->v_s)) ? (0) : (tanh(qd[2]/p->v_s))) - 3.02*((0) < (qd[2]) ? (0) : (qd[2])) - 3.27*((0) > (qd[2]) ? (0) : (qd[2]));
+    const double w885 = tau[3] - w853 - 1.29*((0) < (tanh(qd[3]/p->v_s)) ? (0) : (tanh(qd[3]/p->v_s))) - 0.40999999999999998*((0) > (qd[3]) ? (0) : (qd[3])) - 0.40999999999999998*((0) < (qd[3]) ? (0) : (qd[3])) - 0.84999999999999998*((0) > (tanh(qd[3]/p->v_s)) ? (0) : (tanh(qd[3]/p->v_s)));
+    const double w886 = tau[4] - w840 - 1.04*((0) < (tanh(qd[4]/p->v_s)) ? (0) : (tanh(qd[4]/p->v_s))) - 0.67000000000000004*((0) > (tanh(qd[4]/p->v_s)) ? (0) : (tanh(qd[4]/p->v_s))) - 0.42999999999999999*((0) > (qd[4]) ? (0) : (qd[4])) - 0.42999999999999999*((0) < (qd[4]) ? (0) : (qd[4]));
+    const double w887 = tau[5] - w830 - 0.81000000000000005*((0) < (tanh(qd[5]/p->v_s)) ? (0) : (tanh(qd[5]/p->v_s))) - 0.29999999999999999*((0) > (tanh(qd[5]/p->v_s)) ? (0) : (tanh(qd[5]/p->v_s))) - 0.22*((0) > (qd[5]) ? (0) : (qd[5])) - 0.22*((0) < (qd[5]) ? (0) : (qd[5]));
     const double w888_L = w148/w150;
     const double w889_L = w157/w150;
     const double w890_L = w169/w150;
@@ -1865,7 +1865,7 @@ int puma560_folded_forward_dynamics(const puma560_folded_params *p, const double
     const double w918_x = w882/w150 - w888_L*w917_x - w889_L*w916_x - w890_L*w915_x - w891_L*w914_x - w892_L*w913_x;
     if (!(1.0000000000000001e+300 - (F_r[0]*F_r[0]) - (F_r[1]*F_r[1]) - (F_r[2]*F_r[2]) - (F_r[3]*F_r[3]) - (F_r[4]*F_r[4]) - (F_r[5]*F_r[5]) - (q[0]*q[0]) - (q[1]*q[1]) - (q[2]*q[2]) - (q[3]*q[3]) - (q[4]*q[4]) - (q[5]*q[5]) - (qd[0]*qd[0]) - (qd[1]*qd[1]) - (qd[2]*qd[2]) - (qd[3]*qd[3]) - (qd[4]*qd[4]) - (qd[5]*qd[5]) - (tau[0]*tau[0]) - (tau[1]*tau[1]) - (tau[2]*tau[2]) - (tau[3]*tau[3]) - (tau[4]*tau[4]) - (tau[5]*tau[5]) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(p->v_s > 0.0)) return PUMA560_FOLDED_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
-    if (!(fmin(w150, fmin(w893_D, fmin(w898_D, fmin(w902_D, fmin(w905_D, w907_D))))) > 0.0)) return PUMA560_FOLDED_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
+    if (!(((((((((((w150) < (w893_D) ? (w150) : (w893_D))) < (w898_D) ? (((w150) < (w893_D) ? (w150) : (w893_D))) : (w898_D))) < (w902_D) ? (((((w150) < (w893_D) ? (w150) : (w893_D))) < (w898_D) ? (((w150) < (w893_D) ? (w150) : (w893_D))) : (w898_D))) : (w902_D))) < (w905_D) ? (((((((w150) < (w893_D) ? (w150) : (w893_D))) < (w898_D) ? (((w150) < (w893_D) ? (w150) : (w893_D))) : (w898_D))) < (w902_D) ? (((((w150) < (w893_D) ? (w150) : (w893_D))) < (w898_D) ? (((w150) < (w893_D) ? (w150) : (w893_D))) : (w898_D))) : (w902_D))) : (w905_D))) < (w907_D) ? (((((((((w150) < (w893_D) ? (w150) : (w893_D))) < (w898_D) ? (((w150) < (w893_D) ? (w150) : (w893_D))) : (w898_D))) < (w902_D) ? (((((w150) < (w893_D) ? (w150) : (w893_D))) < (w898_D) ? (((w150) < (w893_D) ? (w150) : (w893_D))) : (w898_D))) : (w902_D))) < (w905_D) ? (((((((w150) < (w893_D) ? (w150) : (w893_D))) < (w898_D) ? (((w150) < (w893_D) ? (w150) : (w893_D))) : (w898_D))) < (w902_D) ? (((((w150) < (w893_D) ? (w150) : (w893_D))) < (w898_D) ? (((w150) < (w893_D) ? (w150) : (w893_D))) : (w898_D))) : (w902_D))) : (w905_D))) : (w907_D)) > 0.0)) return PUMA560_FOLDED_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w913_x + w914_x + w915_x + w916_x + w917_x + w918_x) > 0.0)) return PUMA560_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* qdd [rad/s^2], 6: n */
     qdd[0] = w918_x;
