@@ -19,7 +19,8 @@ COMMON_SOURCES = [
 ]
 
 
-_ROBOT_SOURCES = ("derivations/dh_robot.py", "derivations/graph.py", "derivations/puma560.py",
+_ROBOT_SOURCES = ("derivations/dh_robot.py", "derivations/dh_recursive.py", "derivations/graph.py",
+                  "derivations/puma560.py",
                   "derivations/puma560_params.py", "derivations/puma560_params.toml")
 
 

@@ -119,6 +119,36 @@ def chain(robot, zeros: dict | None = None) -> Chain:
     return Chain(joints, post_rot, post_pos)
 
 
+def axisymmetric_last_link(ch: Chain) -> bool:
+    """The last link's mass centre is on its joint's axis and its inertia is symmetric
+    about it (I_xx = I_yy, no products): then its dynamics do not depend on q_n, and it is
+    computed in its joint frame before the turn (only the flange wrench sees q_n)."""
+    jt = ch.joints[-1]
+    i = jt.inertia
+    return (jt.com[0] == 0 and jt.com[1] == 0 and sp.expand(i[0, 0] - i[1, 1]) == 0
+            and i[0, 1] == 0 and i[0, 2] == 0 and i[1, 2] == 0)
+
+
+def _unturned(ch: Chain, q):
+    """q with q_n = 0 where the last link is axisymmetric (Rz(0) = I: no sin, cos of q_n)."""
+    return list(q[:-1]) + [0] if axisymmetric_last_link(ch) else list(q)
+
+
+def _flange_wrench(b, ch: Chain, q, wrench):
+    """F_r in the last joint's frame as the recursion uses it (turned by q_n if that frame
+    is the unturned one): force, and moment about the frame's origin."""
+    f = ch.flange_rot * sp.Matrix(wrench[:3])
+    m = ch.flange_rot * sp.Matrix(wrench[3:])
+    if axisymmetric_last_link(ch):
+        c, s = b.cos_sin(q[-1])
+        turn = sp.Matrix([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        f, m = b.vec(turn * f), b.vec(turn * m)
+        p = turn * ch.flange_pos
+    else:
+        f, m, p = b.vec(f), b.vec(m), ch.flange_pos
+    return f, b.vec(m + _cross(p, f))
+
+
 # -- building blocks on the graph ------------------------------------------------------
 
 class Builder:
@@ -285,10 +315,10 @@ def rnea(b: Builder, ch: Chain, q, qd, qdd, g0, wrench=None) -> list:
     """Joint torques H qdd + C qd + g + J_r^T F_r (armature in, friction not), from the
     recursion; ``wrench`` = F_r, [force; moment] the flange exerts, flange frame."""
     n = len(ch.joints)
+    q_true, q = q, _unturned(ch, q)
     mo = forward_pass(b, ch, q, qd, qdd, [0, 0, g0])
     if wrench is not None:
-        f = b.vec(ch.flange_rot * sp.Matrix(wrench[:3]))
-        nm = b.vec(ch.flange_rot * sp.Matrix(wrench[3:]) + _cross(ch.flange_pos, f))
+        f, nm = _flange_wrench(b, ch, q_true, wrench)
     else:
         f, nm = sp.zeros(3, 1), sp.zeros(3, 1)
     tau = [None] * n
@@ -375,6 +405,7 @@ def crba(b: Builder, ch: Chain, q) -> sp.Matrix:
     """H by the composite-rigid-body algorithm; each joint's axis passes through its frame's
     origin, so H_ii is the zz entry of the composite's inertia there."""
     n = len(ch.joints)
+    q = _unturned(ch, q)
     _, first, inert = composites(b, ch, q)
     h = sp.zeros(n, n)
     for j in range(n):

@@ -443,11 +443,29 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
                      [Output.from_matrix("qdd", qdd_fd, "rad/s^2", "n")],
                      locals=uses(qdd_fd, pivots)),
     ]
-    _add_guards(functions, spec_ps, {"forward_dynamics": pivots})
+    _add_guards(functions, spec_ps, {"forward_dynamics": pivots}, gr)
     return ModelSpec(name=name, doc=doc, source=source, params=spec_ps, functions=functions)
 
 
-def _add_guards(functions, spec_ps, pivots: dict) -> None:
+def _tree_sum(gr: Graph, exprs):
+    """The sum of ``exprs`` as a balanced tree of locals: its latency is log2(n) additions,
+    not n (a C compiler may not reorder a chain of floating-point additions)."""
+    terms = list(exprs)
+    while len(terms) > 1:
+        pairs = [terms[i:i + 2] for i in range(0, len(terms), 2)]
+        terms = [gr.new(sp.Add(*p), "_sum") if len(p) == 2 else p[0] for p in pairs]
+    return terms[0] if terms else sp.Integer(0)
+
+
+def _with(gr: Graph, locals_, total):
+    """``locals_`` and the locals ``total`` needs, in the graph's order."""
+    need = {n for n, _ in locals_} | {n for n, _ in gr.needed([total])}
+    if total.is_Symbol:
+        need.add(total)
+    return [(n, e) for n, e in gr.locals if n in need]
+
+
+def _add_guards(functions, spec_ps, pivots: dict, gr: Graph) -> None:
     """Every function refuses a NaN or Inf input (or one above 1e150), and returns only
     finite outputs: a NaN, infinite or huge parameter shows in them, so one check of the
     outputs (cheaper than one of every parameter) names it.  Also refused: v_s <= 0
@@ -476,7 +494,14 @@ def _add_guards(functions, spec_ps, pivots: dict) -> None:
         if ps:
             outs = list(dict.fromkeys(e for o in f.outputs for e in o.exprs))  # H: 21 of 36
             # |sum of the outputs| is NaN or inf if any output is (n + 1 operations)
+            outs = [e for e in outs if e != 0]
+            if outs and all(e.is_Atom or (-e).is_Atom for e in outs):
+                # the outputs are locals already: add them up as a tree of locals
+                total = _tree_sum(gr, outs)
+                f.locals = _with(gr, f.locals, total)
+            else:
+                total = sp.Add(*outs)
             f.guards.append(Guard("PARAMS_NOT_FINITE", 3,
-                                  sp.Float(1e300) - sp.Abs(sp.Add(*outs)),
+                                  sp.Float(1e300) - sp.Abs(total),
                                   "a parameter is NaN, infinite or so large that the result "
                                   "is not finite"))
