@@ -16,10 +16,12 @@
 """
 from __future__ import annotations
 
+
 import hashlib
 import importlib.util
 import json
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -385,9 +387,9 @@ def peers_table(rows: list[dict], model: str) -> str:
     funcs = [f for f in peers.FUNCTIONS if (f, SX_BACKEND) in by]
     if not funcs:
         return ""
-    lines = ["| function | ours ns (same run) | SX peer ns | Pinocchio C++ ns | ours / SX peer "
-             "| ours / Pinocchio | same, fastest batches | ours ops | SX peer ops | ours err | "
-             "SX peer err | Pinocchio err |", "|" + "---|" * 12]
+    lines = ["| function | our form | ours ns (same run) | SX peer ns | Pinocchio C++ ns | "
+             "ours / SX peer | ours / Pinocchio | same, fastest batches | ours ops | SX peer "
+             "ops | ours err | SX peer err | Pinocchio err |", "|" + "---|" * 13]
     notes = []
     for f in funcs:
         o, s, p = by.get((f, "our C")), by[(f, SX_BACKEND)], by[(f, PIN_BACKEND)]
@@ -396,7 +398,8 @@ def peers_table(rows: list[dict], model: str) -> str:
         fmt = (lambda v: "-" if v != v else f"{v:.4g}")
         err = (lambda r: "-" if r is None or r["worst_rel_err"] != r["worst_rel_err"]
                else f"{r['worst_rel_err']:.1e}")
-        lines.append(f"| {f} | {fmt(ours)} | {fmt(s['ns_median'])} | {fmt(p['ns_median'])} | "
+        lines.append(f"| {f} | {form(model, f)} | {fmt(ours)} | {fmt(s['ns_median'])} | "
+                     f"{fmt(p['ns_median'])} | "
                      f"{_ratio(ours, s['ns_median'])} | {_ratio(ours, p['ns_median'])} | "
                      f"{_ratio(fast, s['ns_min'])}, {_ratio(fast, p['ns_min'])} | "
                      f"{(o or {}).get('ops') or '-'} | {s['ops']} | {err(o)} | {err(s)} | "
@@ -438,17 +441,27 @@ def bench_rows(model: str, build_dir: Path, reps: int, seed: int = 0, log=print)
     return rows
 
 
+def form(model: str, function: str) -> str:
+    """The computational form of our generated function, from its spec's documentation
+    ("by recursive Newton-Euler", "by the composite-rigid-body algorithm", ...)."""
+    from . import handle
+    doc = handle.spec(model).function(function).doc
+    m = re.search(r"(?:, | )(by|from) (.+?)\.(?:\s|$)", doc)
+    return f"{m.group(1)} {m.group(2)}" if m else "closed form"
+
+
 def bench_table(rows: list[dict], ours_ops=None) -> str:
     """Markdown of :func:`bench_rows`; ``ours_ops``: {(model, function): our op count}."""
     ours_ops = ours_ops or {}
-    lines = ["| model | function | ours ns | SX peer ns | Pinocchio C++ ns | ours / SX | "
-             "ours / Pinocchio | ours ops | SX peer ops | max abs diff SX | max abs diff "
-             "Pinocchio | max abs output |", "|" + "---|" * 12]
+    lines = ["| model | function | our form | ours ns | SX peer ns | Pinocchio C++ ns | "
+             "ours / SX | ours / Pinocchio | ours ops | SX peer ops | max abs diff SX | max "
+             "abs diff Pinocchio | max abs output |", "|" + "---|" * 13]
     for r in rows:
         pin_ns = r["pin_ns"] if r["pin_ns"] is not None else float("nan")
         pin_cell = f"{pin_ns:.0f}" if r["pin_ns"] is not None else r["pin_note"]
         pdiff = f"{r['pin_diff']:.1e}" if r["pin_diff"] is not None else "-"
-        lines.append(f"| {r['model']} | {r['function']} | {r['ours_ns']:.0f} | "
+        lines.append(f"| {r['model']} | {r['function']} | {form(r['model'], r['function'])} | "
+                     f"{r['ours_ns']:.0f} | "
                      f"{r['sx_ns']:.0f} | {pin_cell} | {_ratio(r['ours_ns'], r['sx_ns'])} | "
                      f"{_ratio(r['ours_ns'], pin_ns)} | "
                      f"{ours_ops.get((r['model'], r['function']), '-')} | {r['sx_ops']} | "
