@@ -9,7 +9,7 @@ namespace servo {
 static Mat3 quat_rot(const dbh_config &cfg, const dbh_state &s)
 {
     double r[9];
-    check(dbh_rotation(&cfg, &s, r), "dbh_rotation");
+    check(dbh_rotation(&cfg, &s, r), "dbh_rotation", dbh_status_message);
     return Eigen::Map<const RowMat3>(r);
 }
 
@@ -28,7 +28,9 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
       angle_box_(cfg.num("dumbbell.angle_box")), k_angle_(cfg.num("dumbbell.k_angle_box")),
       d_angle_(cfg.num("dumbbell.d_angle_box")), tau_limit_(vec6(cfg, "robot.torque_limit")),
       q_lower_(vec6(cfg, "robot.joint_lower")), q_upper_(vec6(cfg, "robot.joint_upper")),
-      ft_limit_(vec6(cfg, "ft.limit")), passivity_limit_(cfg.num("safety.passivity_limit"))
+      ft_limit_(vec6(cfg, "ft.limit")), passivity_limit_(cfg.num("safety.passivity_limit")),
+      fc_deadband_(0.0),   // TODO(issue 13): see friction_comp_speed
+      torque_monitor_(cfg, tau_limit_)
 {
     pf_ = pp_;
     pf_.v_s = friction_comp_velocity(cfg);
@@ -65,7 +67,8 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
         const double mass = dcfg_.model.m_D + dcfg_.model.m_w1 + dcfg_.model.m_w2;
         double M[36];
         const double eye[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-        check(dumbbell_rigid_mass_matrix(&dcfg_.model, eye, M), "dumbbell_rigid_mass_matrix");
+        check(dumbbell_rigid_mass_matrix(&dcfg_.model, eye, M), "dumbbell_rigid_mass_matrix",
+              dumbbell_status_message);
         const Mat3 I_D = Eigen::Map<const RowMat6>(M).topLeftCorner<3, 3>();
         const double inertia = Eigen::SelfAdjointEigenSolver<Mat3>(I_D).eigenvalues()[0];
         if (mass < m_min)
@@ -91,7 +94,7 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
     ds_.contacts = 0;
     ds_.t = 0.0;
     dbh_info info;
-    check(dbh_settle(&dcfg_, &ds_, &info), "dbh_settle");
+    check(dbh_settle(&dcfg_, &ds_, &info), "dbh_settle", dbh_status_message);
     box_centre_ = ps.x;
     R_start_ = ps.R;
     double T0 = 0.0, V0 = 0.0;
@@ -129,11 +132,14 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
         out.tau.setZero();
     };
     if (!in.q_encoder.allFinite() || !in.ft.allFinite()) return stop("sensor reading is NaN or Inf");
-    if (!first_ && std::fabs(dt - period_) > jitter_limit_)
+    // the first sample too: the loop's schedule starts at t = 0 (dt is measured from -period)
+    if (!(std::fabs(dt - period_) <= jitter_limit_))
         return stop("sample-period jitter: period " + std::to_string(dt) + " s");
     for (int i = 0; i < 6; ++i) {
         if (std::fabs(in.ft[i]) >= ft_limit_[i])
-            return stop("force/torque transducer at its range on axis " + std::to_string(i + 1));
+            return stop("force/torque transducer at its range on axis " + std::to_string(i + 1) +
+                        " (" + std::to_string(ft_limit_[i]) + (i < 3 ? " N" : " N m") +
+                        ", ft.limit): the user's wrench is beyond what it measures");
         if (in.q_encoder[i] < q_lower_[i] || in.q_encoder[i] > q_upper_[i])
             return stop("joint " + std::to_string(i + 1) + " outside its limits");
     }
@@ -194,15 +200,19 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
 
     // -- computed torque with PD (4.7), cancelling the user's wrench (F_r = -ft) --
     double H[36], cq[6], g[6], f[6];
-    check(puma560_inertia(&pp_, q.data(), H), "puma560_inertia");
-    check(puma560_coriolis_vector(&pp_, q.data(), qd_est_.data(), cq), "puma560_coriolis_vector");
-    check(puma560_gravity(&pp_, q.data(), g), "puma560_gravity");
-    check(puma560_friction(&pf_, qd_est_.data(), f), "puma560_friction");
+    check(puma560_inertia(&pp_, q.data(), H), "puma560_inertia", puma560_status_message);
+    check(puma560_coriolis_vector(&pp_, q.data(), qd_est_.data(), cq), "puma560_coriolis_vector",
+          puma560_status_message);
+    check(puma560_gravity(&pp_, q.data(), g), "puma560_gravity", puma560_status_message);
+    const Vec6 v_fc = friction_comp_speed(qd_est_, fc_deadband_);
+    check(puma560_friction(&pf_, v_fc.data(), f), "puma560_friction", puma560_status_message);
     const Vec6 a = qdd_d + kp_ * (q_d_ - q) + kv_ * (qd_d_ - qd_est_);
     Vec6 tau = Eigen::Map<const RowMat6>(H) * a + Eigen::Map<const Vec6>(cq) +
                Eigen::Map<const Vec6>(f) + Eigen::Map<const Vec6>(g) - ps.J.transpose() * ft_f_;
     if (!tau.allFinite()) return stop("commanded torque is NaN or Inf");
     out.tau = tau.cwiseMax(-tau_limit_).cwiseMin(tau_limit_);
+    std::string why;
+    if (!torque_monitor_.update(out.tau, why)) return stop(why);
 
     double T = 0.0, V = 0.0;
     dbh_energy(&dcfg_, &ds_, &T, &V);

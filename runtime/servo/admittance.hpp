@@ -48,7 +48,8 @@ private:
     Vec3 box_centre_;
     Mat3 R_start_;
     Vec6 tau_limit_, q_lower_, q_upper_, ft_limit_;
-    double a_ft_, a_vel_, passivity_limit_;
+    double a_ft_, a_vel_, passivity_limit_, fc_deadband_;
+    TorqueMonitor torque_monitor_;
     double port_work_ = 0.0, stored0_ = 0.0;
     Vec6 q_prev_, qd_est_, ft_f_, q_d_, qd_d_;
     bool first_ = true;

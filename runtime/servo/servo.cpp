@@ -1,7 +1,9 @@
 // Plant, user, controller and safety monitors of the servo loop; see servo.hpp.
 #include "servo.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -36,7 +38,9 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"shift.detent", "8"}, {"shift.detent_at", "0.25"}, {"shift.push", "2"},
     {"shift.push_threshold", "3"},
     {"safety.jitter_limit", "0.0005"}, {"safety.watchdog", "0.005"},
-    {"safety.passivity_limit", "0.5"}, {"dumbbell.integrator", "rk4"},
+    {"safety.passivity_limit", "0.5"}, {"safety.saturation_window", "0.2"},
+    {"safety.saturation_fraction", "0.5"}, {"safety.chatter_window", "0.5"},
+    {"safety.chatter_rate", "10"}, {"dumbbell.integrator", "rk4"},
     {"dumbbell.wheels", "free"},
     {"admittance.min_mass_1kHz", "0.0076"}, {"admittance.min_inertia_1kHz", "7.6e-5"},
     {"fault.nan_sensor_at", "-1"}, {"fault.stall_at", "-1"}, {"fault.ft_overrange_at", "-1"},
@@ -115,18 +119,96 @@ Vec6 vec6(const Config &c, const std::string &key)
 
 // -- helpers --------------------------------------------------------------------------------
 
-void check(int status, const char *what)
+void check(int status, const char *what, const char *(*message)(int))
 {
-    if (status != 0) throw std::runtime_error(std::string(what) + " returned status " +
-                                              std::to_string(status));
+    if (status != 0)
+        throw std::runtime_error(std::string(what) + " returned status " +
+                                 std::to_string(status) +
+                                 (message ? std::string(": ") + message(status) : std::string()));
+}
+
+Vec6 friction_comp_speed(const Vec6 &qd_est, double deadband)
+{
+    Vec6 v;
+    for (int i = 0; i < 6; ++i) {
+        const double a = std::fabs(qd_est[i]) - deadband;
+        v[i] = a > 0.0 ? std::copysign(a, qd_est[i]) : 0.0;
+    }
+    return v;
+}
+
+// -- torque saturation and chatter monitor ----------------------------------------------------
+
+static double positive_key(const Config &cfg, const char *key, double upper)
+{
+    const double v = cfg.num(key);
+    if (!(v > 0.0 && v <= upper))
+        throw std::runtime_error(std::string("config key ") + key + " must be > 0 and <= " +
+                                 std::to_string(upper) + ", got " + cfg.str(key));
+    return v;
+}
+
+TorqueMonitor::TorqueMonitor(const Config &cfg, const Vec6 &limit)
+    : limit_(limit), period_(1.0 / cfg.num("controller_rate")),
+      fraction_(positive_key(cfg, "safety.saturation_fraction", 1.0)),
+      window_s_(positive_key(cfg, "safety.saturation_window", 10.0)),
+      chatter_rate_(positive_key(cfg, "safety.chatter_rate", 1e6)),
+      chatter_s_(positive_key(cfg, "safety.chatter_window", 10.0))
+{
+    // at least one tick each; the windows are <= 10 s, the rate <= MAX_RATE: bounded size
+    sat_ring_.assign(static_cast<size_t>(std::max(1.0, std::round(window_s_ / period_))), 0);
+    flip_ring_.assign(static_cast<size_t>(std::max(1.0, std::round(chatter_s_ / period_))), 0);
+}
+
+bool TorqueMonitor::update(const Vec6 &tau, std::string &reason)
+{
+    unsigned char sat = 0, flip = 0;
+    for (int j = 0; j < 6; ++j) {
+        const int side = tau[j] >= limit_[j] ? 1 : tau[j] <= -limit_[j] ? -1 : 0;
+        if (!side) continue;
+        sat |= 1u << j;
+        if (last_side_[j] == -side) flip |= 1u << j;    // from one limit to the other
+        last_side_[j] = side;
+    }
+    // sliding windows: drop the oldest tick's bits, add this tick's
+    for (int j = 0; j < 6; ++j) {
+        sat_count_[j] += ((sat >> j) & 1) - ((sat_ring_[sat_pos_] >> j) & 1);
+        flip_count_[j] += ((flip >> j) & 1) - ((flip_ring_[flip_pos_] >> j) & 1);
+    }
+    sat_ring_[sat_pos_] = sat;
+    flip_ring_[flip_pos_] = flip;
+    sat_pos_ = (sat_pos_ + 1) % sat_ring_.size();
+    flip_pos_ = (flip_pos_ + 1) % flip_ring_.size();
+    const double sat_allowed = fraction_ * static_cast<double>(sat_ring_.size());
+    const double flips_allowed = chatter_rate_ * chatter_s_;
+    for (int j = 0; j < 6; ++j) {
+        char buf[320];
+        if (flip_count_[j] > flips_allowed) {
+            std::snprintf(buf, sizeof buf, "torque chatter: joint %d reversed between its "
+                          "limits (+-%g N m) %d times in the last %g s (safety.chatter_rate "
+                          "%g /s over safety.chatter_window %g s)", j + 1, limit_[j],
+                          flip_count_[j], chatter_s_, chatter_rate_, chatter_s_);
+            reason = buf;
+            return false;
+        }
+        if (sat_count_[j] > sat_allowed) {
+            std::snprintf(buf, sizeof buf, "torque saturation: joint %d at its limit (%g N m) "
+                          "for %.3f s of the last %g s (safety.saturation_fraction %g of "
+                          "safety.saturation_window %g s)", j + 1, limit_[j],
+                          sat_count_[j] * period_, window_s_, fraction_, window_s_);
+            reason = buf;
+            return false;
+        }
+    }
+    return true;
 }
 
 Pose pose(const puma560_params &p, const Vec6 &q)
 {
     double T[16], J[36];
     Pose out;
-    check(puma560_fkine(&p, q.data(), T), "puma560_fkine");
-    check(puma560_jacobian(&p, q.data(), J), "puma560_jacobian");
+    check(puma560_fkine(&p, q.data(), T), "puma560_fkine", puma560_status_message);
+    check(puma560_jacobian(&p, q.data(), J), "puma560_jacobian", puma560_status_message);
     for (int i = 0; i < 3; ++i) {
         out.x[i] = T[4 * i + 3];
         for (int j = 0; j < 3; ++j) out.R(i, j) = T[4 * i + j];
@@ -155,14 +237,14 @@ static Eigen::Vector2d interpolate2(const std::vector<double> &triples, double t
 static Vec3 torus_point(const torus_params &tp, const Eigen::Vector2d &theta)
 {
     double e[3];
-    check(torus_position(&tp, theta.data(), e), "torus_position");
+    check(torus_position(&tp, theta.data(), e), "torus_position", torus_status_message);
     return {e[0], e[1], e[2]};
 }
 
 static Mat3 torus_frame(const torus_params &tp, const Eigen::Vector2d &theta)
 {
     double r[9];
-    check(torus_frame(&tp, theta.data(), r), "torus_frame");
+    check(torus_frame(&tp, theta.data(), r), "torus_frame", torus_status_message);
     return Eigen::Map<const RowMat3>(r);
 }
 
@@ -299,18 +381,43 @@ void SimulatedPuma::derivative(const Vec6 &q, const Vec6 &qd, Vec6 &qdd) const
     // (3.5): H qdd + C qd + f + g = tau - J_r^T F_r, F_r the wrench the flange exerts on
     // the hand (minus the hand's wrench on the handle), flange frame
     check(puma560_forward_dynamics(&p_, q.data(), qd.data(), tau_.data(), F_r_.data(),
-                                   qdd.data()), "puma560_forward_dynamics");
+                                   qdd.data()), "puma560_forward_dynamics",
+          puma560_status_message);
 }
 
-void SimulatedPuma::step(double dt)
+void SimulatedPuma::update_hand()
 {
-    // the hand's force, held over the plant step
     const Pose ps = pose(p_, q_);
     const Vec6 twist = ps.J * qd_;                       // flange frame
     f_hand_ = user_.force(t_, ps.x, ps.R * twist.head<3>());
     m_hand_ = user_.moment(t_, ps.R, ps.R * twist.tail<3>());
     F_r_.head<3>() = -(ps.R.transpose() * f_hand_);
     F_r_.tail<3>() = -(ps.R.transpose() * m_hand_);
+}
+
+void SimulatedPuma::step(double dt)
+{
+    if (faulted_) return;
+    try {
+        step_rk4(dt);
+    } catch (const std::exception &e) {
+        // the plant model refused its inputs (e.g. a hand force of 1e9 N, beyond anything
+        // the arm could carry): the simulation cannot go on; stop, naming the cause, with
+        // the state at its last valid value
+        faulted_ = true;
+        powered_ = false;
+        char buf[200];
+        std::snprintf(buf, sizeof buf, " (the hand's force %.3g N, moment %.3g N m on the "
+                      "handle; the transducer's range is %g N, %g N m)", f_hand_.norm(),
+                      m_hand_.norm(), ft_limit_.head<3>().maxCoeff(),
+                      ft_limit_.tail<3>().maxCoeff());
+        trip_ = std::string("plant simulation stopped: ") + e.what() + buf;
+    }
+}
+
+void SimulatedPuma::step_rk4(double dt)
+{
+    update_hand();                                       // held over the plant step
     if (powered_ && t_ - last_write_ > watchdog_) {
         powered_ = false;
         trip_ = "watchdog: no torque command for " + std::to_string(t_ - last_write_) + " s";
@@ -333,6 +440,13 @@ void SimulatedPuma::read(SensorReading &out)
 {
     std::normal_distribution<double> nf(0.0, noise_f_), nm(0.0, noise_m_);
     out.t = t_;
+    if (!faulted_) {
+        try {
+            update_hand();               // the transducer measures the wrench at this instant
+        } catch (const std::exception &) {
+            // a state the model refuses: keep the last wrench; step() names the fault
+        }
+    }
     for (int i = 0; i < 6; ++i) out.q_encoder[i] = std::round(q_[i] / enc_res_) * enc_res_;
     if (nan_at_ >= 0 && t_ >= nan_at_) out.q_encoder[0] = std::numeric_limits<double>::quiet_NaN();
     const Pose ps = pose(p_, q_);
@@ -355,7 +469,7 @@ void SimulatedPuma::write(const Vec6 &tau)
 double SimulatedPuma::kinetic_energy() const
 {
     double H[36];
-    check(puma560_inertia(&p_, q_.data(), H), "puma560_inertia");
+    check(puma560_inertia(&p_, q_.data(), H), "puma560_inertia", puma560_status_message);
     return 0.5 * qd_.dot(Eigen::Map<const RowMat6>(H) * qd_);
 }
 
@@ -372,7 +486,9 @@ Controller::Controller(const Config &cfg, const Vec6 &q0)
       detent_at_(cfg.num("shift.detent_at")), push_(cfg.num("shift.push")),
       push_threshold_(cfg.num("shift.push_threshold")),
       tau_limit_(vec6(cfg, "robot.torque_limit")), q_lower_(vec6(cfg, "robot.joint_lower")),
-      q_upper_(vec6(cfg, "robot.joint_upper")), ft_limit_(vec6(cfg, "ft.limit"))
+      q_upper_(vec6(cfg, "robot.joint_upper")), ft_limit_(vec6(cfg, "ft.limit")),
+      fc_deadband_(0.0),   // TODO(issue 13): see friction_comp_speed
+      torque_monitor_(cfg, tau_limit_)
 {
     pf_ = pp_;
     pf_.v_s = friction_comp_velocity(cfg);
@@ -412,12 +528,15 @@ void Controller::step(const SensorReading &in, double dt, ControlOutput &out)
     };
     // -- input monitors (6.4) --
     if (!finite(in.q_encoder) || !finite(in.ft)) return stop("sensor reading is NaN or Inf");
-    if (!first_ && std::fabs(dt - period_) > jitter_limit_)
+    // the first sample too: the loop's schedule starts at t = 0 (dt is measured from -period)
+    if (!(std::fabs(dt - period_) <= jitter_limit_))
         return stop("sample-period jitter: period " + std::to_string(dt) + " s, nominal " +
                     std::to_string(period_) + " s");
     for (int i = 0; i < 6; ++i) {
         if (std::fabs(in.ft[i]) >= ft_limit_[i])
-            return stop("force/torque transducer at its range on axis " + std::to_string(i + 1));
+            return stop("force/torque transducer at its range on axis " + std::to_string(i + 1) +
+                        " (" + std::to_string(ft_limit_[i]) + (i < 3 ? " N" : " N m") +
+                        ", ft.limit): the user's wrench is beyond what it measures");
         if (in.q_encoder[i] < q_lower_[i] || in.q_encoder[i] > q_upper_[i])
             return stop("joint " + std::to_string(i + 1) + " outside its limits");
     }
@@ -461,11 +580,14 @@ void Controller::step(const SensorReading &in, double dt, ControlOutput &out)
 
     // -- torques (5.16): J_r^T wrench + friction and gravity compensation --
     double g[6], f[6];
-    check(puma560_gravity(&pp_, q.data(), g), "puma560_gravity");
-    check(puma560_friction(&pf_, qd_est_.data(), f), "puma560_friction");
+    check(puma560_gravity(&pp_, q.data(), g), "puma560_gravity", puma560_status_message);
+    const Vec6 v_fc = friction_comp_speed(qd_est_, fc_deadband_);
+    check(puma560_friction(&pf_, v_fc.data(), f), "puma560_friction", puma560_status_message);
     Vec6 tau = ps.J.transpose() * wrench + Eigen::Map<const Vec6>(g) + Eigen::Map<const Vec6>(f);
     if (!finite(tau)) return stop("commanded torque is NaN or Inf");
     out.tau = tau.cwiseMax(-tau_limit_).cwiseMin(tau_limit_);
+    std::string why;
+    if (!torque_monitor_.update(out.tau, why)) return stop(why);
 
     const Vec3 force_base = ps.R * wrench.head<3>();   // on the handle, i.e. on the hand
     out.x_r = ps.x;

@@ -47,7 +47,18 @@ private:
 };
 
 Vec6 vec6(const Config &c, const std::string &key);   // a key with exactly 6 numbers
-void check(int status, const char *what);              // throw on a non-zero status
+// Throw on a non-zero status, naming the function and, if given, the model's message text
+// (e.g. puma560_status_message).
+void check(int status, const char *what, const char *(*message)(int) = nullptr);
+
+// Size limits of a run, checked by hapgen_servo itself (the executables run without the
+// Python front end too) and by codegen/scene.py: beyond them a run would exhaust memory or
+// take hours, and the double -> integer conversions of the tick counts would overflow.
+constexpr double MAX_RATE = 1e7;            // [Hz] controller_rate, plant_rate
+constexpr double MAX_PLANT_STEPS = 1e7;     // duration x plant_rate
+constexpr double MAX_LOG_ROWS = 1e6;        // duration x controller_rate / log_every
+constexpr double MAX_LOG_EVERY = 1e9;       // controller ticks per log row
+constexpr size_t MAX_TIMING_SAMPLES = 1u << 20;   // timing samples kept for the percentiles
 
 // Pose of the flange and its Jacobian: x, R (base frame) and J_r (flange frame, rows [v; w]).
 struct Pose {
@@ -63,6 +74,34 @@ Pose pose(const puma560_params &p, const Vec6 &q);
 // step (e.g. 0.02) removes the buzz but leaves the handle ~1.5 mm short of the torus at
 // rest, held by the uncompensated friction (tests/test_hard_cases.py).
 double friction_comp_velocity(const Config &cfg);
+
+// The speed the friction compensation acts on [rad/s]: the estimate minus a deadband of one
+// encoder count per control period (robot.encoder_resolution x controller_rate; below it
+// the differentiated encoder cannot tell motion from a count toggling at rest), so the
+// compensation does not switch by the Coulomb level on quantisation noise; continuous.
+Vec6 friction_comp_speed(const Vec6 &qd_est, double deadband);
+
+// Sustained torque saturation and chatter (6.4): a controller whose command sits on a
+// joint's torque limit is no longer rendering the display, and a saturated torque that
+// reverses between its limits many times a second is a limit cycle the user feels as a
+// buzz.  Stops when a joint has been saturated for more than safety.saturation_fraction of
+// the last safety.saturation_window s, or its saturated torque reversed sign more than
+// safety.chatter_rate times per second over the last safety.chatter_window s.  Sized at
+// construction; update() allocates nothing unless it trips.
+class TorqueMonitor {
+public:
+    TorqueMonitor(const Config &cfg, const Vec6 &limit);
+    // One control period's command (already clamped to the limits); false and the reason
+    // (naming the joint and for how long) when it trips.
+    bool update(const Vec6 &tau, std::string &reason);
+
+private:
+    Vec6 limit_;
+    double period_, fraction_, window_s_, chatter_rate_, chatter_s_;
+    std::vector<unsigned char> sat_ring_, flip_ring_;   // per tick: bit j = joint j
+    std::array<int, 6> sat_count_{}, flip_count_{}, last_side_{};
+    size_t sat_pos_ = 0, flip_pos_ = 0;
+};
 
 // -- the robot interface --------------------------------------------------------------------
 
@@ -137,6 +176,8 @@ public:
 
 private:
     void derivative(const Vec6 &q, const Vec6 &qd, Vec6 &qdd) const;
+    void update_hand();                          // the hand's wrench at the current state
+    void step_rk4(double dt);
     puma560_params p_;
     const SimulatedUser &user_;
     Vec6 q_, qd_, tau_, F_r_;
@@ -145,7 +186,7 @@ private:
     Vec6 ft_limit_;
     double noise_f_, noise_m_;
     double nan_at_, ft_over_at_;
-    bool powered_ = true;
+    bool powered_ = true, faulted_ = false;     // faulted_: the plant model refused a state
     std::string trip_;
     mutable std::mt19937_64 rng_;
 };
@@ -184,7 +225,8 @@ private:
     double n_, gate_, channel_, travel_, k_wall_, d_wall_, detent_, detent_at_, push_,
         push_threshold_;
     Vec6 tau_limit_, q_lower_, q_upper_, ft_limit_;
-    double a_ft_, a_vel_;
+    double a_ft_, a_vel_, fc_deadband_;
+    TorqueMonitor torque_monitor_;
     Mat3 R_offset_;
     Vec6 q_prev_, qd_est_, ft_f_;
     bool first_ = true;

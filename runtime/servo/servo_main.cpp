@@ -111,8 +111,10 @@ int run_loop(const Timing &tm, Ctrl &controller, SimulatedPuma &robot, FILE *log
 {
     const long ticks = std::lround(tm.duration / tm.dt_c);
     std::vector<double> ctrl_ns, plant_ns;   // sized once: the loop does not allocate
-    ctrl_ns.reserve(static_cast<size_t>(ticks));
-    plant_ns.reserve(static_cast<size_t>(ticks) * static_cast<size_t>(tm.substeps));
+    // the percentiles come from the first MAX_TIMING_SAMPLES samples: bounded memory
+    ctrl_ns.reserve(std::min(static_cast<size_t>(ticks), MAX_TIMING_SAMPLES));
+    plant_ns.reserve(std::min(static_cast<size_t>(ticks) * static_cast<size_t>(tm.substeps),
+                              MAX_TIMING_SAMPLES));
     SensorReading reading;
     Out out;
     std::string reason;
@@ -129,9 +131,10 @@ int run_loop(const Timing &tm, Ctrl &controller, SimulatedPuma &robot, FILE *log
         if (!stalled && !late) {
             robot.read(reading);
             const auto c0 = std::chrono::steady_clock::now();
-            controller.step(reading, tick == 0 ? tm.dt_c : t - last_control, out);
+            controller.step(reading, t - last_control, out);   // nominal dt_c at tick 0
             const auto c1 = std::chrono::steady_clock::now();
-            ctrl_ns.push_back(std::chrono::duration<double, std::nano>(c1 - c0).count());
+            if (ctrl_ns.size() < ctrl_ns.capacity())
+                ctrl_ns.push_back(std::chrono::duration<double, std::nano>(c1 - c0).count());
             last_control = t;
             if (out.stop) {
                 robot.write(Vec6::Zero());
@@ -191,14 +194,40 @@ int main(int argc, char **argv)
         cfg.load(argv[1]);
         tm.duration = cfg.num("duration");
         const double rc = cfg.num("controller_rate"), rp = cfg.num("plant_rate");
-        tm.substeps = static_cast<int>(std::lround(rp / rc));
-        if (!(tm.duration > 0) || !(rc > 0) || tm.substeps < 1 ||
-            std::fabs(tm.substeps * rc - rp) > 1e-9 * rp)
-            throw std::runtime_error("duration must be > 0 and plant_rate an integer multiple "
-                                     "of controller_rate");
+        char buf[400];
+        // range checks before any double -> integer conversion (which would be undefined)
+        if (!(rc >= 1 && rc <= MAX_RATE && rp >= 1 && rp <= MAX_RATE &&
+              rc == std::floor(rc) && rp == std::floor(rp))) {
+            std::snprintf(buf, sizeof buf, "controller_rate and plant_rate must be integers "
+                          "from 1 to %g Hz, got %s and %s", MAX_RATE,
+                          cfg.str("controller_rate").c_str(), cfg.str("plant_rate").c_str());
+            throw std::runtime_error(buf);
+        }
+        if (std::fmod(rp, rc) != 0.0)
+            throw std::runtime_error("plant_rate (" + cfg.str("plant_rate") + " Hz) must be an "
+                                     "integer multiple of controller_rate (" +
+                                     cfg.str("controller_rate") + " Hz)");
+        tm.substeps = static_cast<int>(rp / rc);
+        if (!(tm.duration * rc >= 1.0 && tm.duration * rp <= MAX_PLANT_STEPS)) {
+            std::snprintf(buf, sizeof buf, "duration (%s s) must be at least one controller "
+                          "period (%g s) and at most %g plant steps (duration x plant_rate; "
+                          "here %g s at %g Hz)", cfg.str("duration").c_str(), 1.0 / rc,
+                          MAX_PLANT_STEPS, MAX_PLANT_STEPS / rp, rp);
+            throw std::runtime_error(buf);
+        }
+        const double le = cfg.num("log_every");
+        if (!(le >= 1 && le <= MAX_LOG_EVERY && le == std::floor(le)))
+            throw std::runtime_error("log_every must be an integer from 1 to 1e9, got " +
+                                     cfg.str("log_every"));
+        if (tm.duration * rc / le > MAX_LOG_ROWS) {
+            std::snprintf(buf, sizeof buf, "the log would have %.3g rows (duration x "
+                          "controller_rate / log_every), more than %g: raise log_every",
+                          tm.duration * rc / le, MAX_LOG_ROWS);
+            throw std::runtime_error(buf);
+        }
         tm.dt_c = 1.0 / rc;
         tm.dt_p = 1.0 / rp;
-        tm.log_every = std::max(1, static_cast<int>(cfg.num("log_every")));
+        tm.log_every = static_cast<int>(le);
         tm.stall_at = cfg.num("fault.stall_at");
         tm.jitter_at = cfg.num("fault.jitter_at");
     } catch (const std::exception &e) {
