@@ -117,7 +117,23 @@ DEFAULTS = {
     "admittance.min_mass_1kHz": 0.0076,  # kg: refused below this x 1000/rate (hapgen stability)
     "admittance.min_inertia_1kHz": 7.6e-5,  # kg m^2: ... x (1000/rate)^1.25
     "robot.friction_comp_velocity": 0.001,  # rad/s, Coulomb step of the compensation
+    # sustained torque saturation and chatter stop the run (servo.hpp, TorqueMonitor)
+    "safety.saturation_window": 0.2,    # s
+    "safety.saturation_fraction": 0.5,  # of the window a joint may sit on its torque limit
+    "safety.chatter_window": 0.5,       # s
+    "safety.chatter_rate": 10.0,        # 1/s, reversals of a saturated torque between limits
 }
+
+# Size limits of a run (runtime/servo/servo.hpp checks the same): beyond them the run
+# would exhaust memory or take hours.
+MAX_RATE = 10_000_000                   # Hz, controller_rate and plant_rate
+MAX_PLANT_STEPS = 1e7                   # duration x plant_rate
+MAX_LOG_ROWS = 1e6                      # duration x controller_rate / log_every
+MAX_LOG_EVERY = 10**9
+MAX_SEED = 2**53                        # the executable reads numbers as doubles
+# Physically legal but suspicious: a warning, not an error.
+HEAVY_MASS = 1e4                        # kg: a display heavier than this does not move
+
 
 # [display].pattern: the H pattern's gate and channel half-widths and travel, rad.
 PATTERNS = {
@@ -146,6 +162,7 @@ class Field:
     unit: str = ""
     gt: float | None = None         # value (or every element) must be > gt
     ge: float | None = None         # ... or >= ge
+    le: float | None = None         # ... and <= le
     size: int = 0                   # vector length, or row length for rows
     choices: tuple = ()
     row: str = ""                   # what a row holds, e.g. "[theta1, theta2, t]"
@@ -153,6 +170,8 @@ class Field:
     def expected(self) -> str:
         bound = f" > {self.gt:g}" if self.gt is not None else (
             f" >= {self.ge:g}" if self.ge is not None else "")
+        if self.le is not None:
+            bound += (" and" if bound else "") + f" <= {self.le:g}"
         unit = f" ({self.unit})" if self.unit else ""
         if self.form == "number":
             return f"a number{bound}{unit}"
@@ -198,10 +217,10 @@ TABLES: dict[str, dict[str, Field]] = {
         "name": Field(None, "name"),
         "description": Field(None, "text"),
         "duration": _num("duration", "s", gt=0),
-        "controller_rate": _int("controller_rate", "Hz", gt=0),
-        "plant_rate": _int("plant_rate", "Hz", gt=0),
-        "seed": _int("seed"),
-        "log_every": _int("log_every", "controller ticks per log row", ge=1),
+        "controller_rate": _int("controller_rate", "Hz", gt=0, le=MAX_RATE),
+        "plant_rate": _int("plant_rate", "Hz", gt=0, le=MAX_RATE),
+        "seed": _int("seed", ge=0, le=MAX_SEED),
+        "log_every": _int("log_every", "controller ticks per log row", ge=1, le=MAX_LOG_EVERY),
         "models": Field(None, "models"),
     },
     "display": {
@@ -296,6 +315,11 @@ TABLES: dict[str, dict[str, Field]] = {
         "jitter_limit": _num("safety.jitter_limit", "s", gt=0),
         "watchdog": _num("safety.watchdog", "s", gt=0),
         "passivity_limit": _num("safety.passivity_limit", "J", gt=0),
+        "saturation_window": _num("safety.saturation_window", "s", gt=0, le=10),
+        "saturation_fraction": _num("safety.saturation_fraction", "of the window", gt=0,
+                                    le=1),
+        "chatter_window": _num("safety.chatter_window", "s", gt=0, le=10),
+        "chatter_rate": _num("safety.chatter_rate", "reversals per second", gt=0, le=1e6),
     },
     "fault": {
         "nan_sensor_at": _num("fault.nan_sensor_at", FAULT_UNIT),
@@ -335,6 +359,7 @@ class Scene:
     out_dir: Path | None        # [outputs].dir, resolved against the repository root
     plots: bool
     accuracy: dict | None = None  # [accuracy]: tolerance, relative, workspace
+    warnings: list = None         # physically legal but suspicious settings, one line each
 
 
 # -- validation ---------------------------------------------------------------
@@ -351,7 +376,8 @@ def _shown(v) -> str:
 
 
 def _bounded(f: Field, x) -> bool:
-    return (f.gt is None or x > f.gt) and (f.ge is None or x >= f.ge)
+    return ((f.gt is None or x > f.gt) and (f.ge is None or x >= f.ge)
+            and (f.le is None or x <= f.le))
 
 
 def _valid(f: Field, v) -> bool:
@@ -423,6 +449,18 @@ def scene_from_dict(doc: dict, label: str = "scene", path: Path | None = None) -
                 value = float(value)
             cfg[flat] = value
 
+    duration, rc, rp = cfg["duration"], cfg["controller_rate"], cfg["plant_rate"]
+    if duration * rc < 1:
+        fail(f"[scene].duration ({duration:g} s) must be at least one controller period "
+             f"(1/controller_rate = {1 / rc:g} s)")
+    if duration * rp > MAX_PLANT_STEPS:
+        fail(f"[scene].duration x [scene].plant_rate = {duration * rp:.3g} plant steps, more "
+             f"than the {MAX_PLANT_STEPS:g} a run may take (here at most "
+             f"{MAX_PLANT_STEPS / rp:g} s at {rp} Hz): shorten the duration or lower the rate")
+    if duration * rc / cfg["log_every"] > MAX_LOG_ROWS:
+        fail(f"the log would have {duration * rc / cfg['log_every']:.3g} rows ([scene].duration "
+             f"x controller_rate / log_every), more than {MAX_LOG_ROWS:g}: raise "
+             f"[scene].log_every to at least {math.ceil(duration * rc / MAX_LOG_ROWS)}")
     if cfg["plant_rate"] % cfg["controller_rate"]:
         fail(f"[scene].controller_rate ({cfg['controller_rate']} Hz) must divide "
              f"[scene].plant_rate ({cfg['plant_rate']} Hz): the plant runs an integer "
@@ -470,7 +508,34 @@ def scene_from_dict(doc: dict, label: str = "scene", path: Path | None = None) -
             if tname in doc:
                 fail(f"[{tname}] is only used with [display].kind = \"dumbbell\" (this scene "
                      f"has kind = \"{cfg['display']}\")")
-    for key in ("waypoints", "script", "script_moment"):
+    if "accuracy" in doc and duration * rc / cfg["log_every"] < 2:
+        fail(f"[accuracy] checks the model along the run's log, which needs at least 2 rows: "
+             f"[scene].duration ({duration:g} s) must be at least 2 x log_every / "
+             f"controller_rate = {2 * cfg['log_every'] / rc:g} s")
+    nyquist = rc / 2
+    for key, flat in (("cutoff", "ft.cutoff"), ("velocity_cutoff", "velocity.cutoff")):
+        if not cfg[flat] < nyquist:
+            fail(f"[sensor].{key} ({cfg[flat]:g} Hz) must be below the Nyquist frequency "
+                 f"controller_rate / 2 = {nyquist:g} Hz: the discrete filter does not "
+                 "filter above it")
+    warnings = []
+    if cfg["display"] == "dumbbell":
+        if "accuracy" in doc:
+            fail("[accuracy] applies to the PUMA model of the torus and shift displays, not "
+                 "to [display].kind = \"dumbbell\" (remove [accuracy])")
+        r, R, L = cfg["dumbbell.r"], cfg["dumbbell.R"], cfg["dumbbell.L"]
+        if not r < R:
+            fail(f"[dumbbell].r (axle radius, {r:g} m) must be smaller than [dumbbell].R "
+                 f"(wheel radius, {R:g} m): the wheels, not the axle, touch the plane")
+        if not L >= R:
+            fail(f"[dumbbell].L (axle length, wheel to wheel, {L:g} m) must be at least "
+                 f"[dumbbell].R (wheel radius, {R:g} m): shorter, the wheels overlap")
+        for key in ("m_D", "m_w1", "m_w2"):
+            if cfg[f"dumbbell.{key}"] > HEAVY_MASS:
+                warnings.append(
+                    f"[dumbbell].{key} = {cfg[f'dumbbell.{key}']:g} kg is above "
+                    f"{HEAVY_MASS:g} kg: the display renders an object the hand cannot move")
+    for key in ("waypoints", "script", "script_moment", "grip_path"):
         rows = get("user", key)
         if rows is None:
             continue
@@ -497,7 +562,8 @@ def scene_from_dict(doc: dict, label: str = "scene", path: Path | None = None) -
                  out_dir=(ROOT / out_dir) if out_dir is not None else None,
                  plots=get("outputs", "plots", True),
                  accuracy=({k: get("accuracy", k) for k in ("tolerance", "relative", "workspace")
-                            if get("accuracy", k) is not None} if "accuracy" in doc else None))
+                            if get("accuracy", k) is not None} if "accuracy" in doc else None),
+                 warnings=warnings)
 
 
 def load_scene(path) -> Scene:
@@ -618,6 +684,7 @@ class ProgressBar:
 def run_servo(exe: Path, config: Path, cwd: Path, stream=sys.stderr) -> tuple[int, dict | None]:
     """Run the executable on ``config`` in ``cwd``; draw its ``progress`` lines as a bar,
     pass its other stderr lines through; return (exit code, the stdout JSON or None)."""
+    name = Path(exe).name
     proc = subprocess.Popen([str(exe), str(config)], cwd=cwd, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     out: list[str] = []
@@ -632,7 +699,7 @@ def run_servo(exe: Path, config: Path, cwd: Path, stream=sys.stderr) -> tuple[in
                 continue
             except ValueError:
                 pass
-        bar.message(f"hapgen_servo: {line.rstrip()}")
+        bar.message(f"{name}: {line.rstrip()}")
     code = proc.wait()
     reader.join()
     bar.close()
@@ -694,13 +761,15 @@ def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr) -> int
     config = write_config(scene, out_dir)
     print(f"scene {scene.name}: {scene.config['duration']:g} s on {exe.name}, "
           f"output in {out_dir}", file=stream)
+    for w in scene.warnings or []:
+        print(f"warning: {w}", file=stream)
     code, result = run_servo(exe, config.resolve(), out_dir, stream)
     if code == 2:
-        print(f"hapgen_servo rejected the config {config} (exit 2): see the message above",
+        print(f"{exe.name} rejected the config {config} (exit 2): see the message above",
               file=stream)
         return 2
     if result is None or code not in (0, 3):
-        print(f"hapgen_servo failed (exit code {code}) without a result line", file=stream)
+        print(f"{exe.name} failed (exit code {code}) without a result line", file=stream)
         return code if code > 0 else 1
 
     log = plot_module.read_log(out_dir / LOG_NAME)

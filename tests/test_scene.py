@@ -33,7 +33,8 @@ dumbbell.surface dumbbell.z_s dumbbell.box dumbbell.k_box dumbbell.d_box admitta
 admittance.kv admittance.kc admittance.dls_eps admittance.dls_lambda dumbbell.integrator
 safety.passivity_limit user.grip_path user.hand_k_rot user.hand_d_rot dumbbell.angle_box
 dumbbell.k_angle_box dumbbell.d_angle_box dumbbell.wheels admittance.min_mass_1kHz
-admittance.min_inertia_1kHz robot.friction_comp_velocity""".split()
+admittance.min_inertia_1kHz robot.friction_comp_velocity safety.saturation_window
+safety.saturation_fraction safety.chatter_window safety.chatter_rate""".split()
 
 CSV_HEADER = ("t[s]," + ",".join(f"q{i}[rad]" for i in range(1, 7)) + ","
               + ",".join(f"qd{i}[rad/s]" for i in range(1, 7)) + ","
@@ -80,7 +81,7 @@ BAD_TORUS = [
     (_set("scene", "plant_rate", 2500), "[scene].controller_rate (1000 Hz) must divide "
                                         "[scene].plant_rate (2500 Hz)"),
     (_set("scene", "controller_rate", 1000.0), "[scene].controller_rate must be an integer > "
-                                               "0 (Hz), got 1000.0"),
+                                               "0 and <= 1e+07 (Hz), got 1000.0"),
     (_set("scene", "duration", 0), "[scene].duration must be a number > 0 (s), got 0"),
     (_set("scene", "duration", float("nan")), "[scene].duration must be a number > 0 (s)"),
     (_set("scene", "log_every", 0), "[scene].log_every must be an integer >= 1"),
@@ -456,7 +457,7 @@ def test_runner_draws_progress_and_reads_the_result_line(tmp_path):
                       "duration": 10.0}
     frames = stream.text.split("\r")
     assert "[" + "#" * 20 + "." * 20 + "]  50%" in frames
-    assert "hapgen_servo: halfway there\n" in stream.text
+    assert "fake_servo: halfway there\n" in stream.text     # named after the program
     assert stream.text.endswith("[" + "#" * 40 + "] 100%\n")
 
 
