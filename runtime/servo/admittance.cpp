@@ -138,7 +138,7 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     for (int i = 0; i < 6; ++i) {
         if (std::fabs(in.ft[i]) >= ft_limit_[i])
             return stop("force/torque transducer at its range on axis " + std::to_string(i + 1) +
-                        " (" + std::to_string(ft_limit_[i]) + (i < 3 ? " N" : " N m") +
+                        " (" + format_g(ft_limit_[i]) + (i < 3 ? " N" : " N m") +
                         ", ft.limit): the user's wrench is beyond what it measures");
         if (in.q_encoder[i] < q_lower_[i] || in.q_encoder[i] > q_upper_[i])
             return stop("joint " + std::to_string(i + 1) + " outside its limits");

@@ -127,6 +127,13 @@ void check(int status, const char *what, const char *(*message)(int))
                                  (message ? std::string(": ") + message(status) : std::string()));
 }
 
+std::string format_g(double v)
+{
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%g", v);
+    return buf;
+}
+
 Vec6 friction_comp_speed(const Vec6 &qd_est, double deadband)
 {
     Vec6 v;
@@ -440,13 +447,6 @@ void SimulatedPuma::read(SensorReading &out)
 {
     std::normal_distribution<double> nf(0.0, noise_f_), nm(0.0, noise_m_);
     out.t = t_;
-    if (!faulted_) {
-        try {
-            update_hand();               // the transducer measures the wrench at this instant
-        } catch (const std::exception &) {
-            // a state the model refuses: keep the last wrench; step() names the fault
-        }
-    }
     for (int i = 0; i < 6; ++i) out.q_encoder[i] = std::round(q_[i] / enc_res_) * enc_res_;
     if (nan_at_ >= 0 && t_ >= nan_at_) out.q_encoder[0] = std::numeric_limits<double>::quiet_NaN();
     const Pose ps = pose(p_, q_);
@@ -535,7 +535,7 @@ void Controller::step(const SensorReading &in, double dt, ControlOutput &out)
     for (int i = 0; i < 6; ++i) {
         if (std::fabs(in.ft[i]) >= ft_limit_[i])
             return stop("force/torque transducer at its range on axis " + std::to_string(i + 1) +
-                        " (" + std::to_string(ft_limit_[i]) + (i < 3 ? " N" : " N m") +
+                        " (" + format_g(ft_limit_[i]) + (i < 3 ? " N" : " N m") +
                         ", ft.limit): the user's wrench is beyond what it measures");
         if (in.q_encoder[i] < q_lower_[i] || in.q_encoder[i] > q_upper_[i])
             return stop("joint " + std::to_string(i + 1) + " outside its limits");

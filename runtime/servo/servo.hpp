@@ -50,6 +50,7 @@ Vec6 vec6(const Config &c, const std::string &key);   // a key with exactly 6 nu
 // Throw on a non-zero status, naming the function and, if given, the model's message text
 // (e.g. puma560_status_message).
 void check(int status, const char *what, const char *(*message)(int) = nullptr);
+std::string format_g(double v);                        // printf's %g
 
 // Size limits of a run, checked by hapgen_servo itself (the executables run without the
 // Python front end too) and by codegen/scene.py: beyond them a run would exhaust memory or
