@@ -6,6 +6,28 @@ import sys
 import time
 
 from . import __version__, generate, models
+from .cli_args import positive_float, positive_int
+
+BACKENDS = ("generated C", "sympy->numpy", "CasADi Function.load", "CasADi generated C")
+
+
+class CliError(Exception):
+    """A command that cannot go on; main() prints the message as one line (exit 2)."""
+
+
+def stale_gate(allow_stale: bool, what: str) -> None:
+    """``hapgen build`` and ``hapgen run`` refuse a stale or hand-edited generated/ (the
+    fast check of ``hapgen check``), naming the files; --allow-stale makes it a warning."""
+    problems = generate.check()
+    if not problems:
+        return
+    listing = "; ".join(map(str, problems[:5])) + (
+        f"; and {len(problems) - 5} more" if len(problems) > 5 else "")
+    if not allow_stale:
+        raise CliError(f"generated/ is stale, {what} refused: {listing} (run `hapgen "
+                       "regenerate`, or pass --allow-stale to use it as it is)")
+    print(f"warning: generated/ is stale, {what} uses it as it is (--allow-stale): {listing}",
+          file=sys.stderr)
 
 
 def cmd_regenerate(args) -> int:
@@ -34,6 +56,7 @@ def cmd_check(args) -> int:
 
 def cmd_build(args) -> int:
     from . import handle
+    stale_gate(args.allow_stale, "hapgen build")
     t0 = time.perf_counter()
     d = handle.build(quiet=not args.verbose)
     print(f"built {d} in {time.perf_counter() - t0:.1f} s")
@@ -68,6 +91,9 @@ def cmd_verify(args) -> int:
             for r in identities.check_model(model, ev.spec, evaluator=ev, n_points=points):
                 r.where = f"{model}: {r.where}"
                 results.append(r)
+    if not results:
+        # nothing checked is not a pass
+        raise CliError("no identity checks ran (check --backend, --model and --no-symbolic)")
     print(identities.format_table(results))
     failed = [r for r in results if not r.passed]
     print(f"\n{len(results) - len(failed)} identity checks hold, {len(failed)} do not")
@@ -181,7 +207,8 @@ def cmd_run(args) -> int:
     progress bar, then write plots and summary.{json,md}; exit 3 on a safety stop."""
     from . import scene
     try:
-        return scene.run(args.scene, out=args.out, plots=not args.no_plots)
+        return scene.run(args.scene, out=args.out, plots=not args.no_plots,
+                         gate=lambda: stale_gate(args.allow_stale, "hapgen run"))
     except (scene.SceneError, scene.RunError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -209,12 +236,14 @@ def main(argv=None) -> int:
 
     b = sub.add_parser("build", help="build the generated C with CMake into build/")
     b.add_argument("--verbose", action="store_true")
+    b.add_argument("--allow-stale", action="store_true",
+                   help="build a stale or hand-edited generated/ anyway (with a warning)")
     b.set_defaults(fn=cmd_build)
 
     v = sub.add_parser("verify", help="run the identity checks; print a table of residuals")
-    v.add_argument("--points", type=int, default=1000,
+    v.add_argument("--points", type=positive_int, default=1000,
                    help="seeded random points per numeric identity (default 1000)")
-    v.add_argument("--backend", action="append",
+    v.add_argument("--backend", action="append", choices=BACKENDS,
                    help="only this backend (repeatable): 'generated C', 'sympy->numpy', "
                         "'CasADi Function.load', 'CasADi generated C'")
     v.add_argument("--no-symbolic", action="store_true", help="skip the sympy proofs")
@@ -223,12 +252,13 @@ def main(argv=None) -> int:
     v.set_defaults(fn=cmd_verify)
 
     bn = sub.add_parser("bench", help="time our generated C against CasADi's generated C")
-    bn.add_argument("--reps", type=int, default=2000, help="calls per batch (default 2000)")
+    bn.add_argument("--reps", type=positive_int, default=2000,
+                    help="calls per batch (default 2000)")
     bn.add_argument("--model", action="append", choices=sorted(models.MODELS))
     bn.add_argument("--report", metavar="DIR", help="write the speed-against-error report "
                     "(report.md, bench.csv, bench.json, <model>.png) into DIR: every backend "
                     "(our C, CasADi C, CasADi VM, numpy, numeric RNEA) against mpmath")
-    bn.add_argument("--points", type=int, default=20,
+    bn.add_argument("--points", type=positive_int, default=20,
                     help="random points per function for the error of --report (default 20)")
     bn.add_argument("--quick", action="store_true",
                     help="--report: the integrators on fewer steps and shorter runs")
@@ -238,10 +268,13 @@ def main(argv=None) -> int:
 
     d = sub.add_parser("drift", help="energy, momentum and constraint drift of every "
                        "dumbbell mode (hybrid C module, RK4)")
-    d.add_argument("--duration", type=float, default=2.0, help="seconds per run (default 2)")
-    d.add_argument("--step", type=float, action="append",
+    from .dumbbell_hybrid import MODE_NAMES
+    d.add_argument("--duration", type=positive_float, default=2.0,
+                   help="seconds per run (default 2)")
+    d.add_argument("--step", type=positive_float, action="append",
                    help="RK4 step in s (repeatable; default 1e-3 and 1e-4)")
-    d.add_argument("--mode", action="append", help="only this mode (repeatable)")
+    d.add_argument("--mode", action="append", choices=MODE_NAMES,
+                   help="only this mode (repeatable)")
     d.set_defaults(fn=cmd_drift)
 
     e = sub.add_parser("errata", help="residuals of the printed formulas against the "
@@ -255,6 +288,8 @@ def main(argv=None) -> int:
     rn.add_argument("--out", help="output directory (default: [outputs].dir of the scene, "
                     "else out/<scene name>/)")
     rn.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    rn.add_argument("--allow-stale", action="store_true",
+                    help="run on a stale or hand-edited generated/ anyway (with a warning)")
     rn.set_defaults(fn=cmd_run)
 
     from . import stability, wall_map
@@ -285,7 +320,18 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if getattr(args, "command", None) == "drift" and not args.step:
         args.step = [1e-3, 1e-4]
-    return args.fn(args)
+    if getattr(args, "command", None) == "drift" and any(
+            h > args.duration for h in args.step):
+        p.error(f"argument --step: every step must be at most --duration "
+                f"({args.duration:g} s), got {max(args.step):g}")
+    from .scene import RunError, SceneError
+    try:
+        return args.fn(args)
+    except (CliError, SceneError, RunError, generate.ManifestError, OSError) as err:
+        # an expected failure (a bad file, a path that cannot be written, an unreachable
+        # scheduler): one line naming it, no traceback
+        print(f"hapgen {args.command}: error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -1643,8 +1643,9 @@ def plot(rows, path: Path, functions, title: str = "") -> Path:
 # -- command line -----------------------------------------------------------------------
 
 def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    from .cli_args import nonnegative_float, positive_float, positive_int
     ap.add_argument("--out", default="out/prune", help="output directory (default out/prune)")
-    ap.add_argument("--tol", type=float, action="append",
+    ap.add_argument("--tol", type=nonnegative_float, action="append",
                     help="tolerance (repeatable; default 1e-1 1e-2 1e-3 1e-4 1e-6 0): absolute "
                          "in the output's units, or relative with --relative")
     ap.add_argument("--relative", action="store_true",
@@ -1653,9 +1654,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
                     help="only this function (repeatable; default all three)")
     ap.add_argument("--scene", help="scene TOML whose robot.q0 and joint limits give the box "
                     "(default runtime/scenes/torus.toml)")
-    ap.add_argument("--half-width", type=float, default=DEFAULT_HALF_WIDTH,
+    ap.add_argument("--half-width", type=positive_float, default=DEFAULT_HALF_WIDTH,
                     help=f"box half-width round q0, rad (default {DEFAULT_HALF_WIDTH})")
-    ap.add_argument("--qd-max", type=float, default=DEFAULT_QD_MAX,
+    ap.add_argument("--qd-max", type=positive_float, default=DEFAULT_QD_MAX,
                     help=f"joint-rate bound, rad/s (default {DEFAULT_QD_MAX})")
     ap.add_argument("--box", type=float, nargs=2 * NJ, metavar="Q",
                     help="explicit box instead of a scene: lo1 hi1 lo2 hi2 ... lo6 hi6 (rad)")
@@ -1663,10 +1664,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
                     "trajectory (+0.05 rad, |qd| + 0.1 rad/s)")
     ap.add_argument("--basis", choices=BASES, default=DEFAULT_BASIS,
                     help=f"expansion basis (default {DEFAULT_BASIS})")
-    ap.add_argument("--points", type=int, default=2000,
+    ap.add_argument("--points", type=positive_int, default=2000,
                     help="seeded random points for the measured error (default 2000)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--reps", type=int, default=2000, help="calls per timing batch")
+    ap.add_argument("--reps", type=positive_int, default=2000, help="calls per timing batch")
     ap.add_argument("--build-dir", type=Path, help="where to compile (default "
                     "out/prune/build, a cache named by spec hash)")
     ap.add_argument("--check-log", metavar="CSV",

@@ -570,10 +570,15 @@ def load_scene(path) -> Scene:
     """Read, validate and flatten a scene file.  Raises :class:`SceneError`."""
     path = Path(path)
     label = f"scene {path.name}"
+    if path.is_dir():
+        raise SceneError(f"{label}: {path} is a directory; expected a scene TOML file "
+                         f"(e.g. {SCENES.relative_to(ROOT)}/torus.toml)")
     try:
         doc = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise SceneError(f"{label}: no such file {path}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise SceneError(f"{label}: cannot read {path}: {err}") from None
     except tomllib.TOMLDecodeError as err:
         raise SceneError(f"{label}: not valid TOML: {err}") from None
     return scene_from_dict(doc, label, path)
@@ -745,13 +750,22 @@ def check_accuracy(scene: Scene, out_dir: Path, stream=sys.stderr) -> dict:
     return res
 
 
-def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr) -> int:
-    """``hapgen run``: validate, regenerate missing models, build hapgen_servo, run it,
-    plot and summarise.  Returns the executable's exit code (3: safety stop)."""
+def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr, gate=None) -> int:
+    """``hapgen run``: validate, regenerate missing models, ``gate()`` (the CLI's staleness
+    check), build hapgen_servo, run it, plot and summarise.  Returns the executable's exit
+    code (3: safety stop)."""
     scene = load_scene(scene_path or DEFAULT_SCENE)
     out_dir = output_dir(scene, out)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / ".hapgen-write-test").touch()
+        (out_dir / ".hapgen-write-test").unlink()
+    except OSError as err:
+        raise RunError(f"output directory {out_dir} cannot be written: "
+                       f"{err.strerror or err}") from None
     ensure_models(scene.models)
+    if gate is not None:
+        gate()
     dumbbell = scene.config["display"] == "dumbbell"
     plot_module = plots_dumbbell if dumbbell else plotting
     exe = build_servo(target=ADMITTANCE_TARGET if dumbbell else SERVO_TARGET)

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .cli_args import positive_int
 from .paths import BUILD
 
 EXE_NAME = "hapgen_admittance"
@@ -246,10 +247,10 @@ def write(out_dir: Path, boundaries: list[Boundary], observer: list[dict]) -> Pa
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--out", type=Path, default=BUILD / "stability")
-    ap.add_argument("--rate", type=int, action="append", help="Hz (repeatable)")
+    ap.add_argument("--rate", type=positive_int, action="append", help="Hz (repeatable)")
     ap.add_argument("--integrator", action="append", choices=INTEGRATORS)
     ap.add_argument("--axis", action="append", choices=AXES)
-    ap.add_argument("--steps", type=int, default=8, help="bisection steps per cell")
+    ap.add_argument("--steps", type=positive_int, default=8, help="bisection steps per cell")
     ap.add_argument("--scheduler", help="Dask scheduler address (default: local processes)")
 
 

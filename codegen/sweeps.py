@@ -88,13 +88,21 @@ def _run_processes(func, tasks, workers):
     return results
 
 
+SCHEDULER_TIMEOUT = 10          # s to connect to a Dask scheduler
+
+
 def _dask_client(address: str):
     try:
         from dask.distributed import Client
     except ImportError as e:
         raise ImportError(f"scheduler={address!r} needs Dask's 'distributed' package, "
                           f"which is not installed: {DASK_HINT}") from e
-    return Client(address)
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT)
+    except (OSError, TimeoutError, ValueError, TypeError) as e:
+        # one line for the command line: the address and why (a typo, nothing listening)
+        raise ConnectionError(f"cannot reach the Dask scheduler at {address!r} within "
+                              f"{SCHEDULER_TIMEOUT} s: {e}") from None
 
 
 def _run_dask(func, tasks, address):
