@@ -15,10 +15,35 @@ class CliError(Exception):
     """A command that cannot go on; main() prints the message as one line (exit 2)."""
 
 
+def check_generated() -> list:
+    """``generate.check()``, with an unreadable generated/MANIFEST.json (corrupt, truncated,
+    edited) reported as the one problem instead of a traceback.  (The check lives here and
+    not in codegen/generate.py: that file is a source of every model, editing it makes
+    generated/ stale.)"""
+    import json
+    path = generate.GENERATED / generate.MANIFEST
+    if path.exists():
+        why = None
+        try:
+            manifest = json.loads(path.read_text())
+        except (ValueError, UnicodeDecodeError) as err:
+            why = f"not valid JSON ({err})"
+        else:
+            ms = manifest.get("models") if isinstance(manifest, dict) else None
+            if not (isinstance(ms, dict) and isinstance(manifest.get("files", {}), dict)
+                    and all(isinstance(m, dict) and isinstance(m.get("sources"), dict)
+                            and isinstance(m.get("files"), dict) for m in ms.values())):
+                why = 'not a manifest (it needs "models", each with "sources" and "files")'
+        if why:
+            return [generate.Problem("generated/" + generate.MANIFEST,
+                                     f"{why}: run `hapgen regenerate`")]
+    return generate.check()
+
+
 def stale_gate(allow_stale: bool, what: str) -> None:
     """``hapgen build`` and ``hapgen run`` refuse a stale or hand-edited generated/ (the
     fast check of ``hapgen check``), naming the files; --allow-stale makes it a warning."""
-    problems = generate.check()
+    problems = check_generated()
     if not problems:
         return
     listing = "; ".join(map(str, problems[:5])) + (
@@ -42,7 +67,9 @@ def cmd_regenerate(args) -> int:
 
 
 def cmd_check(args) -> int:
-    problems = generate.check(deep=args.deep)
+    problems = check_generated()
+    if args.deep and not problems:
+        problems = generate.check(deep=True)
     if problems:
         print("generated/ is stale:", file=sys.stderr)
         for p in problems:
@@ -71,7 +98,7 @@ def cmd_verify(args) -> int:
     from derivations import identities
     from . import handle
 
-    problems = generate.check()
+    problems = check_generated()
     if problems:
         print("warning: generated/ is stale; checking it as it is:\n  "
               + "\n  ".join(map(str, problems)), file=sys.stderr)
@@ -327,7 +354,7 @@ def main(argv=None) -> int:
     from .scene import RunError, SceneError
     try:
         return args.fn(args)
-    except (CliError, SceneError, RunError, generate.ManifestError, OSError) as err:
+    except (CliError, SceneError, RunError, OSError) as err:
         # an expected failure (a bad file, a path that cannot be written, an unreachable
         # scheduler): one line naming it, no traceback
         print(f"hapgen {args.command}: error: {err}", file=sys.stderr)

@@ -140,10 +140,7 @@ def regenerate(names: list[str] | None = None, target: Path = GENERATED,
     ``force``; the others are derived in parallel processes, one per model."""
     names = names or list(models.MODELS)
     target = Path(target)
-    try:
-        manifest = _read_manifest(target) or {"models": {}}
-    except ManifestError:
-        manifest = {"models": {}}       # unreadable: regenerate the models, rewrite it
+    manifest = _read_manifest(target) or {"models": {}}
     if not force:
         names = [n for n in names if not _model_is_current(n, manifest, target)]
     reports = []
@@ -193,26 +190,11 @@ def _model_is_current(name: str, manifest: dict, target: Path) -> bool:
                for f, h in m["files"].items())
 
 
-class ManifestError(ValueError):
-    """generated/MANIFEST.json exists but cannot be read (corrupt, truncated, edited)."""
-
-
 def _read_manifest(target: Path) -> dict | None:
-    """The manifest, None if there is none; ManifestError if it is not one."""
     path = Path(target) / MANIFEST
     if not path.exists():
         return None
-    try:
-        manifest = json.loads(path.read_text())
-    except (ValueError, UnicodeDecodeError) as err:
-        raise ManifestError(f"not valid JSON ({err})") from None
-    models_ = manifest.get("models") if isinstance(manifest, dict) else None
-    if not isinstance(models_, dict) or not isinstance(manifest.get("files", {}), dict) or \
-            not all(isinstance(m, dict) and isinstance(m.get("sources"), dict)
-                    and isinstance(m.get("files"), dict) for m in models_.values()):
-        raise ManifestError("not a manifest: it needs \"models\" with \"sources\" and "
-                            "\"files\" for each model")
-    return manifest
+    return json.loads(path.read_text())
 
 
 @dataclass
@@ -228,10 +210,7 @@ def check(target: Path = GENERATED, deep: bool = False) -> list[Problem]:
     """List every reason ``target`` is stale; empty means up to date."""
     target = Path(target)
     rel = _rel(target)
-    try:
-        manifest = _read_manifest(target)
-    except ManifestError as err:
-        return [Problem(f"{rel}/{MANIFEST}", f"{err}: run `hapgen regenerate`")]
+    manifest = _read_manifest(target)
     if manifest is None:
         return [Problem(f"{rel}/{MANIFEST}", "missing: run `hapgen regenerate`")]
     problems = []

@@ -75,6 +75,9 @@ def trial_config(t: Trial, log: Path) -> str:
             "dumbbell.integrator": t.integrator, "dumbbell.box": 1.0,
             "safety.passivity_limit": t.passivity_limit,
             "admittance.min_mass_1kHz": 0, "admittance.min_inertia_1kHz": 0,   # search below
+            # the torque saturation/chatter monitor out of the way too: the search measures
+            # the display's own stability (and the observer, when passivity_limit is given)
+            "safety.saturation_fraction": 1.0, "safety.chatter_rate": 1e6,
             **{f"dumbbell.{k}": v * t.scale for k, v in NOMINAL.items()}}
     if t.axis == "translation":
         keys.update({"user.grip_path": "0 0 0 0  0.2 0 0 0  0.25 0.02 0 0",

@@ -64,7 +64,8 @@ LIMITS = np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3])        # N m, servo.cpp
 JOINT_LOWER = np.array([-2.79, -3.93, -0.79, -1.92, -1.75, -4.64])
 JOINT_UPPER = np.array([2.79, 0.79, 3.93, 2.97, 1.75, 4.64])
 SAFE_STOPS = ("force/torque transducer at its range", "outside its limits",
-              "passivity observer", "watchdog")
+              "passivity observer", "watchdog", "torque saturation: joint",
+              "torque chatter: joint")
 CONTACT_MODES = [m for m in MODES if MODES[m].contacts]
 
 
