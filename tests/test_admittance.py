@@ -313,3 +313,23 @@ def test_minimum_mass_search_gives_the_same_boundary_locally_and_on_dask(admitta
         assert b.scale_unstable < b.scale_min
         assert st.run_trial(st.Trial(b.axis, b.rate, b.integrator, b.scale_min)).stable
         assert not st.run_trial(st.Trial(b.axis, b.rate, b.integrator, b.scale_unstable)).stable
+
+
+# -- issue 13: a runaway or a missed fault is never "ok" -----------------------------------------
+
+@pytest.mark.parametrize("keys, words", [
+    ({"admittance__kp": 1e12}, "torque "),
+    ({"robot__torque_limit": " ".join(["1e-9"] * 6)}, "torque "),
+    ({"fault__jitter_at": 0.0}, "jitter"),
+    ({"user__script": "0 0 0 1e9"}, "force/torque transducer at its range"),
+], ids=["kp 1e12", "torque limits 1e-9", "late first sample", "1e9 N"])
+def test_admittance_runaway_or_fault_is_a_safety_stop(admittance, tmp_path, keys, words):
+    """The admittance display stops (exit 3) naming the joint or the monitor: sustained
+    saturation or chatter, a late first sample, a force beyond the transducer's range."""
+    p, s, d = run(admittance, tmp_path, display="dumbbell", user__mode="script", duration=2,
+                  **keys)
+    assert p.returncode == 3 and s["status"] == "stopped", (p.returncode, p.stderr[-300:])
+    assert words in s["reason"], s["reason"]
+    if "torque" in words:
+        assert "joint" in s["reason"]
+    assert s["t_end"] < 1.0

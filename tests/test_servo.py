@@ -2,6 +2,7 @@
 stability of the torus and shift displays (7.2, 7.3), the Lyapunov function of (5.19)
 on a run the proof covers, and the safety monitors of 6.4 on injected faults."""
 import json
+import re
 import subprocess
 
 import numpy as np
@@ -137,3 +138,110 @@ def test_bad_configuration_names_the_key(servo, tmp_path):
     assert p.returncode == 2 and "unknown config key: gains.kpp" in p.stderr
     p, s, d = run(servo, tmp_path, robot__q0="0 0 0")
     assert p.returncode == 2 and "robot.q0 needs 6 numbers" in p.stderr
+
+
+# -- issue 13: a runaway, a late first sample or a plant that cannot go on is never "ok" ------
+
+def torques(d):
+    return np.stack([d[f"tau{i}N_m"] for i in range(1, 7)], axis=1)
+
+
+@pytest.mark.parametrize("keys", [
+    {"gains__kp": 1e12},
+    {"robot__torque_limit": " ".join(["1e-9"] * 6)},
+    {"display": "shift", "shift__k_wall": 1e12, "user__hand_k": 1500, "shift__detent": 0,
+     "user__path": "waypoints", "torus__theta_start": "-0.25 0.2",
+     "user__waypoints": "-0.25 0.2 0  -0.25 0.5 0.5  -0.25 0.5 2"},
+], ids=["kp 1e12", "torque limits 1e-9", "k_wall 1e12"])
+def test_sustained_saturation_or_chatter_is_a_safety_stop(servo, tmp_path, keys):
+    """Each joint at its limit for most of the run, or the torque flipping between its
+    limits: a safety stop (exit 3) whose reason names the joint and the time or count, the
+    last command zero."""
+    p, s, d = run(servo, tmp_path, duration=2, **keys)
+    assert p.returncode == 3 and s["status"] == "stopped", s
+    assert re.search(r"torque (saturation|chatter): joint [1-6] ", s["reason"]), s["reason"]
+    assert re.search(r"for [0-9.]+ s of the last|[0-9]+ times in the last", s["reason"])
+    assert s["t_end"] < 1.0
+    assert not torques(d)[-1].any()
+
+
+def test_saturation_thresholds_are_the_safety_keys(servo, tmp_path):
+    """torque_limit 1e-9 saturates every joint from the first tick: the stop comes when the
+    saturated time first exceeds saturation_fraction x saturation_window (within a tick),
+    so doubling the window doubles the time to the stop; fraction 1 never trips."""
+    tiny = " ".join(["1e-9"] * 6)
+    slow = {"robot__torque_limit": tiny, "robot__joint_lower": "-9 -9 -9 -9 -9 -9",
+            "robot__joint_upper": "9 9 9 9 9 9", "duration": 1, "safety__chatter_rate": 1e6}
+    for window, fraction in ((0.2, 0.5), (0.4, 0.5), (0.2, 0.25)):
+        p, s, d = run(servo, tmp_path, safety__saturation_window=window,
+                      safety__saturation_fraction=fraction, **slow)
+        assert p.returncode == 3 and "torque saturation" in s["reason"], s
+        assert abs(s["t_end"] - window * fraction) <= 0.0021, (window, fraction, s["t_end"])
+    p, s, d = run(servo, tmp_path, safety__saturation_fraction=1.0,
+                  safety__chatter_rate=1e6, duration=0.5, robot__torque_limit=tiny,
+                  robot__joint_lower="-9 -9 -9 -9 -9 -9", robot__joint_upper="9 9 9 9 9 9")
+    assert "torque" not in s["reason"]
+
+
+def test_chatter_threshold_is_the_safety_key(servo, tmp_path):
+    """kp = 1e12 with the saturation stop off (fraction 1): the torques flip between their
+    limits; the chatter stop counts more than chatter_rate x chatter_window reversals."""
+    for rate, window in ((10, 0.5), (40, 0.5), (10, 2.0)):
+        p, s, d = run(servo, tmp_path, duration=3, gains__kp=1e12,
+                      safety__saturation_fraction=1.0, safety__chatter_rate=rate,
+                      safety__chatter_window=window)
+        assert p.returncode == 3, s
+        m = re.search(r"torque chatter: joint [1-6] reversed between its limits .* ([0-9]+) "
+                      r"times in the last", s["reason"])
+        assert m and int(m.group(1)) == int(rate * window) + 1, s["reason"]
+
+
+def test_bad_safety_keys_are_refused(servo, tmp_path):
+    for key, value in (("safety__saturation_fraction", 1.5), ("safety__chatter_window", 0),
+                       ("safety__saturation_window", "nan")):
+        p, s, d = run(servo, tmp_path, **{key: value})
+        assert p.returncode == 2 and key.replace("__", ".") in p.stderr, p.stderr
+
+
+def test_late_first_sample_is_jitter(servo, tmp_path):
+    """fault.jitter_at = 0: the very first sample comes 2 ms late; the first period is
+    checked against the schedule like every other."""
+    p, s, d = run(servo, tmp_path, duration=1, fault__jitter_at=0.0)
+    assert p.returncode == 3 and "jitter" in s["reason"], s
+    assert s["t_end"] < 0.01
+
+
+@pytest.mark.parametrize("keys, words", [
+    ({"duration": 1e9}, "duration"),
+    ({"duration": 1e300}, "duration"),
+    ({"duration": 1e-9}, "duration"),
+    ({"plant_rate": 10**18}, "plant_rate"),
+    ({"plant_rate": 2500}, "integer multiple"),
+    ({"log_every": 10**11}, "log_every"),
+    ({"log_every": 0.5}, "log_every"),
+    ({"controller_rate": 10**7, "plant_rate": 10**7, "duration": 0.9}, "rows"),
+    ({"controller_rate": 10**7, "plant_rate": 10**7, "log_every": 1000}, "plant steps"),
+])
+def test_executable_checks_the_run_size(servo, tmp_path, keys, words):
+    """The executables run without the Python front end too: sizes that would exhaust
+    memory, overflow a tick count or take hours are refused at start (exit 2)."""
+    p, s, d = run(servo, tmp_path, **keys)
+    assert p.returncode == 2 and words in p.stderr, p.stderr
+    assert s is None
+
+
+def test_huge_scripted_force_stops_on_the_transducer(servo, tmp_path):
+    """1e9 N on the handle: the transducer is at its range, the monitor names it."""
+    p, s, d = run(servo, tmp_path, duration=1, user__mode="script",
+                  user__script="0 0 0 1e9")
+    assert p.returncode == 3 and "force/torque transducer at its range" in s["reason"], s
+
+
+def test_plant_that_cannot_go_on_stops_naming_the_cause(servo, tmp_path):
+    """A transducer with an absurd range lets 1e15 N through to the plant, whose model
+    refuses it: a stop (exit 3) naming the function, its status message and the force."""
+    p, s, d = run(servo, tmp_path, duration=1, user__mode="script", user__script="0 0 0 1e15",
+                  ft__limit=" ".join(["1e16"] * 6))
+    assert p.returncode == 3 and s["status"] == "stopped", (p.returncode, p.stderr)
+    assert "puma560_forward_dynamics" in s["reason"] and "1e+15 N" in s["reason"], s
+    assert "NaN or infinite" in s["reason"]                 # the status message's text
