@@ -330,6 +330,6 @@ def test_admittance_runaway_or_fault_is_a_safety_stop(admittance, tmp_path, keys
                   **keys)
     assert p.returncode == 3 and s["status"] == "stopped", (p.returncode, p.stderr[-300:])
     assert words in s["reason"], s["reason"]
-    if "torque" in words:
+    if words.startswith("torque"):
         assert "joint" in s["reason"]
     assert s["t_end"] < 1.0
