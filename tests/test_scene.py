@@ -4,6 +4,7 @@ merit from a synthetic log, the runner against a stand-in executable, and `hapge
 end to end on build/hapgen_servo."""
 import copy
 import json
+import re
 import math
 import subprocess
 import sys
@@ -544,3 +545,104 @@ def test_hapgen_run_rejects_a_bad_scene_before_building(tmp_path):
     assert r.returncode == 2
     assert 'error: scene bad.toml: [gains].kp must be a number > 0 (N/m), got "fast"' \
         in r.stderr
+
+
+# -- issue 13: sizes, physics and [accuracy] refused before any simulation ----------------------
+
+def _db(**tables):
+    d = doc("dumbbell_general")
+    for t, kv in tables.items():
+        d.setdefault(t, {}).update(kv)
+    return d
+
+
+def _torus(**tables):
+    d = doc("torus")
+    for t, kv in tables.items():
+        d.setdefault(t, {}).update(kv)
+    return d
+
+
+BAD_SIZES_AND_PHYSICS = [
+    (_torus(scene={"duration": 1e9}), "[scene].duration x [scene].plant_rate = 1e+13 plant "
+                                      "steps, more than the 1e+07"),
+    (_torus(scene={"duration": 1e300}), "plant steps, more than the 1e+07"),
+    (_torus(scene={"duration": 1e-9}), "[scene].duration (1e-09 s) must be at least one "
+                                       "controller period"),
+    (_torus(scene={"plant_rate": 10**18}), "[scene].plant_rate must be an integer > 0 and "
+                                           "<= 1e+07 (Hz), got 1000000000000000000"),
+    (_torus(scene={"log_every": 10**11}), "[scene].log_every must be an integer >= 1 and "
+                                          "<= 1e+09"),
+    (_torus(scene={"controller_rate": 10**7, "plant_rate": 10**7}),
+     "[scene].duration x [scene].plant_rate = 1e+08 plant steps"),
+    (_torus(scene={"controller_rate": 10**6, "plant_rate": 10**6, "duration": 5.0}),
+     "the log would have 5e+06 rows"),
+    (_torus(scene={"seed": -1}), "[scene].seed must be an integer >= 0"),
+    (_torus(sensor={"cutoff": 600.0}), "[sensor].cutoff (600 Hz) must be below the Nyquist "
+                                       "frequency controller_rate / 2 = 500 Hz"),
+    (_torus(sensor={"velocity_cutoff": 500.0}), "[sensor].velocity_cutoff (500 Hz) must be "
+                                                "below the Nyquist"),
+    (_torus(safety={"saturation_fraction": 0.0}), "[safety].saturation_fraction must be a "
+                                                  "number > 0 and <= 1"),
+    (_torus(safety={"chatter_window": 11.0}), "[safety].chatter_window must be a number > 0 "
+                                              "and <= 10 (s)"),
+    (_torus(scene={"duration": 0.001}, accuracy={"tolerance": 1e-3}),
+     "[accuracy] checks the model along the run's log, which needs at least 2 rows"),
+    (_db(user={"grip_path": [[0, 0, 0, 0], [1, 0, 0, 0.1], [0.5, 0, 0, 0]]}),
+     "[user].grip_path must be a non-empty list of [t, dx, dy, dz] rows (s, m, m, m), times "
+     "increasing; got the times [0, 1, 0.5] s"),
+    (_db(dumbbell={"r": 0.1}), "[dumbbell].r (axle radius, 0.1 m) must be smaller than "
+                               "[dumbbell].R (wheel radius, 0.06 m)"),
+    (_db(dumbbell={"L": 1e-9}), "[dumbbell].L (axle length, wheel to wheel, 1e-09 m) must be "
+                                "at least [dumbbell].R"),
+    (_db(accuracy={"tolerance": 1e-3}), '[accuracy] applies to the PUMA model of the torus '
+                                        'and shift displays, not to [display].kind = '
+                                        '"dumbbell"'),
+]
+
+
+@pytest.mark.parametrize("d, message", BAD_SIZES_AND_PHYSICS,
+                         ids=[m[:60] for _, m in BAD_SIZES_AND_PHYSICS])
+def test_sizes_and_physics_are_refused_naming_the_field(d, message):
+    with pytest.raises(scene.SceneError) as err:
+        scene.scene_from_dict(d, "scene x.toml")
+    assert message in str(err.value), str(err.value)
+
+
+def test_a_suspicious_but_legal_mass_is_a_warning():
+    s = scene.scene_from_dict(_db(dumbbell={"m_D": 1e12}), "scene x.toml")
+    assert len(s.warnings) == 1 and "[dumbbell].m_D = 1e+12 kg" in s.warnings[0]
+    assert not scene.scene_from_dict(_db(), "scene x.toml").warnings
+
+
+def test_the_size_limits_are_the_executables():
+    """scene.py and servo.hpp refuse the same sizes (the executables run alone too)."""
+    text = (ROOT / "runtime" / "servo" / "servo.hpp").read_text()
+    for name, value in (("MAX_RATE", scene.MAX_RATE), ("MAX_PLANT_STEPS", scene.MAX_PLANT_STEPS),
+                        ("MAX_LOG_ROWS", scene.MAX_LOG_ROWS),
+                        ("MAX_LOG_EVERY", scene.MAX_LOG_EVERY)):
+        m = re.search(rf"constexpr double {name} = ([0-9.e+]+);", text)
+        assert m and float(m.group(1)) == value, name
+    cpp = (ROOT / "runtime" / "servo" / "servo.cpp").read_text()
+    for key in ("safety.saturation_window", "safety.saturation_fraction",
+                "safety.chatter_window", "safety.chatter_rate"):
+        m = re.search(rf'\{{"{re.escape(key)}", "([^"]+)"\}}', cpp)
+        assert m and float(m.group(1)) == scene.DEFAULTS[key], key
+
+
+def test_hapgen_run_reports_a_runaway_as_a_safety_stop(servo, tmp_path):
+    """gains.kp = 1e12: the summary says stopped, with the joint, and the exit is 3."""
+    text = (ROOT / "runtime" / "scenes" / "torus.toml").read_text()
+    text = text.replace("duration = 10.0", "duration = 1.0").replace(
+        'name = "torus"', 'name = "runaway"').replace("kp = 5000.0", "kp = 1e12")
+    assert "kp = 1e12" in text
+    path = tmp_path / "runaway.toml"
+    path.write_text(text)
+    r = subprocess.run([sys.executable, "-m", "codegen.cli", "run", str(path), "--out",
+                        str(tmp_path / "out"), "--no-plots"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 3, r.stderr[-500:]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == "stopped"
+    assert re.search(r"torque (saturation|chatter): joint [1-6]", summary["reason"])
+    assert "SAFETY STOP" in r.stderr
