@@ -122,6 +122,7 @@ DEFAULTS = {
     "safety.saturation_fraction": 0.5,  # of the window a joint may sit on its torque limit
     "safety.chatter_window": 0.5,       # s
     "safety.chatter_rate": 10.0,        # 1/s, reversals of a saturated torque between limits
+    "robot.friction_comp_mode": "speed",  # speed | resolution (servo.hpp, FrictionCompensator)
 }
 
 # Size limits of a run (runtime/servo/servo.hpp checks the same): beyond them the run
@@ -254,6 +255,7 @@ TABLES: dict[str, dict[str, Field]] = {
         "joint_upper": _vec("robot.joint_upper", 6, "rad"),
         "encoder_resolution": _num("robot.encoder_resolution", "rad per count", gt=0),
         "friction_comp_velocity": _num("robot.friction_comp_velocity", "rad/s", gt=0),
+        "friction_comp_mode": _choice("robot.friction_comp_mode", "speed", "resolution"),
     },
     "sensor": {
         "noise_force": _num("ft.noise_force", "N", ge=0),

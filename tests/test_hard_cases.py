@@ -465,10 +465,12 @@ def at_rest_runs(servo_exe, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rest")
     keys = {"duration": 3, "user.mode": "none", "torus.offset": 0.005}
     return {"default": run_exe(servo_exe, tmp, "default", keys),
-            "exact": run_exe(servo_exe, tmp, "exact", {**keys, "robot.encoder_resolution": 1e-12})}
+            "exact": run_exe(servo_exe, tmp, "exact", {**keys, "robot.encoder_resolution": 1e-12}),
+            "resolution": run_exe(servo_exe, tmp, "resolution",
+                                  {**keys, "robot.friction_comp_mode": "resolution"})}
 
 
-@pytest.mark.parametrize("encoder", ["default", "exact"])
+@pytest.mark.parametrize("encoder", ["default", "exact", "resolution"])
 def test_robot_at_rest_under_compensation_is_bounded(at_rest_runs, encoder):
     """Case: the simulated PUMA at rest (started 5 mm off the torus, no hand): the plant's
     friction and the controller's compensation both sit on the tanh step at qd ~ 0.
@@ -483,14 +485,18 @@ def test_robot_at_rest_under_compensation_is_bounded(at_rest_runs, encoder):
     assert np.abs(qd).max() < 1e-2
     assert np.abs(d["e_normalm"][late]).max() < 1e-3
     assert d["VJ"][-1] < 0.01 * d["VJ"][0]
-    if encoder == "exact":                     # exact encoder: the torques settle too
+    if encoder in ("exact", "resolution"):     # exact encoder: the torques settle too; and
+        # with the default encoder when the compensation knows its resolution: no buzz
         assert np.abs(np.diff(torques(d)[late], axis=0)).max() < 1.0
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "BUG (servo.cpp, friction compensation): at rest the velocity estimate from a 1e-5 rad "
-    "encoder moves in steps of 1e-2 rad/s = 10 v_s, so f(qd_est) flips by about the "
-    "Coulomb level: 11 N m sample-to-sample jumps on joint 2 (about 30 in the last second)"))
+    "BUG (servo.cpp, friction compensation, robot.friction_comp_mode = speed, the default): "
+    "at rest the velocity estimate from a 1e-5 rad encoder moves in steps of 1e-2 rad/s = "
+    "10 v_s, so f(qd_est) flips by about the Coulomb level: 11 N m sample-to-sample jumps on "
+    "joint 2 (about 30 in the last second).  friction_comp_mode = resolution removes it (the "
+    "test below) but lets the shift display's handle further into a wall, so it is not the "
+    "default yet"))
 def test_robot_at_rest_does_not_chatter_with_the_default_encoder(at_rest_runs):
     """Case: as above with the default 1e-5 rad encoder.  Expected: no torque chatter at
     rest - less than 1 N m change from one sample to the next over the last second (what the

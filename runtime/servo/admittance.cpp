@@ -29,11 +29,8 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
       d_angle_(cfg.num("dumbbell.d_angle_box")), tau_limit_(vec6(cfg, "robot.torque_limit")),
       q_lower_(vec6(cfg, "robot.joint_lower")), q_upper_(vec6(cfg, "robot.joint_upper")),
       ft_limit_(vec6(cfg, "ft.limit")), passivity_limit_(cfg.num("safety.passivity_limit")),
-      fc_deadband_(0.0),   // TODO(issue 13): see friction_comp_speed
-      torque_monitor_(cfg, tau_limit_)
+      friction_(cfg, true), torque_monitor_(cfg, tau_limit_)
 {
-    pf_ = pp_;
-    pf_.v_s = friction_comp_velocity(cfg);
     dbh_config_default(&dcfg_);
     dcfg_.model.m_D = cfg.num("dumbbell.m_D");
     dcfg_.model.m_w1 = cfg.num("dumbbell.m_w1");
@@ -199,16 +196,15 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     qd_d_ = qd_d;
 
     // -- computed torque with PD (4.7), cancelling the user's wrench (F_r = -ft) --
-    double H[36], cq[6], g[6], f[6];
+    double H[36], cq[6], g[6];
     check(puma560_inertia(&pp_, q.data(), H), "puma560_inertia", puma560_status_message);
     check(puma560_coriolis_vector(&pp_, q.data(), qd_est_.data(), cq), "puma560_coriolis_vector",
           puma560_status_message);
     check(puma560_gravity(&pp_, q.data(), g), "puma560_gravity", puma560_status_message);
-    const Vec6 v_fc = friction_comp_speed(qd_est_, fc_deadband_);
-    check(puma560_friction(&pf_, v_fc.data(), f), "puma560_friction", puma560_status_message);
     const Vec6 a = qdd_d + kp_ * (q_d_ - q) + kv_ * (qd_d_ - qd_est_);
-    Vec6 tau = Eigen::Map<const RowMat6>(H) * a + Eigen::Map<const Vec6>(cq) +
-               Eigen::Map<const Vec6>(f) + Eigen::Map<const Vec6>(g) - ps.J.transpose() * ft_f_;
+    const Vec6 tau_pd = Eigen::Map<const RowMat6>(H) * a;     // the direction it pushes
+    Vec6 tau = tau_pd + Eigen::Map<const Vec6>(cq) + friction_.torque(qd_est_, tau_pd) +
+               Eigen::Map<const Vec6>(g) - ps.J.transpose() * ft_f_;
     if (!tau.allFinite()) return stop("commanded torque is NaN or Inf");
     out.tau = tau.cwiseMax(-tau_limit_).cwiseMin(tau_limit_);
     std::string why;

@@ -40,7 +40,7 @@ public:
 
 private:
     Vec6 pinv_times(const RowMat6 &J, const Vec6 &x, double &sigma_min) const;
-    puma560_params pp_, pf_;   // pf_: v_s of the friction compensation
+    puma560_params pp_;
     dbh_config dcfg_;
     dbh_state ds_;
     double kp_, kv_, kc_, eps_, lambda_, period_, jitter_limit_, box_, k_box_, d_box_;
@@ -48,7 +48,8 @@ private:
     Vec3 box_centre_;
     Mat3 R_start_;
     Vec6 tau_limit_, q_lower_, q_upper_, ft_limit_;
-    double a_ft_, a_vel_, passivity_limit_, fc_deadband_;
+    double a_ft_, a_vel_, passivity_limit_;
+    FrictionCompensator friction_;
     TorqueMonitor torque_monitor_;
     double port_work_ = 0.0, stored0_ = 0.0;
     Vec6 q_prev_, qd_est_, ft_f_, q_d_, qd_d_;

@@ -25,6 +25,7 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"robot.joint_lower", "-2.79 -3.93 -0.79 -1.92 -1.75 -4.64"},
     {"robot.joint_upper", "2.79 0.79 3.93 2.97 1.75 4.64"},
     {"robot.encoder_resolution", "1e-5"}, {"robot.friction_comp_velocity", "0.001"},
+    {"robot.friction_comp_mode", "speed"},
     {"ft.noise_force", "0.1"}, {"ft.noise_torque", "0.005"},
     {"ft.limit", "133 133 266 11.3 11.3 11.3"}, {"ft.cutoff", "30"},
     {"velocity.cutoff", "200"},
@@ -134,14 +135,55 @@ std::string format_g(double v)
     return buf;
 }
 
-Vec6 friction_comp_speed(const Vec6 &qd_est, double deadband)
+// The control torque's direction: low-passed at CMD_CUTOFF [Hz] (a count toggling at rest
+// spikes the damping term for one sample) and smoothed over CMD_SCALE [N m].
+static constexpr double CMD_CUTOFF = 20.0, CMD_SCALE = 1.0, SPEED_CUTOFF = 10.0,
+                        CMD_DEADBAND = 0.5;
+
+FrictionCompensator::FrictionCompensator(const Config &cfg, bool force_speed)
+    : p_(PUMA560_PARAMS_DEFAULT),
+      deadband_(cfg.num("robot.encoder_resolution") * cfg.num("controller_rate")),
+      a_cmd_(1.0 - std::exp(-2.0 * M_PI * CMD_CUTOFF / cfg.num("controller_rate"))),
+      a_speed_(1.0 - std::exp(-2.0 * M_PI * SPEED_CUTOFF / cfg.num("controller_rate"))),
+      speed_only_(force_speed || cfg.str("robot.friction_comp_mode") == "speed")
 {
-    Vec6 v;
-    for (int i = 0; i < 6; ++i) {
-        const double a = std::fabs(qd_est[i]) - deadband;
-        v[i] = a > 0.0 ? std::copysign(a, qd_est[i]) : 0.0;
+    const std::string mode = cfg.str("robot.friction_comp_mode");
+    if (mode != "speed" && mode != "resolution")
+        throw std::runtime_error("config key robot.friction_comp_mode must be speed or "
+                                 "resolution, got " + mode);
+    p_.v_s = friction_comp_velocity(cfg);
+}
+
+Vec6 FrictionCompensator::torque(const Vec6 &qd_est, const Vec6 &tau_cmd)
+{
+    if (speed_only_) {
+        Vec6 f;
+        check(puma560_friction(&p_, qd_est.data(), f.data()), "puma560_friction",
+              puma560_status_message);
+        return f;
     }
-    return v;
+    cmd_f_ += a_cmd_ * (tau_cmd - cmd_f_);
+    speed_f_ += a_speed_ * (qd_est.cwiseAbs() - speed_f_);
+    Vec6 v, inside;
+    for (int i = 0; i < 6; ++i) {
+        const double a = std::fabs(qd_est[i]) - deadband_;
+        v[i] = a > 0.0 ? std::copysign(a, qd_est[i]) : 0.0;
+        // faded by the low-passed speed: a single count toggling at rest moves it by ~0.1
+        inside[i] = std::max(0.0, 1.0 - speed_f_[i] / deadband_);
+    }
+    double f[6];
+    check(puma560_friction(&p_, v.data(), f), "puma560_friction", puma560_status_message);
+    const double tc_pos[6] = {p_.Tc_pos_1, p_.Tc_pos_2, p_.Tc_pos_3, p_.Tc_pos_4, p_.Tc_pos_5,
+                              p_.Tc_pos_6};
+    const double tc_neg[6] = {p_.Tc_neg_1, p_.Tc_neg_2, p_.Tc_neg_3, p_.Tc_neg_4, p_.Tc_neg_5,
+                              p_.Tc_neg_6};
+    Vec6 out;
+    for (int i = 0; i < 6; ++i) {
+        const double c = std::max(0.0, std::fabs(cmd_f_[i]) - CMD_DEADBAND);
+        const double d = std::copysign(std::tanh(c / CMD_SCALE), cmd_f_[i]);   // PD's push
+        out[i] = f[i] + inside[i] * (d >= 0 ? tc_pos[i] : -tc_neg[i]) * d;
+    }
+    return out;
 }
 
 // -- torque saturation and chatter monitor ----------------------------------------------------
@@ -487,11 +529,8 @@ Controller::Controller(const Config &cfg, const Vec6 &q0)
       push_threshold_(cfg.num("shift.push_threshold")),
       tau_limit_(vec6(cfg, "robot.torque_limit")), q_lower_(vec6(cfg, "robot.joint_lower")),
       q_upper_(vec6(cfg, "robot.joint_upper")), ft_limit_(vec6(cfg, "ft.limit")),
-      fc_deadband_(0.0),   // TODO(issue 13): see friction_comp_speed
-      torque_monitor_(cfg, tau_limit_)
+      friction_(cfg), torque_monitor_(cfg, tau_limit_)
 {
-    pf_ = pp_;
-    pf_.v_s = friction_comp_velocity(cfg);
     const std::string display = cfg.str("display");
     if (display != "torus" && display != "shift")
         throw std::runtime_error("config key display must be torus, shift or dumbbell");
@@ -579,11 +618,13 @@ void Controller::step(const SensorReading &in, double dt, ControlOutput &out)
     }
 
     // -- torques (5.16): J_r^T wrench + friction and gravity compensation --
-    double g[6], f[6];
+    double g[6];
     check(puma560_gravity(&pp_, q.data(), g), "puma560_gravity", puma560_status_message);
-    const Vec6 v_fc = friction_comp_speed(qd_est_, fc_deadband_);
-    check(puma560_friction(&pf_, v_fc.data(), f), "puma560_friction", puma560_status_message);
-    Vec6 tau = ps.J.transpose() * wrench + Eigen::Map<const Vec6>(g) + Eigen::Map<const Vec6>(f);
+    const Vec6 tau_display = ps.J.transpose() * wrench;
+    // the friction compensation's push direction: the net drive on the joints, the display's
+    // torque plus the user's measured wrench (the plant sees tau + J^T F_hand)
+    const Vec6 tau_net = tau_display + ps.J.transpose() * ft_f_;
+    Vec6 tau = tau_display + Eigen::Map<const Vec6>(g) + friction_.torque(qd_est_, tau_net);
     if (!finite(tau)) return stop("commanded torque is NaN or Inf");
     out.tau = tau.cwiseMax(-tau_limit_).cwiseMin(tau_limit_);
     std::string why;

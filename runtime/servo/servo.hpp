@@ -68,19 +68,40 @@ struct Pose {
     RowMat6 J;
 };
 Pose pose(const puma560_params &p, const Vec6 &q);
-// The controllers compensate friction with the Coulomb step smoothed over this speed
-// [rad/s] (robot.friction_comp_velocity; default 1e-3, the plant's v_s).  A velocity
-// estimate from a quantised encoder moves in steps of resolution x rate (1e-2 rad/s at
-// 1e-5 rad and 1 kHz), so at rest the compensation buzzes by the Coulomb level; a wider
-// step (e.g. 0.02) removes the buzz but leaves the handle ~1.5 mm short of the torus at
-// rest, held by the uncompensated friction (tests/test_hard_cases.py).
+// The controllers' speed-based friction compensation smooths the Coulomb step over this
+// speed [rad/s] (robot.friction_comp_velocity; default 1e-3, the plant's v_s); see
+// FrictionCompensator for what it does below the encoder's speed resolution.
 double friction_comp_velocity(const Config &cfg);
 
-// The speed the friction compensation acts on [rad/s]: the estimate minus a deadband of one
-// encoder count per control period (robot.encoder_resolution x controller_rate; below it
-// the differentiated encoder cannot tell motion from a count toggling at rest), so the
-// compensation does not switch by the Coulomb level on quantisation noise; continuous.
-Vec6 friction_comp_speed(const Vec6 &qd_est, double deadband);
+// Friction compensation of both controllers.  With robot.friction_comp_mode = "speed" (the
+// default) the APPENDIX law acts on the speed estimate.  With "resolution": a speed
+// differentiated from an encoder of
+// resolution r at rate f moves in steps of r f (1e-2 rad/s = 10 v_s by default): below
+// that it cannot tell motion from a count toggling at rest, and a Coulomb term switched by
+// it buzzes by the Coulomb level.  So the speed-based law (the APPENDIX friction, Coulomb
+// step smoothed over robot.friction_comp_velocity) acts on the speed minus a deadband of
+// one count per period, r f; inside the deadband the Coulomb level is compensated in the
+// direction of the (low-passed, 20 Hz) control torque instead, smoothly:
+// Tc tanh(tau / 1 N m), faded out as the speed leaves the deadband.  At rest on target the
+// control torque is ~0, so is the compensation; off target it still cancels the stiction
+// the PD would otherwise have to overcome.  (Not the default: it lets the shift display's
+// handle 0.048 rad into a wall where "speed" lets it 0.03 rad - the friction that resisted
+// the user's push is compensated - see runtime/README.md.)
+class FrictionCompensator {
+public:
+    // robot.friction_comp_mode: "speed" (the APPENDIX law on the raw estimate) or
+    // "resolution" (the deadband and the drive's direction below it, as above); the
+    // admittance display always uses "speed" (force_speed).
+    FrictionCompensator(const Config &cfg, bool force_speed = false);
+    // qd_est [rad/s]; tau_cmd [N m]: the control torque without gravity and friction.
+    Vec6 torque(const Vec6 &qd_est, const Vec6 &tau_cmd);
+
+private:
+    puma560_params p_;
+    double deadband_, a_cmd_, a_speed_;
+    bool speed_only_;
+    Vec6 cmd_f_ = Vec6::Zero(), speed_f_ = Vec6::Zero();   // low-passed torque and |speed|
+};
 
 // Sustained torque saturation and chatter (6.4): a controller whose command sits on a
 // joint's torque limit is no longer rendering the display, and a saturated torque that
@@ -219,14 +240,15 @@ public:
 private:
     void shift_forces(const Eigen::Vector2d &theta, const Vec3 &v_r, const Mat3 &R_v,
                       const Vec3 &f_user, Vec3 &f_wall, bool &wall) const;
-    puma560_params pp_, pf_;   // pf_: v_s of the friction compensation
+    puma560_params pp_;
     torus_params tp_;
     double kp_, kd_, kpo_, kdo_, period_, jitter_limit_;
     bool shift_;
     double n_, gate_, channel_, travel_, k_wall_, d_wall_, detent_, detent_at_, push_,
         push_threshold_;
     Vec6 tau_limit_, q_lower_, q_upper_, ft_limit_;
-    double a_ft_, a_vel_, fc_deadband_;
+    double a_ft_, a_vel_;
+    FrictionCompensator friction_;
     TorqueMonitor torque_monitor_;
     Mat3 R_offset_;
     Vec6 q_prev_, qd_est_, ft_f_;
