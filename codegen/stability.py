@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .cli_args import positive_int
 from .paths import BUILD
 
 EXE_NAME = "hapgen_admittance"
@@ -74,6 +75,9 @@ def trial_config(t: Trial, log: Path) -> str:
             "dumbbell.integrator": t.integrator, "dumbbell.box": 1.0,
             "safety.passivity_limit": t.passivity_limit,
             "admittance.min_mass_1kHz": 0, "admittance.min_inertia_1kHz": 0,   # search below
+            # the torque saturation/chatter monitor out of the way too: the search measures
+            # the display's own stability (and the observer, when passivity_limit is given)
+            "safety.saturation_fraction": 1.0, "safety.chatter_rate": 1e6,
             **{f"dumbbell.{k}": v * t.scale for k, v in NOMINAL.items()}}
     if t.axis == "translation":
         keys.update({"user.grip_path": "0 0 0 0  0.2 0 0 0  0.25 0.02 0 0",
@@ -246,10 +250,10 @@ def write(out_dir: Path, boundaries: list[Boundary], observer: list[dict]) -> Pa
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--out", type=Path, default=BUILD / "stability")
-    ap.add_argument("--rate", type=int, action="append", help="Hz (repeatable)")
+    ap.add_argument("--rate", type=positive_int, action="append", help="Hz (repeatable)")
     ap.add_argument("--integrator", action="append", choices=INTEGRATORS)
     ap.add_argument("--axis", action="append", choices=AXES)
-    ap.add_argument("--steps", type=int, default=8, help="bisection steps per cell")
+    ap.add_argument("--steps", type=positive_int, default=8, help="bisection steps per cell")
     ap.add_argument("--scheduler", help="Dask scheduler address (default: local processes)")
 
 

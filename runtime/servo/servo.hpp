@@ -47,7 +47,19 @@ private:
 };
 
 Vec6 vec6(const Config &c, const std::string &key);   // a key with exactly 6 numbers
-void check(int status, const char *what);              // throw on a non-zero status
+// Throw on a non-zero status, naming the function and, if given, the model's message text
+// (e.g. puma560_status_message).
+void check(int status, const char *what, const char *(*message)(int) = nullptr);
+std::string format_g(double v);                        // printf's %g
+
+// Size limits of a run, checked by hapgen_servo itself (the executables run without the
+// Python front end too) and by codegen/scene.py: beyond them a run would exhaust memory or
+// take hours, and the double -> integer conversions of the tick counts would overflow.
+constexpr double MAX_RATE = 1e7;            // [Hz] controller_rate, plant_rate
+constexpr double MAX_PLANT_STEPS = 1e7;     // duration x plant_rate
+constexpr double MAX_LOG_ROWS = 1e6;        // duration x controller_rate / log_every
+constexpr double MAX_LOG_EVERY = 1e9;       // controller ticks per log row
+constexpr size_t MAX_TIMING_SAMPLES = 1u << 20;   // timing samples kept for the percentiles
 
 // Pose of the flange and its Jacobian: x, R (base frame) and J_r (flange frame, rows [v; w]).
 struct Pose {
@@ -56,13 +68,62 @@ struct Pose {
     RowMat6 J;
 };
 Pose pose(const puma560_params &p, const Vec6 &q);
-// The controllers compensate friction with the Coulomb step smoothed over this speed
-// [rad/s] (robot.friction_comp_velocity; default 1e-3, the plant's v_s).  A velocity
-// estimate from a quantised encoder moves in steps of resolution x rate (1e-2 rad/s at
-// 1e-5 rad and 1 kHz), so at rest the compensation buzzes by the Coulomb level; a wider
-// step (e.g. 0.02) removes the buzz but leaves the handle ~1.5 mm short of the torus at
-// rest, held by the uncompensated friction (tests/test_hard_cases.py).
+// The controllers' speed-based friction compensation smooths the Coulomb step over this
+// speed [rad/s] (robot.friction_comp_velocity; default 1e-3, the plant's v_s); see
+// FrictionCompensator for what it does below the encoder's speed resolution.
 double friction_comp_velocity(const Config &cfg);
+
+// Friction compensation of both controllers.  With robot.friction_comp_mode = "speed" (the
+// default) the APPENDIX law acts on the speed estimate.  With "resolution": a speed
+// differentiated from an encoder of
+// resolution r at rate f moves in steps of r f (1e-2 rad/s = 10 v_s by default): below
+// that it cannot tell motion from a count toggling at rest, and a Coulomb term switched by
+// it buzzes by the Coulomb level.  So the speed-based law (the APPENDIX friction, Coulomb
+// step smoothed over robot.friction_comp_velocity) acts on the speed minus a deadband of
+// one count per period, r f; inside the deadband the Coulomb level is compensated in the
+// direction of the (low-passed, 20 Hz) control torque instead, smoothly:
+// Tc tanh(tau / 1 N m), faded out as the speed leaves the deadband.  At rest on target the
+// control torque is ~0, so is the compensation; off target it still cancels the stiction
+// the PD would otherwise have to overcome.  (Not the default: it lets the shift display's
+// handle 0.048 rad into a wall where "speed" lets it 0.03 rad - the friction that resisted
+// the user's push is compensated - see runtime/README.md.)
+class FrictionCompensator {
+public:
+    // robot.friction_comp_mode: "speed" (the APPENDIX law on the raw estimate) or
+    // "resolution" (the deadband and the drive's direction below it, as above); the
+    // admittance display always uses "speed" (force_speed).
+    FrictionCompensator(const Config &cfg, bool force_speed = false);
+    // qd_est [rad/s]; tau_cmd [N m]: the control torque without gravity and friction.
+    Vec6 torque(const Vec6 &qd_est, const Vec6 &tau_cmd);
+
+private:
+    puma560_params p_;
+    double deadband_, a_cmd_, a_speed_;
+    bool speed_only_;
+    Vec6 cmd_f_ = Vec6::Zero(), speed_f_ = Vec6::Zero();   // low-passed torque and |speed|
+};
+
+// Sustained torque saturation and chatter (6.4): a controller whose command sits on a
+// joint's torque limit is no longer rendering the display, and a saturated torque that
+// reverses between its limits many times a second is a limit cycle the user feels as a
+// buzz.  Stops when a joint has been saturated for more than safety.saturation_fraction of
+// the last safety.saturation_window s, or its saturated torque reversed sign more than
+// safety.chatter_rate times per second over the last safety.chatter_window s.  Sized at
+// construction; update() allocates nothing unless it trips.
+class TorqueMonitor {
+public:
+    TorqueMonitor(const Config &cfg, const Vec6 &limit);
+    // One control period's command (already clamped to the limits); false and the reason
+    // (naming the joint and for how long) when it trips.
+    bool update(const Vec6 &tau, std::string &reason);
+
+private:
+    Vec6 limit_;
+    double period_, fraction_, window_s_, chatter_rate_, chatter_s_;
+    std::vector<unsigned char> sat_ring_, flip_ring_;   // per tick: bit j = joint j
+    std::array<int, 6> sat_count_{}, flip_count_{}, last_side_{};
+    size_t sat_pos_ = 0, flip_pos_ = 0;
+};
 
 // -- the robot interface --------------------------------------------------------------------
 
@@ -137,6 +198,8 @@ public:
 
 private:
     void derivative(const Vec6 &q, const Vec6 &qd, Vec6 &qdd) const;
+    void update_hand();                          // the hand's wrench at the current state
+    void step_rk4(double dt);
     puma560_params p_;
     const SimulatedUser &user_;
     Vec6 q_, qd_, tau_, F_r_;
@@ -145,7 +208,7 @@ private:
     Vec6 ft_limit_;
     double noise_f_, noise_m_;
     double nan_at_, ft_over_at_;
-    bool powered_ = true;
+    bool powered_ = true, faulted_ = false;     // faulted_: the plant model refused a state
     std::string trip_;
     mutable std::mt19937_64 rng_;
 };
@@ -177,7 +240,7 @@ public:
 private:
     void shift_forces(const Eigen::Vector2d &theta, const Vec3 &v_r, const Mat3 &R_v,
                       const Vec3 &f_user, Vec3 &f_wall, bool &wall) const;
-    puma560_params pp_, pf_;   // pf_: v_s of the friction compensation
+    puma560_params pp_;
     torus_params tp_;
     double kp_, kd_, kpo_, kdo_, period_, jitter_limit_;
     bool shift_;
@@ -185,6 +248,8 @@ private:
         push_threshold_;
     Vec6 tau_limit_, q_lower_, q_upper_, ft_limit_;
     double a_ft_, a_vel_;
+    FrictionCompensator friction_;
+    TorqueMonitor torque_monitor_;
     Mat3 R_offset_;
     Vec6 q_prev_, qd_est_, ft_f_;
     bool first_ = true;
