@@ -105,18 +105,20 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
     ft_f_.setZero();
 }
 
-// J^+ x by damped least squares: the damping rises smoothly from 0 as the smallest singular
-// value falls below eps (Nakamura & Hanafusa), so q_d stays bounded at singularities.
+// J^+ x by damped least squares: J^T (J J^T + l2 I)^-1 x, which is V S/(S^2 + l2) U^T x.  The
+// damping rises smoothly from 0 as the smallest singular value falls below eps (Nakamura &
+// Hanafusa), so q_d stays bounded at singularities.  sigma_min from the eigenvalues of the
+// symmetric J J^T (a tridiagonal QL): a fifth of a Jacobi SVD's cost.
 Vec6 AdmittanceController::pinv_times(const RowMat6 &J, const Vec6 &x, double &sigma_min) const
 {
-    Eigen::JacobiSVD<Mat6> svd(J, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    const Vec6 &s = svd.singularValues();
-    sigma_min = s[5];
+    const Mat6 A = J * J.transpose();
+    const Eigen::SelfAdjointEigenSolver<Mat6> es(A, Eigen::EigenvaluesOnly);
+    sigma_min = std::sqrt(std::max(es.eigenvalues()[0], 0.0));
     const double l2 = sigma_min >= eps_ ? 0.0
                       : lambda_ * lambda_ * (1.0 - (sigma_min / eps_) * (sigma_min / eps_));
-    Vec6 y = svd.matrixU().transpose() * x;
-    for (int i = 0; i < 6; ++i) y[i] *= s[i] / (s[i] * s[i] + l2);
-    return svd.matrixV() * y;
+    Mat6 damped = A;
+    damped.diagonal().array() += l2;
+    return J.transpose() * damped.ldlt().solve(x);
 }
 
 void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOutput &out)

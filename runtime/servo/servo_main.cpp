@@ -11,6 +11,7 @@
 #endif
 
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -27,6 +28,32 @@ double percentile(std::vector<double> v, double p)
     std::nth_element(v.begin(), v.begin() + k, v.end());
     return v[k];
 }
+
+// One CSV row, formatted with std::to_chars (Ryu): the text of printf's %.9g and %.6f at a
+// fraction of its cost (printf was a third of a dumbbell scene's run time).
+class Row {
+public:
+    explicit Row(FILE *f) : f_(f) {}
+    ~Row() { buf_[n_++] = '\n'; std::fwrite(buf_, 1, n_, f_); }
+    Row &time(double t) { return put(t, std::chars_format::fixed, 6); }
+    Row &operator<<(double x) { comma(); return put(x, std::chars_format::general, 9); }
+    Row &operator<<(int k) { comma(); n_ = std::to_chars(buf_ + n_, end(), k).ptr - buf_; return *this; }
+    template <class V> Row &all(const V &v, int count) {
+        for (int i = 0; i < count; ++i) *this << static_cast<double>(v[i]);
+        return *this;
+    }
+
+private:
+    void comma() { if (n_) buf_[n_++] = ','; }
+    char *end() { return buf_ + sizeof buf_ - 2; }
+    Row &put(double x, std::chars_format fmt, int precision) {
+        n_ = std::to_chars(buf_ + n_, end(), x, fmt, precision).ptr - buf_;
+        return *this;
+    }
+    FILE *f_;
+    char buf_[2048];
+    int n_ = 0;
+};
 
 void torus_header(FILE *f)
 {
@@ -55,17 +82,11 @@ double true_normal_error(const SimulatedPuma &robot, const torus_params &tp)
 void torus_row(FILE *log, const SimulatedPuma &robot, const ControlOutput &out, double V)
 {
     const Vec3 &fu = robot.hand_force();
-    std::fprintf(log, "%.6f", robot.time());
-    for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.q()[i]);
-    for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.qd()[i]);
-    for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", out.tau[i]);
-    std::fprintf(log, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g",
-                 out.x_r[0], out.x_r[1], out.x_r[2], out.x_vd[0], out.x_vd[1],
-                 out.x_vd[2], out.theta[0], out.theta[1], out.e_normal);
-    std::fprintf(log, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%d\n",
-                 out.display_force[0], out.display_force[1], out.display_force[2],
-                 fu[0], fu[1], fu[2], out.ft_filtered_force[0],
-                 out.ft_filtered_force[1], out.ft_filtered_force[2], V, out.wall ? 1 : 0);
+    Row r(log);
+    r.time(robot.time()).all(robot.q(), 6).all(robot.qd(), 6).all(out.tau, 6)
+        .all(out.x_r, 3).all(out.x_vd, 3).all(out.theta, 2) << out.e_normal;
+    r.all(out.display_force, 3).all(fu, 3).all(out.ft_filtered_force, 3) << V
+        << (out.wall ? 1 : 0);
 }
 
 #ifdef HAPGEN_ADMITTANCE
@@ -83,19 +104,14 @@ void dumbbell_header(FILE *f)
 
 void dumbbell_row(FILE *log, const SimulatedPuma &robot, const AdmittanceOutput &out, double)
 {
-    std::fprintf(log, "%.6f", robot.time());
-    for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", robot.q()[i]);
-    for (int i = 0; i < 6; ++i) std::fprintf(log, ",%.9g", out.tau[i]);
-    std::fprintf(log, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,"
-                 "%.9g,%d,%.9g,%.9g", out.x_r[0], out.x_r[1], out.x_r[2], out.x_d[0], out.x_d[1],
-                 out.x_d[2], out.e_pos, out.e_rot, out.v_d[0], out.v_d[1], out.v_d[2],
-                 out.force[0], out.force[1], out.force[2], out.sigma_min, out.mode, out.energy,
-                 out.port_work);
+    Row r(log);
+    r.time(robot.time()).all(robot.q(), 6).all(out.tau, 6).all(out.x_r, 3).all(out.x_d, 3)
+        << out.e_pos << out.e_rot;
+    r.all(out.v_d, 3).all(out.force, 3) << out.sigma_min << out.mode << out.energy
+        << out.port_work << out.dissipated;
     const Vec3 &fu = robot.hand_force(), &mu = robot.hand_moment();
-    std::fprintf(log, ",%.9g", out.dissipated);
-    for (const Vec3 *v : {&fu, &mu, &out.moment, &out.w_d, &out.rot_d, &out.rot_r})
-        std::fprintf(log, ",%.9g,%.9g,%.9g", (*v)[0], (*v)[1], (*v)[2]);
-    std::fprintf(log, ",%.9g,%.9g\n", out.spin[0], out.spin[1]);
+    for (const Vec3 *v : {&fu, &mu, &out.moment, &out.w_d, &out.rot_d, &out.rot_r}) r.all(*v, 3);
+    r.all(out.spin, 2);
 }
 #endif
 
