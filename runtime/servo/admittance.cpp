@@ -107,15 +107,33 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
 
 // J^+ x by damped least squares: J^T (J J^T + l2 I)^-1 x, which is V S/(S^2 + l2) U^T x.  The
 // damping rises smoothly from 0 as the smallest singular value falls below eps (Nakamura &
-// Hanafusa), so q_d stays bounded at singularities.  sigma_min from the eigenvalues of the
-// symmetric J J^T (a tridiagonal QL): a fifth of a Jacobi SVD's cost.
-Vec6 AdmittanceController::pinv_times(const RowMat6 &J, const Vec6 &x, double &sigma_min) const
+// Hanafusa), so q_d stays bounded at singularities.  sigma_min = |J^T u| for the left
+// singular vector u of the smallest singular value, found by inverse iteration on J J^T
+// from the previous sample's u (J moves little in a sample: two iterations keep it; the
+// first sample takes it from a symmetric eigensolver).  Measured on u, not from the eigenvalue, it keeps its absolute
+// accuracy (1e-16, where sqrt(lambda) would have 1e-8).  A fifth of a Jacobi SVD's cost.
+Vec6 AdmittanceController::pinv_times(const RowMat6 &J, const Vec6 &x, double &sigma_min)
 {
     const Mat6 A = J * J.transpose();
-    const Eigen::SelfAdjointEigenSolver<Mat6> es(A, Eigen::EigenvaluesOnly);
-    sigma_min = std::sqrt(std::max(es.eigenvalues()[0], 0.0));
+    // a shift of 1e-14 of the trace (above round-off, which can make A indefinite at a rank
+    // loss) keeps the factor positive definite; the eigenvectors do not move, and the
+    // undamped solve moves by at most 1e-14 trace / eps^2 relative (~1e-11)
+    Mat6 shifted = A;
+    shifted.diagonal().array() += 1e-14 * A.trace() + 1e-300;
+    const Eigen::LDLT<Mat6> factor(shifted);
+    Vec6 u = u_min_;
+    if (!(u.squaredNorm() > 0.5)) u = Eigen::SelfAdjointEigenSolver<Mat6>(A).eigenvectors().col(0);
+    for (int k = 0; k < 2; ++k) {
+        const Vec6 w = factor.solve(u);
+        const double n = w.norm();
+        if (!(n > 0.0) || !std::isfinite(n)) break;
+        u = w / n;
+    }
+    u_min_ = u;
+    sigma_min = (J.transpose() * u).norm();
     const double l2 = sigma_min >= eps_ ? 0.0
                       : lambda_ * lambda_ * (1.0 - (sigma_min / eps_) * (sigma_min / eps_));
+    if (l2 == 0.0) return J.transpose() * factor.solve(x);
     Mat6 damped = A;
     damped.diagonal().array() += l2;
     return J.transpose() * damped.ldlt().solve(x);

@@ -39,7 +39,8 @@ public:
     void step(const SensorReading &in, double dt, AdmittanceOutput &out);
 
 private:
-    Vec6 pinv_times(const RowMat6 &J, const Vec6 &x, double &sigma_min) const;
+    Vec6 pinv_times(const RowMat6 &J, const Vec6 &x, double &sigma_min);
+    Vec6 u_min_ = Vec6::Zero();               // last sample's left singular vector of sigma_min
     puma560_params pp_;
     dbh_config dcfg_;
     dbh_state ds_;
