@@ -343,6 +343,8 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
     # functions of a model share their recursions' locals.
     gr = Graph("w")
     jrr = sp.Matrix(6, n, gr.add(list(jr)))
+    both = gr.add(list(t06) + list(jr))        # the pose function: one set of sin and cos
+    t_pose, j_pose = sp.Matrix(4, 4, both[:16]), sp.Matrix(6, n, both[16:])
     if form == "lagrange":
         h = fx(mass_matrix(robot, q))
         g = fx(gravity_vector(robot, q))
@@ -402,6 +404,13 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
                      "uses it (^R x_dot_r = J_r qd).", "(3.4), APPENDIX", [q_arg],
                      [Output.from_matrix("J_r", jrr, "m/rad (rows 1-3), 1", f"{twist}, flange frame")],
                      locals=uses(jrr)),
+        FunctionSpec("pose", "0_6T and J_r together, sharing the sin and cos of each joint "
+                     "(what a Cartesian controller needs every sample).", "(3.1)-(3.4)", [q_arg],
+                     [Output.from_matrix("T", t_pose, "m (column 4), 1", "4x4 homogeneous "
+                                         "transform base <- flange"),
+                      Output.from_matrix("J_r", j_pose, "m/rad (rows 1-3), 1",
+                                         f"{twist}, flange frame")],
+                     locals=uses(t_pose, j_pose)),
         FunctionSpec("jacobian_dot_qd", "Jdot_r qd, the velocity-product term of the flange "
                      "acceleration in the flange frame (d/dt of the components of J_r)"
                      + (", by the velocity and acceleration recursion at qdd = 0."

@@ -256,8 +256,7 @@ Pose pose(const puma560_params &p, const Vec6 &q)
 {
     double T[16], J[36];
     Pose out;
-    check(puma560_fkine(&p, q.data(), T), "puma560_fkine", puma560_status_message);
-    check(puma560_jacobian(&p, q.data(), J), "puma560_jacobian", puma560_status_message);
+    check(puma560_pose(&p, q.data(), T, J), "puma560_pose", puma560_status_message);
     for (int i = 0; i < 3; ++i) {
         out.x[i] = T[4 * i + 3];
         for (int j = 0; j < 3; ++j) out.R(i, j) = T[4 * i + j];
