@@ -65,7 +65,8 @@ import sympy as sp
 
 from .graph import Graph
 from .kane import Body, TimeDerivative, Vec, kane, kinetic_energy
-from .spec import Argument, FunctionSpec, Guard, ModelSpec, Output, Param
+from .spec import (INPUT_NOT_FINITE, Argument, FunctionSpec, Guard, ModelSpec, Output, Param,
+                   finite_guard, guard_parameters, range_guard, result_guard)
 
 NAME = "dumbbell"
 SOURCE = "Zafer (2000), section 3.2, (3.6)-(3.113); Kane & Levinson (1985)"
@@ -107,6 +108,16 @@ K_F = sp.Matrix([0, 0, 1])
 # status codes
 G_NOT_FINITE, G_ROT, G_PIVOT, G_AXLE_VERTICAL, G_COS_BETA, G_QUAT, G_PARAM = 1, 2, 4, 5, 6, 7, 10
 G_EULER_NOT_UNIQUE = 8     # its own code: a status code has one message model-wide
+G_ROT_REFLECTION, G_PARAMS_NOT_FINITE, G_ROT_TOL, G_RESULT = 3, 9, 16, 17
+
+# Sizes (see ``guard_parameters`` in spec.py): inputs and parameters below SIZE (root sum of
+# squares), masses and lengths within [POSITIVE_MIN, POSITIVE_MAX], so that the polynomial
+# functions (mass matrices, forcing, energy, ...: products of a handful of such factors and
+# of 1/s, s >= S_MIN) cannot overflow; the functions that solve with a computed
+# factorisation (rhs, project) also check their result (RESULT_NOT_FINITE).
+SIZE = 1e30
+POSITIVE_MIN, POSITIVE_MAX = 1e-9, 1e9
+S_MIN = 1e-30
 
 
 @dataclass(frozen=True)
@@ -312,21 +323,27 @@ def _tidy(e):
 
 # -- the spec --------------------------------------------------------------------------
 
-def _not_finite_guard(*args, params: bool = False) -> Guard:
-    """Fails for a NaN or Inf (or > 1e150) among the arguments' symbols, and with
-    ``params`` among the model's parameters too (gravity enters the forcing)."""
-    symbols = [s for a in args for s in a.symbols]
-    if params:
-        symbols += [sp.Symbol(p.name, real=True) for p in PARAMS]
-    total = sum((s**2 for s in symbols), sp.S.Zero)
-    return Guard("INPUT_NOT_FINITE", G_NOT_FINITE, sp.Float(1e300) - total,
-                 "an input is NaN or infinite (or absurdly large)")
+_INPUT_MESSAGE = (f"an input is NaN or infinite or too large: rot, pos, u, v, force, moment, "
+                  f"euler, omega and quat must be finite, with sqrt of the sum of squares of a "
+                  f"function's inputs below {SIZE:g}")
 
 
-def _rot_guard(rot) -> Guard:
+def _not_finite_guard(*args) -> Guard:
+    """INPUT_NOT_FINITE: fails for a NaN or Inf (or a root sum of squares >= SIZE) among the
+    arguments' symbols.  The parameters have their own guards (``guard_parameters``)."""
+    return finite_guard([s for a in args for s in a.symbols], G_NOT_FINITE, _INPUT_MESSAGE,
+                        INPUT_NOT_FINITE, SIZE)
+
+
+def _rot_guard(rot) -> list[Guard]:
+    """rot^T rot = I within rot_tol, and det rot > 0: a reflection (det -1) also has
+    rot^T rot = I.  With rot_tol < 1 the determinant of an accepted matrix is near +1 or
+    -1, never near 0, so its sign is decided robustly."""
     dev = rot.T * rot - sp.eye(3)
-    return Guard("ROT_NOT_ORTHONORMAL", G_ROT, rot_tol - sum(e**2 for e in dev),
-                 "rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol)")
+    return [Guard("ROT_NOT_ORTHONORMAL", G_ROT, rot_tol - sum(e**2 for e in dev),
+                  "rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol)"),
+            Guard("ROT_IS_A_REFLECTION", G_ROT_REFLECTION, rot.det(method="berkowitz"),
+                  "rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0)")]
 
 
 _POSITIVE = (("m_D", "AXLE_MASS"), ("m_w1", "WHEEL1_MASS"), ("m_w2", "WHEEL2_MASS"),
@@ -334,15 +351,33 @@ _POSITIVE = (("m_D", "AXLE_MASS"), ("m_w1", "WHEEL1_MASS"), ("m_w2", "WHEEL2_MAS
 
 
 def _param_guards() -> list[Guard]:
+    """The model's parameter domain (applied to every function that reads the parameter,
+    by ``guard_parameters``): masses and lengths in (POSITIVE_MIN, POSITIVE_MAX),
+    0 < rot_tol < 1."""
     units = {p.name: p.unit for p in PARAMS}
-    return [Guard(f"{what}_NOT_POSITIVE", G_PARAM + i, sp.Symbol(name, real=True),
-                  f"parameter {name} ({units[name]}) must be > 0")
-            for i, (name, what) in enumerate(_POSITIVE)]
+    out = [range_guard(sp.Symbol(name, real=True), POSITIVE_MIN, POSITIVE_MAX, G_PARAM + i,
+                       f"{what}_OUT_OF_RANGE",
+                       f"parameter {name} ({units[name]}) must satisfy {POSITIVE_MIN:g} < "
+                       f"{name} < {POSITIVE_MAX:g}")
+           for i, (name, what) in enumerate(_POSITIVE)]
+    out.append(range_guard(rot_tol, 0.0, 1.0, G_ROT_TOL, "ROT_TOL_OUT_OF_RANGE",
+                           "parameter rot_tol (1) must satisfy 0 < rot_tol < 1"))
+    return out
 
 
 def _axle_guard(rot) -> Guard:
-    return Guard("AXLE_VERTICAL", G_AXLE_VERTICAL, rot[2, 1]**2 + rot[2, 2]**2 - eps**2,
-                 "the axle is vertical (within eps): the lowest point of a wheel is not unique")
+    """s^2 > eps^2 + S_MIN^2: also with eps = 0, s^2 is never an underflowed square."""
+    return Guard("AXLE_VERTICAL", G_AXLE_VERTICAL,
+                 rot[2, 1]**2 + rot[2, 2]**2 - eps**2 - sp.Float(S_MIN**2),
+                 f"the axle is vertical (within eps, or {S_MIN:g}): the lowest point of a "
+                 "wheel is not unique")
+
+
+def _result_guard(outputs) -> Guard:
+    return result_guard(outputs, G_RESULT,
+                        "the result is not finite in double precision (an output would "
+                        f"exceed {SIZE:g}): masses, lengths and inputs too far apart in scale",
+                        SIZE)
 
 
 def _pivot_guard(pivots, what) -> Guard:
@@ -366,8 +401,7 @@ def _mode_functions(mode: Mode, rot_s, free: ModeEquations) -> list[FunctionSpec
     forcing = eq.forcing.xreplace(sub_v)
     u_of_v = eq.u_of_v.xreplace(sub_v)
     name = mode.name
-    base = [_not_finite_guard(ROT, v_arg, FORCE, MOMENT, params=True), _rot_guard(rot_s)] \
-        + _param_guards()
+    base = [_not_finite_guard(ROT, v_arg, FORCE, MOMENT)] + _rot_guard(rot_s)
     contact = bool(mode.contacts)
     if contact:
         base.append(_axle_guard(rot_s))
@@ -399,7 +433,7 @@ def _mode_functions(mode: Mode, rot_s, free: ModeEquations) -> list[FunctionSpec
             "contact_force", forces, "N", "2x3: force of the plane on W1 (row 0) and on W2 "
             "(row 1), F components (zero for a wheel not in contact); the normal (z) "
             "component must stay >= 0 for the contact to hold"))
-    rhs_guards = base + [_pivot_guard(pivots, "mode mass matrix")]
+    rhs_guards = base + [_pivot_guard(pivots, "mode mass matrix"), _result_guard(outputs)]
     rhs = FunctionSpec(
         f"{name}_rhs", f"Mode {name}: {mode.doc}. Kane's equations M dv/dt = f solved by an "
         "unrolled LDL^T factorisation; the eight speed rates; "
@@ -423,8 +457,9 @@ def _mode_functions(mode: Mode, rot_s, free: ModeEquations) -> list[FunctionSpec
         "the kinetic energy never increases. For a u that satisfies the mode's constraints it "
         "returns the same speeds.", "impact law (see derivations/dumbbell.py)",
         [ROT, U], proj_out,
-        [_not_finite_guard(ROT, U), _rot_guard(rot_s)] + _param_guards()
-        + ([_axle_guard(rot_s)] if contact else []) + [_pivot_guard(piv_p, "mode mass matrix")],
+        [_not_finite_guard(ROT, U)] + _rot_guard(rot_s)
+        + ([_axle_guard(rot_s)] if contact else []) + [_pivot_guard(piv_p, "mode mass matrix"),
+                                                       _result_guard(proj_out)],
         gp.needed([e for o in proj_out for e in o.exprs] + [sp.Min(*piv_p)]))
 
     funcs = [
@@ -432,7 +467,7 @@ def _mode_functions(mode: Mode, rot_s, free: ModeEquations) -> list[FunctionSpec
                      "(M dv/dt = f).", mode.equations, [ROT],
                      [Output.from_matrix("M", mass, "kg, kg m, kg m^2", f"{n}x{n} symmetric "
                                          "positive definite")],
-                     [_not_finite_guard(ROT), _rot_guard(rot_s)]
+                     [_not_finite_guard(ROT)] + _rot_guard(rot_s)
                      + ([_axle_guard(rot_s)] if contact else [])),
         FunctionSpec(f"{name}_forcing", f"Mode {name}: Kane's forcing f (generalized active "
                      "forces plus the velocity-product part of the inertia forces).",
@@ -499,7 +534,7 @@ def _orientation_functions(rot_s) -> list[FunctionSpec]:
         FunctionSpec("euler_from_rotation", "ZYX Euler angles of a rotation matrix, beta in "
                      "[-pi/2, pi/2].", "(3.10)", [ROT],
                      [Output.from_matrix("euler", euler_inv, "rad", "[alpha, beta, gamma]")],
-                     [_not_finite_guard(ROT), _rot_guard(rot_s),
+                     [_not_finite_guard(ROT), *_rot_guard(rot_s),
                       Guard("EULER_NOT_UNIQUE", G_EULER_NOT_UNIQUE,
                             rot_s[0, 0]**2 + rot_s[1, 0]**2 - eps**2,
                             "cos(beta) = 0 (within eps): alpha and gamma are not unique")]),
@@ -558,4 +593,5 @@ def derive() -> ModelSpec:
                      "mode (rigid, free and locked wheels; one or both wheels sliding on or "
                      "rolling without slip on the plane z = z_s), contact forces, the impact "
                      "law, energies, and Euler-angle and quaternion kinematics.", SOURCE,
-                     PARAMS, functions)
+                     PARAMS, guard_parameters(functions, PARAMS, G_PARAMS_NOT_FINITE,
+                                              _param_guards(), SIZE))

@@ -237,3 +237,126 @@ def input_symbols(function: FunctionSpec) -> list[sp.Symbol]:
 
 def param_symbols(params: Sequence[Param]) -> list[sp.Symbol]:
     return [p.symbol for p in params]
+
+
+# -- guards that keep the promise "finite outputs with OK, or a status and nothing written"
+#
+# Standard guard names: every model that has parameters gives every function that reads a
+# parameter a PARAMS_NOT_FINITE guard (first), then its parameter-domain guards; inputs get
+# INPUT_NOT_FINITE.  The helpers below build them; ``guard_parameters`` applies them to
+# every function of a model from what each function's expressions actually read.
+
+PARAMS_NOT_FINITE = "PARAMS_NOT_FINITE"
+INPUT_NOT_FINITE = "INPUT_NOT_FINITE"
+#: default bound of finite_guard: sqrt(sum of squares) below it.  1e150 keeps the sum of
+#: squares itself finite; models whose expressions have products of high degree pass less.
+FINITE_BOUND = 1e150
+
+
+def finite_guard(symbols: Sequence[sp.Expr], code: int, message: str,
+                 name: str = PARAMS_NOT_FINITE, bound: float = FINITE_BOUND) -> Guard:
+    """Valid where every symbol is finite and sqrt(sum of squares) < ``bound``: one
+    comparison for any number of symbols (or expressions; ``bound**2 - sum s**2 > 0`` is false for a NaN,
+    an infinity, and for a sum that overflows; a denormal squares to 0 harmlessly).
+    ``bound`` must be <= 1e154 so that ``bound**2`` is a finite double."""
+    if not 0 < bound <= 1e154:
+        raise ValueError(f"finite_guard: bound must satisfy 0 < bound <= 1e154, got {bound!r}")
+    symbols = list(symbols)
+    if not symbols:
+        raise ValueError(f"finite_guard {name}: no symbols to guard")
+    total = sum((s**2 for s in symbols), sp.S.Zero)
+    square = float(f"{float(bound) ** 2:.15g}")      # 1e50 -> 1e100, not 1.0000000000000002e100
+    return Guard(name, code, sp.Float(square) - total, message)
+
+
+RESULT_NOT_FINITE = "RESULT_NOT_FINITE"
+
+
+def result_guard(outputs: Sequence[Output], code: int, message: str,
+                 bound: float = FINITE_BOUND) -> Guard:
+    """The last line of defence of a function that divides by a computed quantity (a
+    pivot, a determinant) whose size no input guard can bound: valid where every output is
+    finite with sqrt(sum of squares) < ``bound``.  The C backend's CSE then computes the
+    outputs into temporaries before the guard and writes them only after it (one more
+    multiply-add per output element and one comparison).  Put it last."""
+    return finite_guard([e for o in outputs for e in o.exprs], code, message,
+                        RESULT_NOT_FINITE, bound)
+
+
+def range_guard(symbol: sp.Symbol, lo: float, hi: float, code: int, name: str,
+                message: str) -> Guard:
+    """Valid where lo < symbol < hi, in one comparison: ``(s - lo) (hi - s) > 0``, false
+    for a NaN and for +-inf (the product is -inf or NaN).  Needs 0 <= lo < hi <= 1e150
+    (or -1e150 <= lo) so that the product of two in-range factors cannot overflow."""
+    if not (lo < hi and abs(lo) <= 1e150 and abs(hi) <= 1e150):
+        raise ValueError(f"range_guard {name}: need lo < hi, |lo|, |hi| <= 1e150; "
+                         f"got {lo!r}, {hi!r}")
+    return Guard(name, code, (symbol - sp.Float(float(lo))) * (sp.Float(float(hi)) - symbol),
+                 message)
+
+
+def params_used(function: FunctionSpec, params: Sequence[Param]) -> list[Param]:
+    """The parameters that the function's outputs, locals or guards read, in spec order."""
+    free: set = set()
+    for o in function.outputs:
+        for e in o.exprs:
+            free |= sp.sympify(e).free_symbols
+    for _, e in function.locals:
+        free |= sp.sympify(e).free_symbols
+    for g in function.guards:
+        free |= sp.sympify(g.expr).free_symbols
+    return [p for p in params if p.symbol in free]
+
+
+def params_not_finite_message(params: Sequence[Param], bound: float) -> str:
+    """The standard PARAMS_NOT_FINITE message: names every parameter and the expected form."""
+    names = ", ".join(f"{p.name} [{p.unit}]" for p in params)
+    return (f"a parameter is NaN, infinite or too large: the parameters ({names}) must be "
+            f"finite, with sqrt of their sum of squares below {bound:g}")
+
+
+def guard_parameters(functions: Sequence[FunctionSpec], params: Sequence[Param], code: int,
+                     domain: Sequence[Guard] = (), bound: float = FINITE_BOUND,
+                     message: str | None = None) -> list[FunctionSpec]:
+    """Give every function that reads a parameter the model's parameter guards, in place:
+
+    1. ``PARAMS_NOT_FINITE`` (status ``code``) over the parameters the function reads
+       (``params_used``), via ``finite_guard(..., bound)``;
+    2. each guard of ``domain`` (the model's parameter domain, e.g. a ``range_guard`` or
+       ``L1 - L2``) that reads one of the parameters the function reads.
+
+    They go first, in this order, before the function's own guards (so that a bad model is
+    named before a bad input); a guard the function already has (same name) is not added
+    twice.  Functions that read no parameter are left alone.  ``message`` defaults to
+    ``params_not_finite_message(params, bound)``.  Returns ``functions``.
+
+    Usage, at the end of a derivation's ``derive()``::
+
+        functions = guard_parameters(functions, PARAMS, G_PARAMS_NOT_FINITE,
+                                     domain=[range_guard(m, 0.0, 1e6, 12, "MASS_RANGE", "...")])
+    """
+    message = message or params_not_finite_message(params, bound)
+    param_set = {p.symbol for p in params}
+    domain_symbols = [sp.sympify(g.expr).free_symbols & param_set for g in domain]
+    for f in functions:
+        used_symbols = {p.symbol for p in params_used(f, params)}
+        if not used_symbols:
+            continue
+        # a domain condition that involves a parameter read brings in its other parameters
+        # (closest_point reads L1 only, but L1 - L2 > 0 is about L2 too, and so is L2 > 0)
+        picked, grown = set(), True
+        while grown:
+            grown = False
+            for i, syms in enumerate(domain_symbols):
+                if i not in picked and syms & used_symbols:
+                    picked.add(i)
+                    grown |= not syms <= used_symbols
+                    used_symbols |= syms
+        have = {g.name for g in f.guards}
+        new = []
+        if PARAMS_NOT_FINITE not in have:
+            new.append(finite_guard([p.symbol for p in params if p.symbol in used_symbols],
+                                    code, message, PARAMS_NOT_FINITE, bound))
+        new += [g for i, g in enumerate(domain) if i in picked and g.name not in have]
+        f.guards = new + list(f.guards)
+    return list(functions)

@@ -31,7 +31,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .spec import Argument, FunctionSpec, Guard, ModelSpec, Output, Param
+from .spec import (INPUT_NOT_FINITE, Argument, FunctionSpec, Guard, ModelSpec, Output, Param,
+                   finite_guard, guard_parameters)
 
 NAME = "torus"
 M_DOF = 2  # degrees of freedom of the virtual manipulator (m in chapter 5)
@@ -59,6 +60,14 @@ GUARD_CENTRE_CIRCLE = 2
 GUARD_L2 = 3
 GUARD_RING = 4
 GUARD_NOT_FINITE = 5
+GUARD_PARAMS_NOT_FINITE = 6
+
+# Sizes: every length (parameters and x_r) below SIZE in magnitude, theta below SIZE rad, and
+# R at least RHO_MIN from the torus axis and from the centre circle (whatever eps is, even
+# 0).  The expressions are products of at most a few such lengths and of 1/rho, 1/dist_c, so
+# no intermediate can overflow (1e50^6 < 1e308) or divide by an underflowed square.
+SIZE = 1e50
+RHO_MIN = 1e-50
 
 
 def rot_x(a):
@@ -137,24 +146,43 @@ def trig_at_closest_point(x_r, theta_symbols) -> dict:
             sp.cos(t2): (rho - L1) / dist_c, sp.sin(t2): -dy / dist_c}
 
 
+INPUT_MESSAGE = (f"an input is NaN or infinite or too large: theta [rad] and x_r [m] must "
+                 f"be finite, with sqrt of the sum of squares below {SIZE:g}")
+
+
+def input_guard(arg: Argument) -> Guard:
+    """INPUT_NOT_FINITE over an input; first, so that a NaN is named as such and not as
+    the axis test it also fails."""
+    return finite_guard(arg.symbols, GUARD_NOT_FINITE, INPUT_MESSAGE, INPUT_NOT_FINITE, SIZE)
+
+
+def param_domain_guards() -> list[Guard]:
+    """The model's domain: a ring torus, 0 < L2 < L1 (sizes: PARAMS_NOT_FINITE)."""
+    return [
+        Guard("L2_NOT_POSITIVE", GUARD_L2, L2,
+              "parameter L2 (tube radius, m) must satisfy 0 < L2 < L1"),
+        Guard("NOT_A_RING_TORUS", GUARD_RING, L1 - L2,
+              "parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise "
+              "the nearest point is not the one of the closest-point map"),
+    ]
+
+
 def closest_point_guards(x_r) -> list[Guard]:
+    """The closest-point functions' own guards (the parameter guards are added to every
+    function by ``guard_parameters``).  The axis and centre-circle tests also refuse
+    distances below RHO_MIN, so that with eps = 0 a square that underflows (R 1e-160 from
+    the axis: rho^2 = 1e-320) is not divided by."""
     dx, dy, dz = _offsets(x_r)
     rho = sp.sqrt(dx**2 + dz**2)
-    # first, so that a NaN is named as such and not as the axis test it also fails
-    finite = sp.Float(1e300) - sum(s**2 for s in (*x_r, *(p.symbol for p in PARAMS)))
+    floor = sp.Float(RHO_MIN**2)
     return [
-        Guard("INPUT_NOT_FINITE", GUARD_NOT_FINITE, finite,
-              "x_r or a parameter is NaN or infinite (or absurdly large)"),
-        Guard("L2_NOT_POSITIVE", GUARD_L2, L2,
-              "parameter L2 (tube radius, m) must be > 0"),
-        Guard("NOT_A_RING_TORUS", GUARD_RING, L1 - L2,
-              "parameters must satisfy L2 < L1 (a ring torus); otherwise the nearest point "
-              "is not the one of the closest-point map"),
-        Guard("ON_TORUS_AXIS", GUARD_AXIS, dx**2 + dz**2 - eps**2,
-              "x_r is on the torus axis (within eps): every theta1 is a nearest point"),
-        Guard("ON_CENTRE_CIRCLE", GUARD_CENTRE_CIRCLE, (rho - L1)**2 + dy**2 - eps**2,
-              "x_r is on the centre circle of the tube (within eps): every theta2 is a "
+        input_guard(X_R),
+        Guard("ON_TORUS_AXIS", GUARD_AXIS, dx**2 + dz**2 - eps**2 - floor,
+              f"x_r is on the torus axis (within eps, or {RHO_MIN:g} m): every theta1 is a "
               "nearest point"),
+        Guard("ON_CENTRE_CIRCLE", GUARD_CENTRE_CIRCLE, (rho - L1)**2 + dy**2 - eps**2 - floor,
+              f"x_r is on the centre circle of the tube (within eps, or {RHO_MIN:g} m): every "
+              "theta2 is a nearest point"),
     ]
 
 
@@ -196,22 +224,25 @@ def derive() -> ModelSpec:
     s_r = _at_closest_point(s, xr, th)
     je = error_jacobian(jv_r, jvr, rv_r)
     guards = closest_point_guards(xr)
+    theta_guards = [input_guard(THETA)]
 
     twist_doc = "rows [v_x v_y v_z w_x w_y w_z] in frame D"
     functions = [
         FunctionSpec("position", "End point E of the virtual manipulator in frame F.",
-                     "(3.115)", [THETA], [Output.from_matrix("E", e, "m", "E in frame F")]),
+                     "(3.115)", [THETA], [Output.from_matrix("E", e, "m", "E in frame F")],
+                     theta_guards),
         FunctionSpec("frame", "Orientation of the end-point frame D: F-coordinates = R_v "
                      "D-coordinates.", "(3.118)-(3.121)", [THETA],
-                     [Output.from_matrix("R_v", rv, "1", "rotation F<-D, columns i2 j2 k2")]),
+                     [Output.from_matrix("R_v", rv, "1", "rotation F<-D, columns i2 j2 k2")],
+                     theta_guards),
         FunctionSpec("jacobian", "Jacobian J_v: D-frame twist of the end point = J_v "
                      "theta_dot.", "(3.122)-(3.129)", [THETA],
                      [Output.from_matrix("J_v", jv, "m/rad (rows 1-3), 1 (rows 4-6)",
-                                         f"6x2, {twist_doc}")]),
+                                         f"6x2, {twist_doc}")], theta_guards),
         FunctionSpec("null_space_filter", "Null-space filter S = I - J_v (J_v^T J_v)^-1 J_v^T.",
                      "(5.6)", [THETA],
                      [Output.from_matrix("S", s, "1", "6x6 orthogonal projector onto "
-                                         "null(J_v^T)")]),
+                                         "null(J_v^T)")], theta_guards),
         FunctionSpec("closest_point", "Joint angles of the point of the torus nearest to x_r.",
                      "(3.135), corrected", [X_R],
                      [Output.from_matrix("theta", theta_r, "rad", "theta1 in (-pi, pi], "
@@ -241,5 +272,6 @@ def derive() -> ModelSpec:
             "closest-point map, its Jacobian and the null-space filter of chapter 5.",
         source="Zafer (2000), section 3.3, equations (3.114)-(3.143); (4.17); (5.6)",
         params=PARAMS,
-        functions=functions,
+        functions=guard_parameters(functions, PARAMS, GUARD_PARAMS_NOT_FINITE,
+                                   param_domain_guards(), SIZE),
     )
