@@ -42,6 +42,7 @@ from codegen.paths import GENERATED
 from derivations import dumbbell_identities as di
 from derivations import identities
 from derivations.dumbbell import MODES
+from derivations.spec import params_used
 
 _EXAMPLES = int(os.environ.get("HAPGEN_HYPOTHESIS_EXAMPLES", 60 if os.environ.get("CI") else 400))
 settings.register_profile("hapgen-guards", max_examples=_EXAMPLES, deadline=None,
@@ -56,9 +57,10 @@ PUMA_REASON = "PUMA parameter guards: in the recursive-dynamics work"
 # PUMA functions that break the promise today (found by this suite on the committed
 # generated/; the PUMA models are being rewritten): xfail(strict=False) so that the fix
 # can flip them.  Every other function must hold.
+# (puma560: NaN/inf in any DH or inertial parameter; puma560_folded: NaN/inf g0.)
 PUMA_FAILING = {
     "puma560": None,          # None: every function of the model
-    "puma560_folded": None,
+    "puma560_folded": {"gravity", "potential_energy", "inverse_dynamics", "forward_dynamics"},
 }
 
 SENTINEL = -7.25e77     # no output of any model equals this by accident
@@ -195,13 +197,19 @@ def test_the_drawing_reaches_ok_and_refusals(libs):
 TP = {"L1": 0.2, "L2": 0.08, "x_C": 0.0, "y_C": 0.0, "z_C": 0.0, "eps": 1e-9}
 
 
-@pytest.mark.parametrize("function", ["position", "jacobian", "null_space_filter"])
-@pytest.mark.parametrize("name, value", [("L1", np.nan), ("L2", np.inf), ("x_C", -np.inf),
-                                         ("L1", 1e200)])
+def _reads(model, function, names):
+    """The (function, parameter) pairs where the function reads the parameter."""
+    f = SPECS[model].function(function)
+    used = {p.name for p in params_used(f, SPECS[model].params)}
+    return [n for n in names if n in used]
+
+
+@pytest.mark.parametrize("function, name, value", [
+    (f, n, v) for f in ("position", "jacobian", "null_space_filter")
+    for n, v in (("L1", np.nan), ("L2", np.inf), ("x_C", -np.inf), ("L1", 1e200))
+    if _reads("torus", f, [n])])
 def test_torus_theta_functions_refuse_non_finite_parameters(libs, function, name, value):
     ev = libs["torus"]
-    if function != "position" and name == "x_C":
-        pytest.skip("J_v and S do not read x_C")
     with pytest.raises(DomainError, match=r"parameters \(L1 \[m\], L2 \[m\]") as e:
         ev.call(function, [0.3, -0.4], params={**TP, name: value})
     assert e.value.code == 6
@@ -266,16 +274,20 @@ def test_dumbbell_rotation_guard_refuses_a_reflection(libs, function):
     assert all(np.isfinite(o).all() for o in ev.call(function, *args))
 
 
-@pytest.mark.parametrize("function", [f"{m}_mass_matrix" for m in MODES] + ["energy", "momentum"])
-@pytest.mark.parametrize("name, value", [("m_D", np.nan), ("R", np.inf), ("L", -np.inf),
-                                         ("m_w1", 1e200), ("r", -0.02), ("m_w2", 0.0),
-                                         ("R", 5e-324)])
+@pytest.mark.parametrize("function, name, value", [
+    (f, n, v) for f in [f"{m}_mass_matrix" for m in MODES] + ["energy", "momentum"]
+    for n, v in (("m_D", np.nan), ("R", np.inf), ("L", -np.inf), ("m_w1", 1e200),
+                 ("r", -0.02), ("m_w2", 0.0), ("R", 5e-324), ("g", np.nan))
+    if _reads("dumbbell", f, [n])])
 def test_dumbbell_refuses_parameters_that_are_not_a_dumbbell(libs, function, name, value):
     ev = libs["dumbbell"]
     f = ev.spec.function(function)
     args = [di.ry(0.3).reshape(-1) if a.kind == "rotation" else np.full(a.size, 0.2)
             for a in f.inputs]
-    match = "a parameter is NaN" if not np.isfinite(value) else f"parameter {name} \\("
+    # beyond 1e30 (SIZE) or not finite: PARAMS_NOT_FINITE (9); otherwise the range guard
+    # that names the parameter and its range
+    big = not abs(value) < 1e30
+    match = "a parameter is NaN, infinite or too large" if big else f"parameter {name} \\(.*<"
     with pytest.raises(DomainError, match=match):
         ev.call(function, *args, params={name: value})
 
@@ -317,7 +329,8 @@ def test_torus_guards_accept_every_size_of_a_real_torus(libs, scale):
         assert np.abs(e - e_ref).max() <= 1e-14 * 4 * scale and np.abs(r - r_ref).max() < 1e-15
         for name in ("jacobian", "null_space_filter"):
             assert all(np.isfinite(o).all() for o in ev.call(name, theta, params=p))
-        x_r = e_ref + 0.3 * p["L2"] * r_ref[:, 2]          # outside, along the normal
+        # outside, along the normal, not beyond the axis: the nearest point is e_ref
+        x_r = e_ref + 0.3 * (p["L1"] - p["L2"]) * r_ref[:, 2]
         th, x_vd, _, _, _ = ev.call("impedance_terms", x_r, params=p)
         assert np.abs(x_vd - e_ref).max() <= 1e-13 * 4 * scale
         for name in ("closest_point", "closest_point_jacobian", "error_jacobian"):
@@ -336,11 +349,15 @@ def test_dumbbell_identities_pass_through_the_guards(libs):
 SMALL = {"m_D": 1e-4, "m_w1": 1e-5, "m_w2": 3e-5, "r": 1e-3}       # the hard cases' 0.1 g
 
 
-@pytest.mark.parametrize("params", [{}, SMALL, {"m_D": 500.0, "m_w1": 100.0, "m_w2": 50.0,
-                                                "L": 3.0, "R": 0.5, "r": 0.1}], ids=["default", "0.1g", "heavy"])
-def test_dumbbell_guards_accept_valid_states_and_match_newton_euler(libs, params):
+@pytest.mark.parametrize("params, tol", [
+    ({}, 1e-9), (SMALL, 1e-7),
+    ({"m_D": 500.0, "m_w1": 100.0, "m_w2": 50.0, "L": 3.0, "R": 0.5, "r": 0.1}, 1e-9)],
+    ids=["default", "0.1g", "heavy"])
+def test_dumbbell_guards_accept_valid_states_and_match_newton_euler(libs, params, tol):
     """Every one of the 60 functions returns OK at valid states; the rhs, energy, momentum
-    and contact heights agree with the independent Newton-Euler model."""
+    and contact heights agree with the independent Newton-Euler model (to ``tol``: the
+    numpy reference's own error grows with the condition of its multiplier system, 1e-11
+    kg m^2 inertias against 20 N loads for the 0.1 g dumbbell)."""
     ev = libs["dumbbell"]
     prm = {**{p.name: p.default for p in ev.spec.params}, **params}
     rng = np.random.default_rng(5)
@@ -352,9 +369,9 @@ def test_dumbbell_guards_accept_valid_states_and_match_newton_euler(libs, params
         u, = ev.call(f"{mode}_speeds", rot, v, params=prm)
         _, du, *cf = ev.call(f"{mode}_rhs", rot, v, force, moment, params=prm)
         du_ref, cf_ref = ref.accelerations(mode, prm, rot, p, u, force, moment)
-        assert np.abs(du - du_ref).max() <= 1e-9 * (np.abs(du_ref).max() + 1), mode
+        assert np.abs(du - du_ref).max() <= tol * (np.abs(du_ref).max() + 1), mode
         if cf:
-            assert np.abs(cf[0].reshape(2, 3) - cf_ref).max() <= 1e-9 * (np.abs(cf_ref).max() + 1)
+            assert np.abs(cf[0].reshape(2, 3) - cf_ref).max() <= tol * (np.abs(cf_ref).max() + 1)
         for name, args in ((f"{mode}_mass_matrix", (rot,)), (f"{mode}_forcing", (rot, v, force, moment)),
                            (f"{mode}_project", (rot, u)), (f"{mode}_constraints", (rot, p, u))):
             if name in {f.name for f in ev.spec.functions}:
