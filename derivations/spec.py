@@ -18,7 +18,14 @@ Conventions
   of a mass matrix) instead of one huge tree per output.
 * A guard is an expression ``g``: the inputs are valid only where ``g > 0``.
   Backends return the guard's code (and do not write outputs) otherwise, which
-  also catches NaN inputs because ``NaN > 0`` is false.
+  also catches NaN inputs because ``NaN > 0`` is false.  A status code has one name and
+  one message model-wide.
+* The promise every function keeps: finite outputs with OK, or a status naming the cause
+  and nothing written.  Standard guards (helpers at the end of this module):
+  ``INPUT_NOT_FINITE`` (``finite_guard`` over the inputs), ``PARAMS_NOT_FINITE`` and the
+  model's parameter domain (``range_guard`` or any expression), given to every function
+  from the parameters it reads by ``guard_parameters``; ``RESULT_NOT_FINITE``
+  (``result_guard``) where a function divides by a computed pivot.
 """
 from __future__ import annotations
 

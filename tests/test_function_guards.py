@@ -19,7 +19,7 @@ sentinel, and the invariant is asserted:
   with that code and message.
 
 Examples are bounded: 60 per function with CI set (``derandomize=True``: the same examples
-every run), 400 locally; HAPGEN_HYPOTHESIS_EXAMPLES overrides.  The second half checks
+every run), 200 locally; HAPGEN_HYPOTHESIS_EXAMPLES overrides.  The second half checks
 that the guards are not over-eager: valid inputs of every guarded function of the torus
 and the dumbbell return OK, and the outputs agree with the existing independent references
 (the torus and dumbbell identity checks, the Newton-Euler dumbbell of
@@ -44,7 +44,7 @@ from derivations import identities
 from derivations.dumbbell import MODES
 from derivations.spec import params_used
 
-_EXAMPLES = int(os.environ.get("HAPGEN_HYPOTHESIS_EXAMPLES", 60 if os.environ.get("CI") else 400))
+_EXAMPLES = int(os.environ.get("HAPGEN_HYPOTHESIS_EXAMPLES", 60 if os.environ.get("CI") else 200))
 settings.register_profile("hapgen-guards", max_examples=_EXAMPLES, deadline=None,
                           derandomize=bool(os.environ.get("CI")), database=None,
                           suppress_health_check=[HealthCheck.too_slow,

@@ -32,7 +32,7 @@ Never against the code under test itself.
 | slow approach 1e-6 m/s | one impact, loss in [0, m v^2 / 2] | 5.0002e-12 J of 5e-12 |
 | resting contact under gravity; 8 bangs | no event at rest; no step gains more than the user's work (1e-9 J) | 2.2e-15 J |
 | NaN / Inf / 1e200 in pose, speeds, attitude (dumbbell), load and state (hybrid), sensor (servo, admittance) | INPUT_NOT_FINITE (1) "NaN or infinite"; HybridError, state kept; exit 3 within one sample | |
-| ... dumbbell force / moment, parameter g; torus; PUMA | a not-finite status (dumbbell 1, torus 5, PUMA 1; PUMA v_s <= 0: 2) | fixed: guards over every input (and the dumbbell's parameters) |
+| ... dumbbell force / moment, parameter g; torus; PUMA | a not-finite status (dumbbell 1, its parameters PARAMS_NOT_FINITE 9; torus 5, parameters 6; PUMA 1; PUMA v_s <= 0: 2) | fixed: guards over every input and (torus, dumbbell) every parameter a function reads; every function, every bad value: tests/test_function_guards.py |
 
 Tests marked xfail(strict=True) state behaviour the code does not have yet (bugs found
 by this suite and not fixed yet); they turn into failures as soon as the code is fixed, to
