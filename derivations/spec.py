@@ -298,8 +298,10 @@ def range_guard(symbol: sp.Symbol, lo: float, hi: float, code: int, name: str,
     if not (lo < hi and abs(lo) <= 1e150 and abs(hi) <= 1e150):
         raise ValueError(f"range_guard {name}: need lo < hi, |lo|, |hi| <= 1e150; "
                          f"got {lo!r}, {hi!r}")
-    return Guard(name, code, (symbol - sp.Float(float(lo))) * (sp.Float(float(hi)) - symbol),
-                 message)
+    g = Guard(name, code, (symbol - sp.Float(float(lo))) * (sp.Float(float(hi)) - symbol),
+              message)
+    g.bounds = symbol      # not serialised: tells guard_parameters the symbol is checked
+    return g
 
 
 def params_used(function: FunctionSpec, params: Sequence[Param]) -> list[Param]:
@@ -328,7 +330,9 @@ def guard_parameters(functions: Sequence[FunctionSpec], params: Sequence[Param],
     """Give every function that reads a parameter the model's parameter guards, in place:
 
     1. ``PARAMS_NOT_FINITE`` (status ``code``) over the parameters the function reads
-       (``params_used``), via ``finite_guard(..., bound)``;
+       (``params_used``), via ``finite_guard(..., bound)``, except those that a
+       ``range_guard`` of ``domain`` checks anyway (it refuses NaN, inf and out-of-range
+       values, naming the parameter); none when that leaves no parameter;
     2. each guard of ``domain`` (the model's parameter domain, e.g. a ``range_guard`` or
        ``L1 - L2``) that reads one of the parameters the function reads.
 
@@ -361,9 +365,10 @@ def guard_parameters(functions: Sequence[FunctionSpec], params: Sequence[Param],
                     used_symbols |= syms
         have = {g.name for g in f.guards}
         new = []
-        if PARAMS_NOT_FINITE not in have:
-            new.append(finite_guard([p.symbol for p in params if p.symbol in used_symbols],
-                                    code, message, PARAMS_NOT_FINITE, bound))
+        ranged = {getattr(domain[i], "bounds", None) for i in picked}
+        unchecked = [p.symbol for p in params if p.symbol in used_symbols - ranged]
+        if PARAMS_NOT_FINITE not in have and unchecked:
+            new.append(finite_guard(unchecked, code, message, PARAMS_NOT_FINITE, bound))
         new += [g for i, g in enumerate(domain) if i in picked and g.name not in have]
         f.guards = new + list(f.guards)
     return list(functions)

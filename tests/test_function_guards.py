@@ -32,7 +32,7 @@ import os
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 import reference_dumbbell as ref
@@ -45,8 +45,11 @@ from derivations.dumbbell import MODES
 from derivations.spec import params_used
 
 _EXAMPLES = int(os.environ.get("HAPGEN_HYPOTHESIS_EXAMPLES", 60 if os.environ.get("CI") else 200))
+# no shrinking: the failure message prints the whole call, and shrinking the (x)failing
+# PUMA cases would cost minutes
 settings.register_profile("hapgen-guards", max_examples=_EXAMPLES, deadline=None,
                           derandomize=bool(os.environ.get("CI")), database=None,
+                          phases=[Phase.explicit, Phase.reuse, Phase.generate],
                           suppress_health_check=[HealthCheck.too_slow,
                                                  HealthCheck.function_scoped_fixture])
 GUARD_SETTINGS = settings.get_profile("hapgen-guards")
@@ -111,13 +114,17 @@ def _case(draw, spec, f):
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     inputs = _valid_inputs(f, rng)
     params = np.array([p.default for p in spec.params], float)
-    flat = [(i, j) for i, x in enumerate(inputs) for j in range(x.size)]
-    flat += [(None, j) for j in range(params.size)]
+    in_flat = [(i, j) for i, x in enumerate(inputs) for j in range(x.size)]
+    # the parameters the function reads (the others cannot reach its outputs)
+    read = {p.name for p in params_used(f, spec.params)}
+    par_flat = [(None, j) for j, p in enumerate(spec.params) if p.name in read]
     if params.size and draw(st.booleans()) and draw(st.booleans()):   # a quarter: all scaled
         with np.errstate(all="ignore"):
             params = params * np.float64(10.0) ** draw(st.integers(-310, 310)) \
                 * draw(st.sampled_from([1.0, -1.0]))
     for _ in range(draw(st.integers(0 if params.size else 1, 4))):
+        # half the entries corrupted are parameters (a few among many inputs otherwise)
+        flat = par_flat if par_flat and (not in_flat or draw(st.booleans())) else in_flat
         i, j = flat[draw(st.integers(0, len(flat) - 1))]
         target = params if i is None else inputs[i]
         target[j] = draw(_bad_value(float(target[j])))
@@ -284,10 +291,10 @@ def test_dumbbell_refuses_parameters_that_are_not_a_dumbbell(libs, function, nam
     f = ev.spec.function(function)
     args = [di.ry(0.3).reshape(-1) if a.kind == "rotation" else np.full(a.size, 0.2)
             for a in f.inputs]
-    # beyond 1e30 (SIZE) or not finite: PARAMS_NOT_FINITE (9); otherwise the range guard
-    # that names the parameter and its range
-    big = not abs(value) < 1e30
-    match = "a parameter is NaN, infinite or too large" if big else f"parameter {name} \\(.*<"
+    # masses and lengths: the range guard that names the parameter and its range, also for
+    # NaN and inf; the others (g): PARAMS_NOT_FINITE (9)
+    ranged = name in ("m_D", "m_w1", "m_w2", "r", "R", "L")
+    match = f"parameter {name} \\(.*<" if ranged else "a parameter is NaN, infinite or too large"
     with pytest.raises(DomainError, match=match):
         ev.call(function, *args, params={name: value})
 
