@@ -57,14 +57,13 @@ GUARD_SETTINGS = settings.get_profile("hapgen-guards")
 MODELS = sorted(p.parent.name for p in GENERATED.glob("*/*.spec.json"))
 SPECS = {m: handle.spec(m) for m in MODELS}
 PUMA_REASON = "PUMA parameter guards: in the recursive-dynamics work"
-# PUMA functions that break the promise today (found by this suite on the committed
-# generated/; the PUMA models are being rewritten): xfail(strict=False) so that the fix
-# can flip them.  Every other function must hold.
-# (puma560: NaN/inf in any DH or inertial parameter; puma560_folded: NaN/inf g0.)
-PUMA_FAILING = {
-    "puma560": None,          # None: every function of the model
-    "puma560_folded": {"gravity", "potential_energy", "inverse_dynamics", "forward_dynamics"},
-}
+# PUMA functions that break the promise today, marked xfail(strict=False) with PUMA_REASON
+# so that the recursive-dynamics work can flip them: {model: {function, ...}} (None: every
+# function).  Empty: on the merged recursive PUMA models (PARAMS_NOT_FINITE,
+# MASS_NOT_POSITIVE, H_NOT_POSITIVE_DEFINITE) every function holds, 1000 examples each;
+# before them NaN/inf in any DH or inertial parameter (puma560) or in g0 (puma560_folded:
+# gravity, potential_energy, inverse and forward dynamics) came back with OK.
+PUMA_FAILING: dict = {}
 
 SENTINEL = -7.25e77     # no output of any model equals this by accident
 SPECIAL = [np.nan, np.inf, -np.inf, 1e300, -1e300, 5e-324, -5e-324, 0.0, 1e-160, -1e-160,
@@ -73,10 +72,10 @@ SPECIAL = [np.nan, np.inf, -np.inf, 1e300, -1e300, 5e-324, -5e-324, 0.0, 1e-160,
 
 def _cases():
     for model in MODELS:
-        failing = PUMA_FAILING.get(model, set()) if model in PUMA_FAILING else set()
+        failing = PUMA_FAILING.get(model, set())
         for f in SPECS[model].functions:
             marks = []
-            if model.startswith("puma560") and (failing is None or f.name in failing):
+            if model in PUMA_FAILING and (failing is None or f.name in failing):
                 marks.append(pytest.mark.xfail(strict=False, reason=PUMA_REASON))
             yield pytest.param(model, f.name, marks=marks, id=f"{model}.{f.name}")
 
