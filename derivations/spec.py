@@ -262,9 +262,9 @@ FINITE_BOUND = 1e150
 
 def finite_guard(symbols: Sequence[sp.Expr], code: int, message: str,
                  name: str = PARAMS_NOT_FINITE, bound: float = FINITE_BOUND) -> Guard:
-    """Valid where every symbol is finite and sqrt(sum of squares) < ``bound``: one
-    comparison for any number of symbols (or expressions; ``bound**2 - sum s**2 > 0`` is false for a NaN,
-    an infinity, and for a sum that overflows; a denormal squares to 0 harmlessly).
+    """Valid where every symbol (or expression) is finite and sqrt(sum of squares) <
+    ``bound``: one comparison for any number of them (``bound**2 - sum s**2 > 0`` is false
+    for a NaN, an infinity, and for a sum that overflows; a denormal squares to 0).
     ``bound`` must be <= 1e154 so that ``bound**2`` is a finite double."""
     if not 0 < bound <= 1e154:
         raise ValueError(f"finite_guard: bound must satisfy 0 < bound <= 1e154, got {bound!r}")
@@ -293,8 +293,8 @@ def result_guard(outputs: Sequence[Output], code: int, message: str,
 def range_guard(symbol: sp.Symbol, lo: float, hi: float, code: int, name: str,
                 message: str) -> Guard:
     """Valid where lo < symbol < hi, in one comparison: ``(s - lo) (hi - s) > 0``, false
-    for a NaN and for +-inf (the product is -inf or NaN).  Needs 0 <= lo < hi <= 1e150
-    (or -1e150 <= lo) so that the product of two in-range factors cannot overflow."""
+    for a NaN and for +-inf (the product is -inf or NaN).  Needs |lo|, |hi| <= 1e150 so
+    that the product of two in-range factors cannot overflow."""
     if not (lo < hi and abs(lo) <= 1e150 and abs(hi) <= 1e150):
         raise ValueError(f"range_guard {name}: need lo < hi, |lo|, |hi| <= 1e150; "
                          f"got {lo!r}, {hi!r}")

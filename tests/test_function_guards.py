@@ -150,7 +150,8 @@ def check_promise(ev, f, inputs, params):
     where = f"{ev.spec.name}_{f.name}(inputs={inputs}, params={params})"
     known = {g.code: g.message for g in f.guards}
     if status == 0:
-        bad = [(o.name, i) for o, x in zip(f.outputs, outs) for i in np.flatnonzero(~np.isfinite(x))]
+        bad = [(o.name, i) for o, x in zip(f.outputs, outs)
+               for i in np.flatnonzero(~np.isfinite(x))]
         assert not bad, f"{where}: status OK with non-finite outputs {bad[:6]}"
     else:
         assert status in known, f"{where}: status {status} is none of the function's {known}"
@@ -228,7 +229,8 @@ def test_torus_theta_functions_refuse_a_nan_theta(libs, function):
     assert e.value.code == 5
 
 
-@pytest.mark.parametrize("function", [f.name for f in SPECS["torus"].functions if f.name != "frame"])
+@pytest.mark.parametrize("function", [f.name for f in SPECS["torus"].functions
+                                      if f.name != "frame"])
 @pytest.mark.parametrize("l1, l2, match", [(-0.2, 0.08, "0 < L2 < L1"), (0.2, 0.0, "0 < L2 < L1"),
                                            (0.05, 0.08, "a ring torus")])
 def test_torus_functions_refuse_a_parameter_set_that_is_not_a_ring_torus(libs, function, l1, l2,
@@ -378,7 +380,8 @@ def test_dumbbell_guards_accept_valid_states_and_match_newton_euler(libs, params
         assert np.abs(du - du_ref).max() <= tol * (np.abs(du_ref).max() + 1), mode
         if cf:
             assert np.abs(cf[0].reshape(2, 3) - cf_ref).max() <= tol * (np.abs(cf_ref).max() + 1)
-        for name, args in ((f"{mode}_mass_matrix", (rot,)), (f"{mode}_forcing", (rot, v, force, moment)),
+        for name, args in ((f"{mode}_mass_matrix", (rot,)),
+                           (f"{mode}_forcing", (rot, v, force, moment)),
                            (f"{mode}_project", (rot, u)), (f"{mode}_constraints", (rot, p, u))):
             if name in {f.name for f in ev.spec.functions}:
                 assert all(np.isfinite(o).all() for o in ev.call(name, *args, params=prm)), name
