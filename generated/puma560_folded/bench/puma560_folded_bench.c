@@ -86,7 +86,7 @@ int main(int argc, char **argv)
         double q[6];
         fill(q, 6, &seed);
         double T[16], ca_T[16];
-        double ca_guard[8];
+        double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -121,7 +121,7 @@ int main(int argc, char **argv)
         double q[6];
         fill(q, 6, &seed);
         double J_0[36], ca_J_0[36];
-        double ca_guard[8];
+        double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -156,7 +156,7 @@ int main(int argc, char **argv)
         double q[6];
         fill(q, 6, &seed);
         double J_r[36], ca_J_r[36];
-        double ca_guard[8];
+        double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -192,7 +192,7 @@ int main(int argc, char **argv)
         fill(q, 6, &seed);
         double T[16], ca_T[16];
         double J_r[36], ca_J_r[36];
-        double ca_guard[8];
+        double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -232,7 +232,7 @@ int main(int argc, char **argv)
         double qd[6];
         fill(qd, 6, &seed);
         double Jdot_qd[6], ca_Jdot_qd[6];
-        double ca_guard[8];
+        double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -268,7 +268,7 @@ int main(int argc, char **argv)
         double q[6];
         fill(q, 6, &seed);
         double H[36], ca_H[36];
-        double ca_guard[8];
+        double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -305,7 +305,7 @@ int main(int argc, char **argv)
         double qd[6];
         fill(qd, 6, &seed);
         double C[36], ca_C[36];
-        double ca_guard[8];
+        double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -343,7 +343,7 @@ int main(int argc, char **argv)
         double qd[6];
         fill(qd, 6, &seed);
         double Cqd[6], ca_Cqd[6];
-        double ca_guard[8];
+        double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -381,7 +381,7 @@ int main(int argc, char **argv)
         double qd[6];
         fill(qd, 6, &seed);
         double Hdot[36], ca_Hdot[36];
-        double ca_guard[8];
+        double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -417,7 +417,7 @@ int main(int argc, char **argv)
         double q[6];
         fill(q, 6, &seed);
         double g[6], ca_g[6];
-        double ca_guard[8];
+        double ca_guard[2];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -452,7 +452,7 @@ int main(int argc, char **argv)
         double q[6];
         fill(q, 6, &seed);
         double P[1], ca_P[1];
-        double ca_guard[8];
+        double ca_guard[2];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -487,7 +487,7 @@ int main(int argc, char **argv)
         double qd[6];
         fill(qd, 6, &seed);
         double f[6], ca_f[6];
-        double ca_guard[8];
+        double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -528,7 +528,7 @@ int main(int argc, char **argv)
         double F_r[6];
         fill(F_r, 6, &seed);
         double tau[6], ca_tau[6];
-        double ca_guard[8];
+        double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
@@ -572,7 +572,7 @@ int main(int argc, char **argv)
         double F_r[6];
         fill(F_r, 6, &seed);
         double qdd[6], ca_qdd[6];
-        double ca_guard[8];
+        double ca_guard[4];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
             double t0 = now_ns();
