@@ -75,7 +75,9 @@ def _evaluator():
     doc = json.loads((GENERATED / "dumbbell" / "dumbbell.spec.json").read_text())
     if sha256_text(canonical_json(doc["spec"])) != doc["spec_sha256"]:
         raise ValueError("dumbbell.spec.json: spec_sha256 does not match the spec it holds")
-    d = dict(doc["spec"], functions=[f for f in doc["spec"]["functions"]
+    # the derivation's expressions without the guards: these are the runtime's safety net,
+    # and they refuse the limits the comparisons take (massless wheels, a zero-length axle)
+    d = dict(doc["spec"], functions=[dict(f, guards=[]) for f in doc["spec"]["functions"]
                                      if f["name"] in _NEEDED])
     return SympyEvaluator(ModelSpec.from_dict(d))
 
