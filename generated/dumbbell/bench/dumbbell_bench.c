@@ -75,6 +75,10 @@ static double max_diff(const double *ours, const double *ca, int rows, int cols)
 int main(int argc, char **argv)
 {
     const int reps = argc > 1 ? atoi(argv[1]) : 2000;
+    if (reps < 1) {
+        fprintf(stderr, "bench_dumbbell: REPS (calls per batch) must be a positive integer\n");
+        return 2;
+    }
     dumbbell_params p = DUMBBELL_PARAMS_DEFAULT;
     static double w[1 << 20];
     static casadi_int iw[1 << 12];
@@ -85,7 +89,7 @@ int main(int argc, char **argv)
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
-        double M[36], ca_M[36];
+        double M[36] = {0}, ca_M[36] = {0};
         double ca_guard[10];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -106,16 +110,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(M, ca_M, 6, 6));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(M, ca_M, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(M[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rigid_mass_matrix\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 125}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -126,7 +133,7 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double f[6], ca_f[6];
+        double f[6] = {0}, ca_f[6] = {0};
         double ca_guard[11];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -150,23 +157,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(f, ca_f, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(f, ca_f, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(f[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rigid_forcing\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 248}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double v[6];
         fill(v, 6, &seed);
-        double u[8], ca_u[8];
+        double u[8] = {0}, ca_u[8] = {0};
         double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -188,16 +198,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(u, ca_u, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(u, ca_u, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rigid_speeds\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 30}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -208,8 +221,8 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double v_dot[6], ca_v_dot[6];
-        double u_dot[8], ca_u_dot[8];
+        double v_dot[6] = {0}, ca_v_dot[6] = {0};
+        double u_dot[8] = {0}, ca_u_dot[8] = {0};
         double ca_guard[13];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -234,26 +247,30 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v_dot, ca_v_dot, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v_dot, ca_v_dot, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(v_dot[i]));
-        diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_dot[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rigid_rhs\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 565}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double v[6], ca_v[6];
-        double u_plus[8], ca_u_plus[8];
+        double v[6] = {0}, ca_v[6] = {0};
+        double u_plus[8] = {0}, ca_u_plus[8] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -276,23 +293,27 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v, ca_v, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v, ca_v, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(v[i]));
-        diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_plus[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rigid_project\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 371}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
-        double M[64], ca_M[64];
+        double M[64] = {0}, ca_M[64] = {0};
         double ca_guard[10];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -313,16 +334,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(M, ca_M, 8, 8));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(M, ca_M, 8, 8));
         for (int i = 0; i < 64; ++i) scale = fmax(scale, fabs(M[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"free_mass_matrix\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 123}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -333,7 +357,7 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double f[8], ca_f[8];
+        double f[8] = {0}, ca_f[8] = {0};
         double ca_guard[11];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -357,23 +381,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(f, ca_f, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(f, ca_f, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(f[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"free_forcing\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 276}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double v[8];
         fill(v, 8, &seed);
-        double u[8], ca_u[8];
+        double u[8] = {0}, ca_u[8] = {0};
         double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -395,16 +422,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(u, ca_u, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(u, ca_u, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"free_speeds\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 34}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -415,8 +445,8 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double v_dot[8], ca_v_dot[8];
-        double u_dot[8], ca_u_dot[8];
+        double v_dot[8] = {0}, ca_v_dot[8] = {0};
+        double u_dot[8] = {0}, ca_u_dot[8] = {0};
         double ca_guard[13];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -441,26 +471,30 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v_dot, ca_v_dot, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v_dot, ca_v_dot, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(v_dot[i]));
-        diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_dot[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"free_rhs\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 593}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double v[8], ca_v[8];
-        double u_plus[8], ca_u_plus[8];
+        double v[8] = {0}, ca_v[8] = {0};
+        double u_plus[8] = {0}, ca_u_plus[8] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -483,23 +517,27 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v, ca_v, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v, ca_v, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(v[i]));
-        diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_plus[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"free_project\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 377}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
-        double M[36], ca_M[36];
+        double M[36] = {0}, ca_M[36] = {0};
         double ca_guard[10];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -520,16 +558,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(M, ca_M, 6, 6));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(M, ca_M, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(M[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"locked_mass_matrix\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 120}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -540,7 +581,7 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double f[6], ca_f[6];
+        double f[6] = {0}, ca_f[6] = {0};
         double ca_guard[11];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -564,23 +605,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(f, ca_f, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(f, ca_f, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(f[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"locked_forcing\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 254}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double v[6];
         fill(v, 6, &seed);
-        double u[8], ca_u[8];
+        double u[8] = {0}, ca_u[8] = {0};
         double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -602,16 +646,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(u, ca_u, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(u, ca_u, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"locked_speeds\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 30}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -622,8 +669,8 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double v_dot[6], ca_v_dot[6];
-        double u_dot[8], ca_u_dot[8];
+        double v_dot[6] = {0}, ca_v_dot[6] = {0};
+        double u_dot[8] = {0}, ca_u_dot[8] = {0};
         double ca_guard[13];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -648,26 +695,30 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v_dot, ca_v_dot, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v_dot, ca_v_dot, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(v_dot[i]));
-        diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_dot[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"locked_rhs\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 557}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double v[6], ca_v[6];
-        double u_plus[8], ca_u_plus[8];
+        double v[6] = {0}, ca_v[6] = {0};
+        double u_plus[8] = {0}, ca_u_plus[8] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -690,23 +741,27 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v, ca_v, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v, ca_v, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(v[i]));
-        diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_plus[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"locked_project\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 359}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
-        double M[49], ca_M[49];
+        double M[49] = {0}, ca_M[49] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -727,16 +782,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(M, ca_M, 7, 7));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(M, ca_M, 7, 7));
         for (int i = 0; i < 49; ++i) scale = fmax(scale, fabs(M[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w1_mass_matrix\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 199}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -747,7 +805,7 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double f[7], ca_f[7];
+        double f[7] = {0}, ca_f[7] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -771,23 +829,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(f, ca_f, 7, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(f, ca_f, 7, 1));
         for (int i = 0; i < 7; ++i) scale = fmax(scale, fabs(f[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w1_forcing\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 793}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double v[7];
         fill(v, 7, &seed);
-        double u[8], ca_u[8];
+        double u[8] = {0}, ca_u[8] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -809,16 +870,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(u, ca_u, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(u, ca_u, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w1_speeds\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 62}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -829,9 +893,9 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double v_dot[7], ca_v_dot[7];
-        double u_dot[8], ca_u_dot[8];
-        double contact_force[6], ca_contact_force[6];
+        double v_dot[7] = {0}, ca_v_dot[7] = {0};
+        double u_dot[8] = {0}, ca_u_dot[8] = {0};
+        double contact_force[6] = {0}, ca_contact_force[6] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -857,28 +921,33 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v_dot, ca_v_dot, 7, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v_dot, ca_v_dot, 7, 1));
         for (int i = 0; i < 7; ++i) scale = fmax(scale, fabs(v_dot[i]));
-        diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_dot[i]));
-        diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
+        if (!status)
+            diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(contact_force[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w1_rhs\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 3159}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double v[7], ca_v[7];
-        double u_plus[8], ca_u_plus[8];
+        double v[7] = {0}, ca_v[7] = {0};
+        double u_plus[8] = {0}, ca_u_plus[8] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -901,18 +970,22 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v, ca_v, 7, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v, ca_v, 7, 1));
         for (int i = 0; i < 7; ++i) scale = fmax(scale, fabs(v[i]));
-        diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_plus[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w1_project\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 491}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -921,9 +994,9 @@ int main(int argc, char **argv)
         fill(pos, 3, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double gap[1], ca_gap[1];
-        double A[8], ca_A[8];
-        double residual[1], ca_residual[1];
+        double gap[1] = {0}, ca_gap[1] = {0};
+        double A[8] = {0}, ca_A[8] = {0};
+        double residual[1] = {0}, ca_residual[1] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -948,25 +1021,30 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(gap, ca_gap, 1, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(gap, ca_gap, 1, 1));
         for (int i = 0; i < 1; ++i) scale = fmax(scale, fabs(gap[i]));
-        diff = fmax(diff, max_diff(A, ca_A, 1, 8));
+        if (!status)
+            diff = fmax(diff, max_diff(A, ca_A, 1, 8));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(A[i]));
-        diff = fmax(diff, max_diff(residual, ca_residual, 1, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(residual, ca_residual, 1, 1));
         for (int i = 0; i < 1; ++i) scale = fmax(scale, fabs(residual[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w1_constraints\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 74}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
-        double M[49], ca_M[49];
+        double M[49] = {0}, ca_M[49] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -987,16 +1065,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(M, ca_M, 7, 7));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(M, ca_M, 7, 7));
         for (int i = 0; i < 49; ++i) scale = fmax(scale, fabs(M[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w2_mass_matrix\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 209}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1007,7 +1088,7 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double f[7], ca_f[7];
+        double f[7] = {0}, ca_f[7] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1031,23 +1112,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(f, ca_f, 7, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(f, ca_f, 7, 1));
         for (int i = 0; i < 7; ++i) scale = fmax(scale, fabs(f[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w2_forcing\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 812}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double v[7];
         fill(v, 7, &seed);
-        double u[8], ca_u[8];
+        double u[8] = {0}, ca_u[8] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1069,16 +1153,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(u, ca_u, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(u, ca_u, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w2_speeds\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 57}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1089,9 +1176,9 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double v_dot[7], ca_v_dot[7];
-        double u_dot[8], ca_u_dot[8];
-        double contact_force[6], ca_contact_force[6];
+        double v_dot[7] = {0}, ca_v_dot[7] = {0};
+        double u_dot[8] = {0}, ca_u_dot[8] = {0};
+        double contact_force[6] = {0}, ca_contact_force[6] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1117,28 +1204,33 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v_dot, ca_v_dot, 7, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v_dot, ca_v_dot, 7, 1));
         for (int i = 0; i < 7; ++i) scale = fmax(scale, fabs(v_dot[i]));
-        diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_dot[i]));
-        diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
+        if (!status)
+            diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(contact_force[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w2_rhs\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 3158}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double v[7], ca_v[7];
-        double u_plus[8], ca_u_plus[8];
+        double v[7] = {0}, ca_v[7] = {0};
+        double u_plus[8] = {0}, ca_u_plus[8] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1161,18 +1253,22 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v, ca_v, 7, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v, ca_v, 7, 1));
         for (int i = 0; i < 7; ++i) scale = fmax(scale, fabs(v[i]));
-        diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_plus[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w2_project\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 486}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1181,9 +1277,9 @@ int main(int argc, char **argv)
         fill(pos, 3, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double gap[1], ca_gap[1];
-        double A[8], ca_A[8];
-        double residual[1], ca_residual[1];
+        double gap[1] = {0}, ca_gap[1] = {0};
+        double A[8] = {0}, ca_A[8] = {0};
+        double residual[1] = {0}, ca_residual[1] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1208,25 +1304,30 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(gap, ca_gap, 1, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(gap, ca_gap, 1, 1));
         for (int i = 0; i < 1; ++i) scale = fmax(scale, fabs(gap[i]));
-        diff = fmax(diff, max_diff(A, ca_A, 1, 8));
+        if (!status)
+            diff = fmax(diff, max_diff(A, ca_A, 1, 8));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(A[i]));
-        diff = fmax(diff, max_diff(residual, ca_residual, 1, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(residual, ca_residual, 1, 1));
         for (int i = 0; i < 1; ++i) scale = fmax(scale, fabs(residual[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_w2_constraints\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 76}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
-        double M[36], ca_M[36];
+        double M[36] = {0}, ca_M[36] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1247,16 +1348,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(M, ca_M, 6, 6));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(M, ca_M, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(M[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_both_mass_matrix\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 139}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1267,7 +1371,7 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double f[6], ca_f[6];
+        double f[6] = {0}, ca_f[6] = {0};
         double ca_guard[9];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1291,23 +1395,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(f, ca_f, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(f, ca_f, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(f[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_both_forcing\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 183}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double v[6];
         fill(v, 6, &seed);
-        double u[8], ca_u[8];
+        double u[8] = {0}, ca_u[8] = {0};
         double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1329,16 +1436,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(u, ca_u, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(u, ca_u, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_both_speeds\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 38}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1349,9 +1459,9 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double v_dot[6], ca_v_dot[6];
-        double u_dot[8], ca_u_dot[8];
-        double contact_force[6], ca_contact_force[6];
+        double v_dot[6] = {0}, ca_v_dot[6] = {0};
+        double u_dot[8] = {0}, ca_u_dot[8] = {0};
+        double contact_force[6] = {0}, ca_contact_force[6] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1377,28 +1487,33 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v_dot, ca_v_dot, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v_dot, ca_v_dot, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(v_dot[i]));
-        diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_dot[i]));
-        diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
+        if (!status)
+            diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(contact_force[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_both_rhs\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 1001}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double v[6], ca_v[6];
-        double u_plus[8], ca_u_plus[8];
+        double v[6] = {0}, ca_v[6] = {0};
+        double u_plus[8] = {0}, ca_u_plus[8] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1421,18 +1536,22 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v, ca_v, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v, ca_v, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(v[i]));
-        diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_plus[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_both_project\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 372}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1441,9 +1560,9 @@ int main(int argc, char **argv)
         fill(pos, 3, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double gap[2], ca_gap[2];
-        double A[16], ca_A[16];
-        double residual[2], ca_residual[2];
+        double gap[2] = {0}, ca_gap[2] = {0};
+        double A[16] = {0}, ca_A[16] = {0};
+        double residual[2] = {0}, ca_residual[2] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1468,25 +1587,30 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(gap, ca_gap, 2, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(gap, ca_gap, 2, 1));
         for (int i = 0; i < 2; ++i) scale = fmax(scale, fabs(gap[i]));
-        diff = fmax(diff, max_diff(A, ca_A, 2, 8));
+        if (!status)
+            diff = fmax(diff, max_diff(A, ca_A, 2, 8));
         for (int i = 0; i < 16; ++i) scale = fmax(scale, fabs(A[i]));
-        diff = fmax(diff, max_diff(residual, ca_residual, 2, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(residual, ca_residual, 2, 1));
         for (int i = 0; i < 2; ++i) scale = fmax(scale, fabs(residual[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"sliding_both_constraints\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 87}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
-        double M[25], ca_M[25];
+        double M[25] = {0}, ca_M[25] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1507,16 +1631,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(M, ca_M, 5, 5));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(M, ca_M, 5, 5));
         for (int i = 0; i < 25; ++i) scale = fmax(scale, fabs(M[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w1_mass_matrix\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 150}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1527,7 +1654,7 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double f[5], ca_f[5];
+        double f[5] = {0}, ca_f[5] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1551,23 +1678,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(f, ca_f, 5, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(f, ca_f, 5, 1));
         for (int i = 0; i < 5; ++i) scale = fmax(scale, fabs(f[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w1_forcing\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 688}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double v[5];
         fill(v, 5, &seed);
-        double u[8], ca_u[8];
+        double u[8] = {0}, ca_u[8] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1589,16 +1719,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(u, ca_u, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(u, ca_u, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w1_speeds\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 101}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1609,9 +1742,9 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double v_dot[5], ca_v_dot[5];
-        double u_dot[8], ca_u_dot[8];
-        double contact_force[6], ca_contact_force[6];
+        double v_dot[5] = {0}, ca_v_dot[5] = {0};
+        double u_dot[8] = {0}, ca_u_dot[8] = {0};
+        double contact_force[6] = {0}, ca_contact_force[6] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1637,28 +1770,33 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v_dot, ca_v_dot, 5, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v_dot, ca_v_dot, 5, 1));
         for (int i = 0; i < 5; ++i) scale = fmax(scale, fabs(v_dot[i]));
-        diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_dot[i]));
-        diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
+        if (!status)
+            diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(contact_force[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w1_rhs\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 3457}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double v[5], ca_v[5];
-        double u_plus[8], ca_u_plus[8];
+        double v[5] = {0}, ca_v[5] = {0};
+        double u_plus[8] = {0}, ca_u_plus[8] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1681,18 +1819,22 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v, ca_v, 5, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v, ca_v, 5, 1));
         for (int i = 0; i < 5; ++i) scale = fmax(scale, fabs(v[i]));
-        diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_plus[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w1_project\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 955}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1701,9 +1843,9 @@ int main(int argc, char **argv)
         fill(pos, 3, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double gap[1], ca_gap[1];
-        double A[24], ca_A[24];
-        double residual[3], ca_residual[3];
+        double gap[1] = {0}, ca_gap[1] = {0};
+        double A[24] = {0}, ca_A[24] = {0};
+        double residual[3] = {0}, ca_residual[3] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1728,25 +1870,30 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(gap, ca_gap, 1, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(gap, ca_gap, 1, 1));
         for (int i = 0; i < 1; ++i) scale = fmax(scale, fabs(gap[i]));
-        diff = fmax(diff, max_diff(A, ca_A, 3, 8));
+        if (!status)
+            diff = fmax(diff, max_diff(A, ca_A, 3, 8));
         for (int i = 0; i < 24; ++i) scale = fmax(scale, fabs(A[i]));
-        diff = fmax(diff, max_diff(residual, ca_residual, 3, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(residual, ca_residual, 3, 1));
         for (int i = 0; i < 3; ++i) scale = fmax(scale, fabs(residual[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w1_constraints\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 108}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
-        double M[25], ca_M[25];
+        double M[25] = {0}, ca_M[25] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1767,16 +1914,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(M, ca_M, 5, 5));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(M, ca_M, 5, 5));
         for (int i = 0; i < 25; ++i) scale = fmax(scale, fabs(M[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w2_mass_matrix\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 152}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1787,7 +1937,7 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double f[5], ca_f[5];
+        double f[5] = {0}, ca_f[5] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1811,23 +1961,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(f, ca_f, 5, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(f, ca_f, 5, 1));
         for (int i = 0; i < 5; ++i) scale = fmax(scale, fabs(f[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w2_forcing\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 692}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double v[5];
         fill(v, 5, &seed);
-        double u[8], ca_u[8];
+        double u[8] = {0}, ca_u[8] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1849,16 +2002,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(u, ca_u, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(u, ca_u, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w2_speeds\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 82}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1869,9 +2025,9 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double v_dot[5], ca_v_dot[5];
-        double u_dot[8], ca_u_dot[8];
-        double contact_force[6], ca_contact_force[6];
+        double v_dot[5] = {0}, ca_v_dot[5] = {0};
+        double u_dot[8] = {0}, ca_u_dot[8] = {0};
+        double contact_force[6] = {0}, ca_contact_force[6] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1897,28 +2053,33 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v_dot, ca_v_dot, 5, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v_dot, ca_v_dot, 5, 1));
         for (int i = 0; i < 5; ++i) scale = fmax(scale, fabs(v_dot[i]));
-        diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_dot[i]));
-        diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
+        if (!status)
+            diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(contact_force[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w2_rhs\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 3456}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double v[5], ca_v[5];
-        double u_plus[8], ca_u_plus[8];
+        double v[5] = {0}, ca_v[5] = {0};
+        double u_plus[8] = {0}, ca_u_plus[8] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1941,18 +2102,22 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v, ca_v, 5, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v, ca_v, 5, 1));
         for (int i = 0; i < 5; ++i) scale = fmax(scale, fabs(v[i]));
-        diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_plus[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w2_project\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 951}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -1961,9 +2126,9 @@ int main(int argc, char **argv)
         fill(pos, 3, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double gap[1], ca_gap[1];
-        double A[24], ca_A[24];
-        double residual[3], ca_residual[3];
+        double gap[1] = {0}, ca_gap[1] = {0};
+        double A[24] = {0}, ca_A[24] = {0};
+        double residual[3] = {0}, ca_residual[3] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -1988,25 +2153,30 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(gap, ca_gap, 1, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(gap, ca_gap, 1, 1));
         for (int i = 0; i < 1; ++i) scale = fmax(scale, fabs(gap[i]));
-        diff = fmax(diff, max_diff(A, ca_A, 3, 8));
+        if (!status)
+            diff = fmax(diff, max_diff(A, ca_A, 3, 8));
         for (int i = 0; i < 24; ++i) scale = fmax(scale, fabs(A[i]));
-        diff = fmax(diff, max_diff(residual, ca_residual, 3, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(residual, ca_residual, 3, 1));
         for (int i = 0; i < 3; ++i) scale = fmax(scale, fabs(residual[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_w2_constraints\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 112}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
-        double M[9], ca_M[9];
+        double M[9] = {0}, ca_M[9] = {0};
         double ca_guard[12];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2027,16 +2197,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(M, ca_M, 3, 3));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(M, ca_M, 3, 3));
         for (int i = 0; i < 9; ++i) scale = fmax(scale, fabs(M[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_both_mass_matrix\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 120}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -2047,7 +2220,7 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double f[3], ca_f[3];
+        double f[3] = {0}, ca_f[3] = {0};
         double ca_guard[8];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2071,23 +2244,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(f, ca_f, 3, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(f, ca_f, 3, 1));
         for (int i = 0; i < 3; ++i) scale = fmax(scale, fabs(f[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_both_forcing\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 133}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double v[3];
         fill(v, 3, &seed);
-        double u[8], ca_u[8];
+        double u[8] = {0}, ca_u[8] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2109,16 +2285,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(u, ca_u, 8, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(u, ca_u, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_both_speeds\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 90}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -2129,9 +2308,9 @@ int main(int argc, char **argv)
         fill(force, 3, &seed);
         double moment[3];
         fill(moment, 3, &seed);
-        double v_dot[3], ca_v_dot[3];
-        double u_dot[8], ca_u_dot[8];
-        double contact_force[6], ca_contact_force[6];
+        double v_dot[3] = {0}, ca_v_dot[3] = {0};
+        double u_dot[8] = {0}, ca_u_dot[8] = {0};
+        double contact_force[6] = {0}, ca_contact_force[6] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2157,28 +2336,33 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v_dot, ca_v_dot, 3, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v_dot, ca_v_dot, 3, 1));
         for (int i = 0; i < 3; ++i) scale = fmax(scale, fabs(v_dot[i]));
-        diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_dot, ca_u_dot, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_dot[i]));
-        diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
+        if (!status)
+            diff = fmax(diff, max_diff(contact_force, ca_contact_force, 2, 3));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(contact_force[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_both_rhs\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 3294}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double v[3], ca_v[3];
-        double u_plus[8], ca_u_plus[8];
+        double v[3] = {0}, ca_v[3] = {0};
+        double u_plus[8] = {0}, ca_u_plus[8] = {0};
         double ca_guard[14];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2201,18 +2385,22 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(v, ca_v, 3, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(v, ca_v, 3, 1));
         for (int i = 0; i < 3; ++i) scale = fmax(scale, fabs(v[i]));
-        diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(u_plus, ca_u_plus, 8, 1));
         for (int i = 0; i < 8; ++i) scale = fmax(scale, fabs(u_plus[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_both_project\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 915}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -2221,9 +2409,9 @@ int main(int argc, char **argv)
         fill(pos, 3, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double gap[2], ca_gap[2];
-        double A[40], ca_A[40];
-        double residual[5], ca_residual[5];
+        double gap[2] = {0}, ca_gap[2] = {0};
+        double A[40] = {0}, ca_A[40] = {0};
+        double residual[5] = {0}, ca_residual[5] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2248,20 +2436,25 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(gap, ca_gap, 2, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(gap, ca_gap, 2, 1));
         for (int i = 0; i < 2; ++i) scale = fmax(scale, fabs(gap[i]));
-        diff = fmax(diff, max_diff(A, ca_A, 5, 8));
+        if (!status)
+            diff = fmax(diff, max_diff(A, ca_A, 5, 8));
         for (int i = 0; i < 40; ++i) scale = fmax(scale, fabs(A[i]));
-        diff = fmax(diff, max_diff(residual, ca_residual, 5, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(residual, ca_residual, 5, 1));
         for (int i = 0; i < 5; ++i) scale = fmax(scale, fabs(residual[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rolling_both_constraints\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 189}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
@@ -2270,8 +2463,8 @@ int main(int argc, char **argv)
         fill(pos, 3, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double T[1], ca_T[1];
-        double V[1], ca_V[1];
+        double T[1] = {0}, ca_T[1] = {0};
+        double V[1] = {0}, ca_V[1] = {0};
         double ca_guard[8];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2295,25 +2488,29 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(T, ca_T, 1, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(T, ca_T, 1, 1));
         for (int i = 0; i < 1; ++i) scale = fmax(scale, fabs(T[i]));
-        diff = fmax(diff, max_diff(V, ca_V, 1, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(V, ca_V, 1, 1));
         for (int i = 0; i < 1; ++i) scale = fmax(scale, fabs(V[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"energy\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 174}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double u[8];
         fill(u, 8, &seed);
-        double P[3], ca_P[3];
+        double P[3] = {0}, ca_P[3] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2335,23 +2532,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(P, ca_P, 3, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(P, ca_P, 3, 1));
         for (int i = 0; i < 3; ++i) scale = fmax(scale, fabs(P[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"momentum\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 94}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double pos[3];
         fill(pos, 3, &seed);
-        double h[2], ca_h[2];
+        double h[2] = {0}, ca_h[2] = {0};
         double ca_guard[4];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2373,23 +2573,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(h, ca_h, 2, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(h, ca_h, 2, 1));
         for (int i = 0; i < 2; ++i) scale = fmax(scale, fabs(h[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"contact_heights\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 43}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
         double pos[3];
         fill(pos, 3, &seed);
-        double W[6], ca_W[6];
+        double W[6] = {0}, ca_W[6] = {0};
         double ca_guard[2];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2411,21 +2614,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(W, ca_W, 2, 3));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(W, ca_W, 2, 3));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(W[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"wheel_centres\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 37}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double euler[3];
         fill(euler, 3, &seed);
-        double rot[9], ca_rot[9];
+        double rot[9] = {0}, ca_rot[9] = {0};
         double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2446,23 +2652,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(rot, ca_rot, 3, 3));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(rot, ca_rot, 3, 3));
         for (int i = 0; i < 9; ++i) scale = fmax(scale, fabs(rot[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rotation_euler\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 30}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double euler[3];
         fill(euler, 3, &seed);
         double omega[3];
         fill(omega, 3, &seed);
-        double euler_dot[3], ca_euler_dot[3];
+        double euler_dot[3] = {0}, ca_euler_dot[3] = {0};
         double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2484,21 +2693,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(euler_dot, ca_euler_dot, 3, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(euler_dot, ca_euler_dot, 3, 1));
         for (int i = 0; i < 3; ++i) scale = fmax(scale, fabs(euler_dot[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"euler_rates\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 31}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double rot[9];
         fill_rotation(rot, 9, &seed);
-        double euler[3], ca_euler[3];
+        double euler[3] = {0}, ca_euler[3] = {0};
         double ca_guard[6];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2519,21 +2731,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(euler, ca_euler, 3, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(euler, ca_euler, 3, 1));
         for (int i = 0; i < 3; ++i) scale = fmax(scale, fabs(euler[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"euler_from_rotation\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 79}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double quat[4];
         fill(quat, 4, &seed);
-        double rot[9], ca_rot[9];
+        double rot[9] = {0}, ca_rot[9] = {0};
         double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2554,23 +2769,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(rot, ca_rot, 3, 3));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(rot, ca_rot, 3, 3));
         for (int i = 0; i < 9; ++i) scale = fmax(scale, fabs(rot[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"rotation_quaternion\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 51}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double quat[4];
         fill(quat, 4, &seed);
         double omega[3];
         fill(omega, 3, &seed);
-        double quat_dot[4], ca_quat_dot[4];
+        double quat_dot[4] = {0}, ca_quat_dot[4] = {0};
         double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -2592,16 +2810,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(quat_dot, ca_quat_dot, 4, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(quat_dot, ca_quat_dot, 4, 1));
         for (int i = 0; i < 4; ++i) scale = fmax(scale, fabs(quat_dot[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"quaternion_rates\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 40}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     fprintf(stderr, "checksum %g\n", sink);
     return 0;

@@ -75,6 +75,10 @@ static double max_diff(const double *ours, const double *ca, int rows, int cols)
 int main(int argc, char **argv)
 {
     const int reps = argc > 1 ? atoi(argv[1]) : 2000;
+    if (reps < 1) {
+        fprintf(stderr, "bench_puma560: REPS (calls per batch) must be a positive integer\n");
+        return 2;
+    }
     puma560_params p = PUMA560_PARAMS_DEFAULT;
     static double w[1 << 20];
     static casadi_int iw[1 << 12];
@@ -85,7 +89,7 @@ int main(int argc, char **argv)
     {
         double q[6];
         fill(q, 6, &seed);
-        double T[16], ca_T[16];
+        double T[16] = {0}, ca_T[16] = {0};
         double ca_guard[2];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -106,21 +110,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(T, ca_T, 4, 4));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(T, ca_T, 4, 4));
         for (int i = 0; i < 16; ++i) scale = fmax(scale, fabs(T[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"fkine\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 150}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
         fill(q, 6, &seed);
-        double J_0[36], ca_J_0[36];
+        double J_0[36] = {0}, ca_J_0[36] = {0};
         double ca_guard[2];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -141,21 +148,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(J_0, ca_J_0, 6, 6));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(J_0, ca_J_0, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(J_0[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"jacobian_base\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 174}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
         fill(q, 6, &seed);
-        double J_r[36], ca_J_r[36];
+        double J_r[36] = {0}, ca_J_r[36] = {0};
         double ca_guard[2];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -176,22 +186,25 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(J_r, ca_J_r, 6, 6));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(J_r, ca_J_r, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(J_r[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"jacobian\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 280}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
         fill(q, 6, &seed);
-        double T[16], ca_T[16];
-        double J_r[36], ca_J_r[36];
+        double T[16] = {0}, ca_T[16] = {0};
+        double J_r[36] = {0}, ca_J_r[36] = {0};
         double ca_guard[2];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -213,25 +226,29 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(T, ca_T, 4, 4));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(T, ca_T, 4, 4));
         for (int i = 0; i < 16; ++i) scale = fmax(scale, fabs(T[i]));
-        diff = fmax(diff, max_diff(J_r, ca_J_r, 6, 6));
+        if (!status)
+            diff = fmax(diff, max_diff(J_r, ca_J_r, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(J_r[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"pose\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 290}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
         fill(q, 6, &seed);
         double qd[6];
         fill(qd, 6, &seed);
-        double Jdot_qd[6], ca_Jdot_qd[6];
+        double Jdot_qd[6] = {0}, ca_Jdot_qd[6] = {0};
         double ca_guard[2];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -253,21 +270,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(Jdot_qd, ca_Jdot_qd, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(Jdot_qd, ca_Jdot_qd, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(Jdot_qd[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"jacobian_dot_qd\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 235}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
         fill(q, 6, &seed);
-        double H[36], ca_H[36];
+        double H[36] = {0}, ca_H[36] = {0};
         double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -288,23 +308,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(H, ca_H, 6, 6));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(H, ca_H, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(H[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"inertia\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 434}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
         fill(q, 6, &seed);
         double qd[6];
         fill(qd, 6, &seed);
-        double C[36], ca_C[36];
+        double C[36] = {0}, ca_C[36] = {0};
         double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -326,23 +349,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(C, ca_C, 6, 6));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(C, ca_C, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(C[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"coriolis\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 1378}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
         fill(q, 6, &seed);
         double qd[6];
         fill(qd, 6, &seed);
-        double Cqd[6], ca_Cqd[6];
+        double Cqd[6] = {0}, ca_Cqd[6] = {0};
         double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -364,23 +390,26 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(Cqd, ca_Cqd, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(Cqd, ca_Cqd, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(Cqd[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"coriolis_vector\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 464}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
         fill(q, 6, &seed);
         double qd[6];
         fill(qd, 6, &seed);
-        double Hdot[36], ca_Hdot[36];
+        double Hdot[36] = {0}, ca_Hdot[36] = {0};
         double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -402,21 +431,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(Hdot, ca_Hdot, 6, 6));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(Hdot, ca_Hdot, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(Hdot[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"inertia_dot\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 770}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
         fill(q, 6, &seed);
-        double g[6], ca_g[6];
+        double g[6] = {0}, ca_g[6] = {0};
         double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -437,21 +469,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(g, ca_g, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(g, ca_g, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(g[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"gravity\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 85}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
         fill(q, 6, &seed);
-        double P[1], ca_P[1];
+        double P[1] = {0}, ca_P[1] = {0};
         double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -472,21 +507,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(P, ca_P, 1, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(P, ca_P, 1, 1));
         for (int i = 0; i < 1; ++i) scale = fmax(scale, fabs(P[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"potential_energy\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 68}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double qd[6];
         fill(qd, 6, &seed);
-        double f[6], ca_f[6];
+        double f[6] = {0}, ca_f[6] = {0};
         double ca_guard[3];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -507,16 +545,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(f, ca_f, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(f, ca_f, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(f[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"friction\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 98}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
@@ -527,7 +568,7 @@ int main(int argc, char **argv)
         fill(qdd, 6, &seed);
         double F_r[6];
         fill(F_r, 6, &seed);
-        double tau[6], ca_tau[6];
+        double tau[6] = {0}, ca_tau[6] = {0};
         double ca_guard[4];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -551,16 +592,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(tau, ca_tau, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(tau, ca_tau, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(tau[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"inverse_dynamics\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 633}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double q[6];
@@ -571,7 +615,7 @@ int main(int argc, char **argv)
         fill(tau, 6, &seed);
         double F_r[6];
         fill(F_r, 6, &seed);
-        double qdd[6], ca_qdd[6];
+        double qdd[6] = {0}, ca_qdd[6] = {0};
         double ca_guard[5];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -595,16 +639,19 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(qdd, ca_qdd, 6, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(qdd, ca_qdd, 6, 1));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(qdd[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"forward_dynamics\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 1182}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     fprintf(stderr, "checksum %g\n", sink);
     return 0;

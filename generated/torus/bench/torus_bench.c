@@ -75,6 +75,10 @@ static double max_diff(const double *ours, const double *ca, int rows, int cols)
 int main(int argc, char **argv)
 {
     const int reps = argc > 1 ? atoi(argv[1]) : 2000;
+    if (reps < 1) {
+        fprintf(stderr, "bench_torus: REPS (calls per batch) must be a positive integer\n");
+        return 2;
+    }
     torus_params p = TORUS_PARAMS_DEFAULT;
     static double w[1 << 20];
     static casadi_int iw[1 << 12];
@@ -85,7 +89,7 @@ int main(int argc, char **argv)
     {
         double theta[2];
         fill(theta, 2, &seed);
-        double E[3], ca_E[3];
+        double E[3] = {0}, ca_E[3] = {0};
         double ca_guard[4];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -106,21 +110,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(E, ca_E, 3, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(E, ca_E, 3, 1));
         for (int i = 0; i < 3; ++i) scale = fmax(scale, fabs(E[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"position\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 30}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double theta[2];
         fill(theta, 2, &seed);
-        double R_v[9], ca_R_v[9];
+        double R_v[9] = {0}, ca_R_v[9] = {0};
         double ca_guard[1];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -141,21 +148,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(R_v, ca_R_v, 3, 3));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(R_v, ca_R_v, 3, 3));
         for (int i = 0; i < 9; ++i) scale = fmax(scale, fabs(R_v[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"frame\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 14}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double theta[2];
         fill(theta, 2, &seed);
-        double J_v[12], ca_J_v[12];
+        double J_v[12] = {0}, ca_J_v[12] = {0};
         double ca_guard[4];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -176,21 +186,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(J_v, ca_J_v, 6, 2));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(J_v, ca_J_v, 6, 2));
         for (int i = 0; i < 12; ++i) scale = fmax(scale, fabs(J_v[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"jacobian\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 15}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double theta[2];
         fill(theta, 2, &seed);
-        double S[36], ca_S[36];
+        double S[36] = {0}, ca_S[36] = {0};
         double ca_guard[4];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -211,21 +224,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(S, ca_S, 6, 6));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(S, ca_S, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(S[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"null_space_filter\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 39}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double x_r[3];
         fill(x_r, 3, &seed);
-        double theta[2], ca_theta[2];
+        double theta[2] = {0}, ca_theta[2] = {0};
         double ca_guard[6];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -246,21 +262,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(theta, ca_theta, 2, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(theta, ca_theta, 2, 1));
         for (int i = 0; i < 2; ++i) scale = fmax(scale, fabs(theta[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"closest_point\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 37}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double x_r[3];
         fill(x_r, 3, &seed);
-        double J_vr[6], ca_J_vr[6];
+        double J_vr[6] = {0}, ca_J_vr[6] = {0};
         double ca_guard[6];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -281,21 +300,24 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(J_vr, ca_J_vr, 2, 3));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(J_vr, ca_J_vr, 2, 3));
         for (int i = 0; i < 6; ++i) scale = fmax(scale, fabs(J_vr[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"closest_point_jacobian\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 52}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double x_r[3];
         fill(x_r, 3, &seed);
-        double J_e[36], ca_J_e[36];
+        double J_e[36] = {0}, ca_J_e[36] = {0};
         double ca_guard[6];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -316,25 +338,28 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(J_e, ca_J_e, 6, 6));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(J_e, ca_J_e, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(J_e[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"error_jacobian\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 153}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     {
         double x_r[3];
         fill(x_r, 3, &seed);
-        double theta[2], ca_theta[2];
-        double x_vd[3], ca_x_vd[3];
-        double R_v[9], ca_R_v[9];
-        double S[36], ca_S[36];
-        double J_e[36], ca_J_e[36];
+        double theta[2] = {0}, ca_theta[2] = {0};
+        double x_vd[3] = {0}, ca_x_vd[3] = {0};
+        double R_v[9] = {0}, ca_R_v[9] = {0};
+        double S[36] = {0}, ca_S[36] = {0};
+        double J_e[36] = {0}, ca_J_e[36] = {0};
         double ca_guard[6];  /* CasADi writes one value per guard */
         int status = 0;
         for (int b = 0; b < BATCHES; ++b) {
@@ -359,24 +384,31 @@ int main(int argc, char **argv)
             }
             t_ca[b] = (now_ns() - t0) / reps;
         }
-        double diff = 0.0, scale = 0.0;
-        diff = fmax(diff, max_diff(theta, ca_theta, 2, 1));
+        double diff = 0.0, scale = 0.0;   /* a refused call wrote nothing: no difference */
+        if (!status)
+            diff = fmax(diff, max_diff(theta, ca_theta, 2, 1));
         for (int i = 0; i < 2; ++i) scale = fmax(scale, fabs(theta[i]));
-        diff = fmax(diff, max_diff(x_vd, ca_x_vd, 3, 1));
+        if (!status)
+            diff = fmax(diff, max_diff(x_vd, ca_x_vd, 3, 1));
         for (int i = 0; i < 3; ++i) scale = fmax(scale, fabs(x_vd[i]));
-        diff = fmax(diff, max_diff(R_v, ca_R_v, 3, 3));
+        if (!status)
+            diff = fmax(diff, max_diff(R_v, ca_R_v, 3, 3));
         for (int i = 0; i < 9; ++i) scale = fmax(scale, fabs(R_v[i]));
-        diff = fmax(diff, max_diff(S, ca_S, 6, 6));
+        if (!status)
+            diff = fmax(diff, max_diff(S, ca_S, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(S[i]));
-        diff = fmax(diff, max_diff(J_e, ca_J_e, 6, 6));
+        if (!status)
+            diff = fmax(diff, max_diff(J_e, ca_J_e, 6, 6));
         for (int i = 0; i < 36; ++i) scale = fmax(scale, fabs(J_e[i]));
         const double m_ours = median(t_ours, BATCHES), m_ca = median(t_ca, BATCHES);  /* sorts */
+        char diff_text[32] = "null";
+        if (!status) snprintf(diff_text, sizeof diff_text, "%.3e", diff);
         printf("{\"function\": \"impedance_terms\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
-               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %.3e, "
+               "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
                "\"max_abs_output\": %.3e, \"ours_ops\": 199}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
-               diff, scale);
+               diff_text, scale);
     }
     fprintf(stderr, "checksum %g\n", sink);
     return 0;
