@@ -30,18 +30,18 @@ class _Printer(C99CodePrinter):
     reaches them unnoticed: a NaN argument gives the other one, as fmax does, or NaN, and
     every function's guards refuse NaN inputs and check its outputs."""
 
-    def _minmax(self, expr, op):
+    def _minmax(self, expr, fn):
         args = [self._print(a) for a in expr.args]
         out = args[0]
         for a in args[1:]:
-            out = f"(({out}) {op} ({a}) ? ({out}) : ({a}))"
+            out = f"{fn}({out}, {a})"          # static inline, in model.c.j2
         return out
 
     def _print_Max(self, expr):
-        return self._minmax(expr, ">")
+        return self._minmax(expr, "hg_max")
 
     def _print_Min(self, expr):
-        return self._minmax(expr, "<")
+        return self._minmax(expr, "hg_min")
 
     def _print_Pow(self, expr):
         base, exp = expr.args

@@ -7,6 +7,10 @@
 
 #include "puma560_folded.h"
 
+/* Max and Min as one comparison each (maxsd/minsd), not the fmax/fmin library calls */
+static inline double hg_max(double a, double b) { return a > b ? a : b; }
+static inline double hg_min(double a, double b) { return a < b ? a : b; }
+
 const char *puma560_folded_spec_sha256(void) { return PUMA560_FOLDED_SPEC_SHA256; }
 
 const char *puma560_folded_status_message(int status)
@@ -1491,17 +1495,17 @@ int puma560_folded_friction(const puma560_folded_params *p, const double qd[6], 
 {
     const double t0 = (1.0/p->v_s);
     const double t1 = tanh(qd[0]*t0);
-    const double t2 = 8.4299999999999997*((0) > (t1) ? (0) : (t1)) + 3.4500000000000002*((0) < (qd[0]) ? (0) : (qd[0])) + 8.2599999999999998*((0) < (t1) ? (0) : (t1)) + 4.9400000000000004*((0) > (qd[0]) ? (0) : (qd[0]));
+    const double t2 = 8.4299999999999997*hg_max(0, t1) + 3.4500000000000002*hg_min(0, qd[0]) + 8.2599999999999998*hg_min(0, t1) + 4.9400000000000004*hg_max(0, qd[0]);
     const double t3 = tanh(qd[1]*t0);
-    const double t4 = 12.710000000000001*((0) > (t3) ? (0) : (t3)) + 11.34*((0) < (t3) ? (0) : (t3)) + 7.6699999999999999*((0) > (qd[1]) ? (0) : (qd[1])) + 8.5299999999999994*((0) < (qd[1]) ? (0) : (qd[1]));
+    const double t4 = 12.710000000000001*hg_max(0, t3) + 11.34*hg_min(0, t3) + 7.6699999999999999*hg_max(0, qd[1]) + 8.5299999999999994*hg_min(0, qd[1]);
     const double t5 = tanh(qd[2]*t0);
-    const double t6 = 5.5700000000000003*((0) < (t5) ? (0) : (t5)) + 5.9299999999999997*((0) > (t5) ? (0) : (t5)) + 3.02*((0) < (qd[2]) ? (0) : (qd[2])) + 3.27*((0) > (qd[2]) ? (0) : (qd[2]));
+    const double t6 = 5.5700000000000003*hg_min(0, t5) + 5.9299999999999997*hg_max(0, t5) + 3.02*hg_min(0, qd[2]) + 3.27*hg_max(0, qd[2]);
     const double t7 = tanh(qd[3]*t0);
-    const double t8 = 1.29*((0) < (t7) ? (0) : (t7)) + 0.40999999999999998*((0) > (qd[3]) ? (0) : (qd[3])) + 0.40999999999999998*((0) < (qd[3]) ? (0) : (qd[3])) + 0.84999999999999998*((0) > (t7) ? (0) : (t7));
+    const double t8 = 1.29*hg_min(0, t7) + 0.40999999999999998*hg_max(0, qd[3]) + 0.40999999999999998*hg_min(0, qd[3]) + 0.84999999999999998*hg_max(0, t7);
     const double t9 = tanh(qd[4]*t0);
-    const double t10 = 1.04*((0) < (t9) ? (0) : (t9)) + 0.67000000000000004*((0) > (t9) ? (0) : (t9)) + 0.42999999999999999*((0) > (qd[4]) ? (0) : (qd[4])) + 0.42999999999999999*((0) < (qd[4]) ? (0) : (qd[4]));
+    const double t10 = 1.04*hg_min(0, t9) + 0.67000000000000004*hg_max(0, t9) + 0.42999999999999999*hg_max(0, qd[4]) + 0.42999999999999999*hg_min(0, qd[4]);
     const double t11 = tanh(qd[5]*t0);
-    const double t12 = 0.81000000000000005*((0) < (t11) ? (0) : (t11)) + 0.29999999999999999*((0) > (t11) ? (0) : (t11)) + 0.22*((0) > (qd[5]) ? (0) : (qd[5])) + 0.22*((0) < (qd[5]) ? (0) : (qd[5]));
+    const double t12 = 0.81000000000000005*hg_min(0, t11) + 0.29999999999999999*hg_max(0, t11) + 0.22*hg_max(0, qd[5]) + 0.22*hg_min(0, qd[5]);
     if (!(1.0000000000000001e+300 - (qd[0]*qd[0]) - (qd[1]*qd[1]) - (qd[2]*qd[2]) - (qd[3]*qd[3]) - (qd[4]*qd[4]) - (qd[5]*qd[5]) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(p->v_s > 0.0)) return PUMA560_FOLDED_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(t10 + t12 + t2 + t4 + t6 + t8) > 0.0)) return PUMA560_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
@@ -1683,17 +1687,17 @@ int puma560_folded_inverse_dynamics(const puma560_folded_params *p, const double
     const double w886 = w885 + 0.34999999999999998*qdd[0];
     const double t0 = (1.0/p->v_s);
     const double t1 = tanh(qd[0]*t0);
-    const double t2 = w886 + 8.4299999999999997*((0) > (t1) ? (0) : (t1)) + 0.78402996864200003*qdd[0] + 3.4500000000000002*((0) < (qd[0]) ? (0) : (qd[0])) + 8.2599999999999998*((0) < (t1) ? (0) : (t1)) + 4.9400000000000004*((0) > (qd[0]) ? (0) : (qd[0]));
+    const double t2 = w886 + 8.4299999999999997*hg_max(0, t1) + 0.78402996864200003*qdd[0] + 3.4500000000000002*hg_min(0, qd[0]) + 8.2599999999999998*hg_min(0, t1) + 4.9400000000000004*hg_max(0, qd[0]);
     const double t3 = tanh(qd[1]*t0);
-    const double t4 = w881 + 12.710000000000001*((0) > (t3) ? (0) : (t3)) + 11.34*((0) < (t3) ? (0) : (t3)) + 7.6699999999999999*((0) > (qd[1]) ? (0) : (qd[1])) + 8.5299999999999994*((0) < (qd[1]) ? (0) : (qd[1])) + 2.3248148450000001*qdd[1];
+    const double t4 = w881 + 12.710000000000001*hg_max(0, t3) + 11.34*hg_min(0, t3) + 7.6699999999999999*hg_max(0, qd[1]) + 8.5299999999999994*hg_min(0, qd[1]) + 2.3248148450000001*qdd[1];
     const double t5 = tanh(qd[2]*t0);
-    const double t6 = w868 + 5.5700000000000003*((0) < (t5) ? (0) : (t5)) + 5.9299999999999997*((0) > (t5) ? (0) : (t5)) + 0.57687333193800006*qdd[2] + 3.02*((0) < (qd[2]) ? (0) : (qd[2])) + 3.27*((0) > (qd[2]) ? (0) : (qd[2]));
+    const double t6 = w868 + 5.5700000000000003*hg_min(0, t5) + 5.9299999999999997*hg_max(0, t5) + 0.57687333193800006*qdd[2] + 3.02*hg_min(0, qd[2]) + 3.27*hg_max(0, qd[2]);
     const double t7 = tanh(qd[3]*t0);
-    const double t8 = w855 + 1.29*((0) < (t7) ? (0) : (t7)) + 0.19079062612368*qdd[3] + 0.40999999999999998*((0) > (qd[3]) ? (0) : (qd[3])) + 0.40999999999999998*((0) < (qd[3]) ? (0) : (qd[3])) + 0.84999999999999998*((0) > (t7) ? (0) : (t7));
+    const double t8 = w855 + 1.29*hg_min(0, t7) + 0.19079062612368*qdd[3] + 0.40999999999999998*hg_max(0, qd[3]) + 0.40999999999999998*hg_min(0, qd[3]) + 0.84999999999999998*hg_max(0, t7);
     const double t9 = tanh(qd[4]*t0);
-    const double t10 = w842 + 1.04*((0) < (t9) ? (0) : (t9)) + 0.17070629165700002*qdd[4] + 0.67000000000000004*((0) > (t9) ? (0) : (t9)) + 0.42999999999999999*((0) > (qd[4]) ? (0) : (qd[4])) + 0.42999999999999999*((0) < (qd[4]) ? (0) : (qd[4]));
+    const double t10 = w842 + 1.04*hg_min(0, t9) + 0.17070629165700002*qdd[4] + 0.67000000000000004*hg_max(0, t9) + 0.42999999999999999*hg_max(0, qd[4]) + 0.42999999999999999*hg_min(0, qd[4]);
     const double t11 = tanh(qd[5]*t0);
-    const double t12 = w836 + 0.19406450566800004*qdd[5] + 0.81000000000000005*((0) < (t11) ? (0) : (t11)) + 0.29999999999999999*((0) > (t11) ? (0) : (t11)) + 0.22*((0) > (qd[5]) ? (0) : (qd[5])) + 0.22*((0) < (qd[5]) ? (0) : (qd[5]));
+    const double t12 = w836 + 0.19406450566800004*qdd[5] + 0.81000000000000005*hg_min(0, t11) + 0.29999999999999999*hg_max(0, t11) + 0.22*hg_max(0, qd[5]) + 0.22*hg_min(0, qd[5]);
     if (!(1.0000000000000001e+300 - (F_r[0]*F_r[0]) - (F_r[1]*F_r[1]) - (F_r[2]*F_r[2]) - (F_r[3]*F_r[3]) - (F_r[4]*F_r[4]) - (F_r[5]*F_r[5]) - (q[0]*q[0]) - (q[1]*q[1]) - (q[2]*q[2]) - (q[3]*q[3]) - (q[4]*q[4]) - (q[5]*q[5]) - (qd[0]*qd[0]) - (qd[1]*qd[1]) - (qd[2]*qd[2]) - (qd[3]*qd[3]) - (qd[4]*qd[4]) - (qd[5]*qd[5]) - (qdd[0]*qdd[0]) - (qdd[1]*qdd[1]) - (qdd[2]*qdd[2]) - (qdd[3]*qdd[3]) - (qdd[4]*qdd[4]) - (qdd[5]*qdd[5]) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(p->v_s > 0.0)) return PUMA560_FOLDED_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(t10 + t12 + t2 + t4 + t6 + t8) > 0.0)) return PUMA560_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
@@ -1941,12 +1945,12 @@ int puma560_folded_forward_dynamics(const puma560_folded_params *p, const double
     const double w949 = w944 + 0.93300000000000005*w553 + 3.9584999999999998*w939 - 0.43180000000000002*w935 - 1.1832*w688;
     const double w950 = w938 + 0.39400000000000002*w555_ww + 0.43180000000000002*w942 + 1.1832*w940 - 0.10439999999999999*w939;
     const double w954 = w209_c*w949 + w210_s*w948;
-    const double w955 = tau[0] - w954 - 8.4299999999999997*((0) > (tanh(qd[0]/p->v_s)) ? (0) : (tanh(qd[0]/p->v_s))) - 3.4500000000000002*((0) < (qd[0]) ? (0) : (qd[0])) - 8.2599999999999998*((0) < (tanh(qd[0]/p->v_s)) ? (0) : (tanh(qd[0]/p->v_s))) - 4.9400000000000004*((0) > (qd[0]) ? (0) : (qd[0]));
-    const double w956 = tau[1] - w950 - 12.710000000000001*((0) > (tanh(qd[1]/p->v_s)) ? (0) : (tanh(qd[1]/p->v_s))) - 11.34*((0) < (tanh(qd[1]/p->v_s)) ? (0) : (tanh(qd[1]/p->v_s))) - 7.6699999999999999*((0) > (qd[1]) ? (0) : (qd[1])) - 8.5299999999999994*((0) < (qd[1]) ? (0) : (qd[1]));
-    const double w957 = tau[2] - w938 - 5.5700000000000003*((0) < (tanh(qd[2]/p->v_s)) ? (0) : (tanh(qd[2]/p->v_s))) - 5.9299999999999997*((0) > (tanh(qd[2]/p->v_s)) ? (0) : (tanh(qd[2]/p->v_s))) - 3.02*((0) < (qd[2]) ? (0) : (qd[2])) - 3.27*((0) > (qd[2]) ? (0) : (qd[2]));
-    const double w958 = tau[3] - w926 - 1.29*((0) < (tanh(qd[3]/p->v_s)) ? (0) : (tanh(qd[3]/p->v_s))) - 0.40999999999999998*((0) > (qd[3]) ? (0) : (qd[3])) - 0.40999999999999998*((0) < (qd[3]) ? (0) : (qd[3])) - 0.84999999999999998*((0) > (tanh(qd[3]/p->v_s)) ? (0) : (tanh(qd[3]/p->v_s)));
-    const double w959 = tau[4] - w913 - 1.04*((0) < (tanh(qd[4]/p->v_s)) ? (0) : (tanh(qd[4]/p->v_s))) - 0.67000000000000004*((0) > (tanh(qd[4]/p->v_s)) ? (0) : (tanh(qd[4]/p->v_s))) - 0.42999999999999999*((0) > (qd[4]) ? (0) : (qd[4])) - 0.42999999999999999*((0) < (qd[4]) ? (0) : (qd[4]));
-    const double w960 = tau[5] - w907 - 0.81000000000000005*((0) < (tanh(qd[5]/p->v_s)) ? (0) : (tanh(qd[5]/p->v_s))) - 0.29999999999999999*((0) > (tanh(qd[5]/p->v_s)) ? (0) : (tanh(qd[5]/p->v_s))) - 0.22*((0) > (qd[5]) ? (0) : (qd[5])) - 0.22*((0) < (qd[5]) ? (0) : (qd[5]));
+    const double w955 = tau[0] - w954 - 8.4299999999999997*hg_max(0, tanh(qd[0]/p->v_s)) - 3.4500000000000002*hg_min(0, qd[0]) - 8.2599999999999998*hg_min(0, tanh(qd[0]/p->v_s)) - 4.9400000000000004*hg_max(0, qd[0]);
+    const double w956 = tau[1] - w950 - 12.710000000000001*hg_max(0, tanh(qd[1]/p->v_s)) - 11.34*hg_min(0, tanh(qd[1]/p->v_s)) - 7.6699999999999999*hg_max(0, qd[1]) - 8.5299999999999994*hg_min(0, qd[1]);
+    const double w957 = tau[2] - w938 - 5.5700000000000003*hg_min(0, tanh(qd[2]/p->v_s)) - 5.9299999999999997*hg_max(0, tanh(qd[2]/p->v_s)) - 3.02*hg_min(0, qd[2]) - 3.27*hg_max(0, qd[2]);
+    const double w958 = tau[3] - w926 - 1.29*hg_min(0, tanh(qd[3]/p->v_s)) - 0.40999999999999998*hg_max(0, qd[3]) - 0.40999999999999998*hg_min(0, qd[3]) - 0.84999999999999998*hg_max(0, tanh(qd[3]/p->v_s));
+    const double w959 = tau[4] - w913 - 1.04*hg_min(0, tanh(qd[4]/p->v_s)) - 0.67000000000000004*hg_max(0, tanh(qd[4]/p->v_s)) - 0.42999999999999999*hg_max(0, qd[4]) - 0.42999999999999999*hg_min(0, qd[4]);
+    const double w960 = tau[5] - w907 - 0.81000000000000005*hg_min(0, tanh(qd[5]/p->v_s)) - 0.29999999999999999*hg_max(0, tanh(qd[5]/p->v_s)) - 0.22*hg_max(0, qd[5]) - 0.22*hg_min(0, qd[5]);
     const double w961_L = w221/w223;
     const double w962_L = w230/w223;
     const double w963_L = w242/w223;
@@ -1985,7 +1989,7 @@ int puma560_folded_forward_dynamics(const puma560_folded_params *p, const double
     const double w996_sum = w994_sum + w995_sum;
     if (!(1.0000000000000001e+300 - (F_r[0]*F_r[0]) - (F_r[1]*F_r[1]) - (F_r[2]*F_r[2]) - (F_r[3]*F_r[3]) - (F_r[4]*F_r[4]) - (F_r[5]*F_r[5]) - (q[0]*q[0]) - (q[1]*q[1]) - (q[2]*q[2]) - (q[3]*q[3]) - (q[4]*q[4]) - (q[5]*q[5]) - (qd[0]*qd[0]) - (qd[1]*qd[1]) - (qd[2]*qd[2]) - (qd[3]*qd[3]) - (qd[4]*qd[4]) - (qd[5]*qd[5]) - (tau[0]*tau[0]) - (tau[1]*tau[1]) - (tau[2]*tau[2]) - (tau[3]*tau[3]) - (tau[4]*tau[4]) - (tau[5]*tau[5]) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(p->v_s > 0.0)) return PUMA560_FOLDED_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
-    if (!(((((((((((w223) < (w966_D) ? (w223) : (w966_D))) < (w971_D) ? (((w223) < (w966_D) ? (w223) : (w966_D))) : (w971_D))) < (w975_D) ? (((((w223) < (w966_D) ? (w223) : (w966_D))) < (w971_D) ? (((w223) < (w966_D) ? (w223) : (w966_D))) : (w971_D))) : (w975_D))) < (w978_D) ? (((((((w223) < (w966_D) ? (w223) : (w966_D))) < (w971_D) ? (((w223) < (w966_D) ? (w223) : (w966_D))) : (w971_D))) < (w975_D) ? (((((w223) < (w966_D) ? (w223) : (w966_D))) < (w971_D) ? (((w223) < (w966_D) ? (w223) : (w966_D))) : (w971_D))) : (w975_D))) : (w978_D))) < (w980_D) ? (((((((((w223) < (w966_D) ? (w223) : (w966_D))) < (w971_D) ? (((w223) < (w966_D) ? (w223) : (w966_D))) : (w971_D))) < (w975_D) ? (((((w223) < (w966_D) ? (w223) : (w966_D))) < (w971_D) ? (((w223) < (w966_D) ? (w223) : (w966_D))) : (w971_D))) : (w975_D))) < (w978_D) ? (((((((w223) < (w966_D) ? (w223) : (w966_D))) < (w971_D) ? (((w223) < (w966_D) ? (w223) : (w966_D))) : (w971_D))) < (w975_D) ? (((((w223) < (w966_D) ? (w223) : (w966_D))) < (w971_D) ? (((w223) < (w966_D) ? (w223) : (w966_D))) : (w971_D))) : (w975_D))) : (w978_D))) : (w980_D)) > 0.0)) return PUMA560_FOLDED_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
+    if (!(hg_min(hg_min(hg_min(hg_min(hg_min(w223, w966_D), w971_D), w975_D), w978_D), w980_D) > 0.0)) return PUMA560_FOLDED_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w996_sum) > 0.0)) return PUMA560_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* qdd [rad/s^2], 6: n */
     qdd[0] = w991_x;

@@ -7,6 +7,10 @@
 
 #include "torus.h"
 
+/* Max and Min as one comparison each (maxsd/minsd), not the fmax/fmin library calls */
+static inline double hg_max(double a, double b) { return a > b ? a : b; }
+static inline double hg_min(double a, double b) { return a < b ? a : b; }
+
 const char *torus_spec_sha256(void) { return TORUS_SPEC_SHA256; }
 
 const char *torus_status_message(int status)
