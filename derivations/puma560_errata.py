@@ -58,6 +58,7 @@ def compare() -> list[Comparison]:
         Comparison("APPENDIX J_r", True, "J_r against the derived flange-frame Jacobian",
                    f"{POINT}", float(np.abs(P.jacobian(Q) - np.asarray(jac(Q), float)).max())),
     ]
+    out += kinematics_against_the_real_robot()
     v_exp = _christoffel_v(Q, QD)
     out.append(Comparison("APPENDIX V", False, "V = C(q, qd) qd of the printed H (max over "
                           "the 6 entries)", f"{POINT}, qd = (0.8, -0.5, 0.6, 1, -0.7, 0.4) rad/s",
@@ -73,6 +74,89 @@ def compare() -> list[Comparison]:
                           float(np.abs(P.friction(qd, as_printed=True)
                                        - P.friction(qd, as_printed=False)).max())))
     return out
+
+
+# l1..l4 as AKB's published modified-DH chain has them (puma560_akb.toml): l1 = a2,
+# l2 = d2 + d3 (the shoulder offset, split over two links there), l3 = a3 (NEGATIVE in those
+# frames), l4 = d4; and the consensus lengths with the same signs.
+L_AKB = {"l1": 0.4318, "l2": 0.2435 - 0.0934, "l3": -0.0203, "l4": 0.4331}
+L_CONSENSUS_SIGNED = {"l1": 0.4318, "l2": 0.15005, "l3": -0.0203, "l4": 0.4318}
+
+
+def _rigid_fit(a: np.ndarray, b: np.ndarray) -> float:
+    """Worst point error after the best PROPER rigid motion taking a onto b (Kabsch, det +1):
+    a reflection is not allowed, so a mirror-image robot does not fit."""
+    ca, cb = a - a.mean(0), b - b.mean(0)
+    u, _, vt = np.linalg.svd(ca.T @ cb)
+    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
+    r = u @ d @ vt
+    return float(np.linalg.norm(ca @ r - cb, axis=1).max())
+
+
+def real_robot_fit(l: dict, n: int = 30, seed: int = 86) -> float:
+    """Does the printed wrist-centre map x(q) of 0_6T, with lengths l, describe the real PUMA?
+    The real robot is the consensus standard-DH model (puma560_params.toml, Corke &
+    Armstrong-Helouvry 1994), an independent frame assignment. The two may number the joint
+    angles differently, so every relabelling q_i -> s_i q_i + o_i of joints 1-3 (s = +-1, o a
+    multiple of pi/2) is tried; returned: the smallest worst wrist-centre error (m) over the
+    relabellings after the best proper rigid motion. 0 means the same arm."""
+    import itertools
+    import tomllib
+    from pathlib import Path
+
+    std = tomllib.loads((Path(__file__).parent / "puma560_params.toml").read_text())["dh_standard"]
+
+    def fk_std(q):
+        t = np.eye(4)
+        for i in range(6):
+            c, s = np.cos(q[i]), np.sin(q[i])
+            ca, sa = np.cos(std["alpha"][i]), np.sin(std["alpha"][i])
+            t = t @ np.array([[c, -s * ca, s * sa, std["a"][i] * c],
+                              [s, c * ca, -c * sa, std["a"][i] * s],
+                              [0, sa, ca, std["d"][i]], [0, 0, 0, 1]])
+        return t[:3, 3]
+
+    qs = np.random.default_rng(seed).uniform(-np.pi, np.pi, (n, 6))
+    real = np.array([fk_std(q) for q in qs])
+    best = np.inf
+    for sign in itertools.product((1, -1), repeat=3):
+        for off in itertools.product((0.0, np.pi / 2, np.pi, -np.pi / 2), repeat=3):
+            pr = np.array([P.forward_kinematics(np.r_[np.array(sign) * q[:3] + off, q[3:]], l)[:3, 3]
+                           for q in qs])
+            best = min(best, _rigid_fit(pr, real))
+    return best
+
+
+def kinematics_against_the_real_robot() -> list[Comparison]:
+    """The APPENDIX kinematics read with signed lengths, against published frames and the
+    real arm (ERRATA.md, APPENDIX rows 'l1..l4 signs')."""
+    fk_akb = _akb_fkine()
+    akb = float(max(np.abs(P.forward_kinematics(q, L_AKB) - fk_akb(q)).max()
+                    for q in (Q, -Q, Q[::-1])))
+    proj = float(np.abs(P.forward_kinematics(Q, L) - fk_akb(Q)).max())
+    return [
+        Comparison("APPENDIX 0_6T, l1..l4 = AKB", True, "0_6T with AKB's signed lengths "
+                   "(l3 = a3 = -0.0203 m) against AKB's published chain", f"{POINT}, -q, reversed q",
+                   akb, bound="<= 1e-15"),
+        Comparison("APPENDIX 0_6T, l3 > 0", False, "0_6T with l3 = +0.0203 m (L_PRINTED) against "
+                   "AKB's published chain", POINT, proj),
+        Comparison("APPENDIX 0_6T, l3 > 0, real arm", False, "wrist centre of 0_6T with l3 = "
+                   "+0.0203 m against the consensus standard-DH PUMA, best joint relabelling and "
+                   "proper rigid motion", "30 seeded random q", real_robot_fit(L)),
+        Comparison("APPENDIX 0_6T, l3 < 0, real arm", True, "the same with l3 = -0.0203 m "
+                   "(consensus lengths)", "30 seeded random q", real_robot_fit(L_CONSENSUS_SIGNED),
+                   bound="<= 1e-12"),
+    ]
+
+
+def _akb_fkine():
+    r = akb_robot()
+    q = [sp.Symbol(f"q_{i}", real=True) for i in range(6)]
+    kin = dh_robot.kinematics(r, q)
+    lengths = {p.symbol: p.default for p in dh_robot.params(r)}
+    t = kin.R.row_join(kin.p).col_join(sp.Matrix([[0, 0, 0, 1]])).xreplace(lengths)
+    f = sp.lambdify([q], t, "numpy")
+    return lambda qq: np.asarray(f(qq), float)
 
 
 def explicit_model_checks(n_points: int = 500, seed: int = 560) -> list[tuple[str, float, float]]:
