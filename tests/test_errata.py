@@ -10,11 +10,11 @@ import re
 import pytest
 
 from codegen.paths import ROOT
-from derivations import dumbbell_errata, lame, puma560_errata, torus_printed
+from derivations import dumbbell_errata, lame, lyapunov, puma560_errata, torus_printed
 
 ERRATA = (ROOT / "derivations" / "ERRATA.md").read_text()
 ROWS = (torus_printed.compare() + puma560_errata.compare() + dumbbell_errata.compare()
-        + lame.compare())
+        + lame.compare() + lyapunov.compare())
 NUMBER = r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?"
 BOLD_NUMBERS = re.findall(rf"\*\*({NUMBER})\*\*", ERRATA)
 ALL_NUMBERS = re.findall(rf"(?<![\w.])({NUMBER})(?![\w.])", ERRATA)
@@ -76,3 +76,36 @@ def test_explicit_model_error_against_the_full_model_is_as_recorded():
 @pytest.mark.parametrize("name, expr", lame.checks(), ids=[n for n, _ in lame.checks()])
 def test_lame_push_back_is_the_point_of_the_wall_with_the_same_slope(name, expr):
     assert expr == 0, name
+
+
+@pytest.mark.parametrize("row", [r for r in ROWS if r.bound is not None],
+                         ids=[f"{r.equation} {r.what[:40]}" for r in ROWS if r.bound is not None])
+def test_every_round_off_residual_is_within_its_recorded_bound(row):
+    """Agreements too: a round-off residual is asserted as the bound ERRATA.md prints."""
+    assert row.within_bound(), (row.equation, row.residual, row.bound)
+    assert f"**{row.bound.replace('<=', '≤').replace('>=', '≥')}**" in ERRATA, row.bound
+
+
+def _table_rows():
+    """(section, cells) of every row of every 'equation | printed | correct' table."""
+    rows, header = [], False
+    for line in ERRATA.splitlines():
+        if line.startswith("| equation | printed | correct |"):
+            header = True
+            continue
+        if header and line.startswith("|---"):
+            continue
+        if header and line.startswith("| "):
+            rows.append([c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]])
+        else:
+            header = False
+    return rows
+
+
+def test_every_entry_says_how_it_was_verified():
+    """Issue 14, item 4: the last column names the method (symbolic, numeric, by reading)."""
+    rows = _table_rows()
+    assert len(rows) > 40
+    for cells in rows:
+        assert len(cells) == 5, cells[0]
+        assert cells[4].startswith(("symbolic", "numeric", "by reading")), cells[0]
