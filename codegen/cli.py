@@ -173,9 +173,11 @@ def bench_full_report(args) -> int:
 
 
 def cmd_errata(args) -> int:
-    from derivations import dumbbell_errata, lame, lyapunov, puma560_errata, torus_printed
+    from derivations import (dumbbell_errata, lame, lyapunov, puma560_errata, text_errata,
+                             torus_printed)
     print(torus_printed.format_table(torus_printed.compare() + puma560_errata.compare()
-                                     + lame.compare() + lyapunov.compare()))
+                                     + lame.compare() + lyapunov.compare()
+                                     + text_errata.compare()))
     print(f"\nSection 3.2, the dumbbell (stated point: {dumbbell_errata.POINT}):")
     print(dumbbell_errata.format_table(dumbbell_errata.compare()))
     print("\nThe full model's identity checks run on the thesis' explicit PUMA model "

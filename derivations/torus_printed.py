@@ -124,9 +124,10 @@ def compare() -> list[Comparison]:
 
     e = np.asarray(d["E"](th), dtype=float).ravel()
     out.append(Comparison("(3.115)", True, "E(theta)", f"{pt}, theta = (0.3, 0.4) rad",
-                          np.abs(printed_position(th) - e).max()))
+                          np.abs(printed_position(th) - e).max(), bound="<= 1e-15"))
     out.append(Comparison("(3.121)", True, "R_v", "theta = (0.3, 0.4) rad",
-                          np.abs(printed_frame(th) - np.asarray(d["R_v"](th), float)).max()))
+                          np.abs(printed_frame(th) - np.asarray(d["R_v"](th), float)).max(),
+                          bound="<= 1e-15"))
     tangent2 = np.asarray(sp.lambdify([torus.THETA.symbols], torus.position(
         torus.THETA.symbols).diff(torus.THETA.symbols[1]).subs(
         {torus.L1: PARAMS["L1"], torus.L2: PARAMS["L2"]}), "numpy")(th), float).ravel()
@@ -139,13 +140,14 @@ def compare() -> list[Comparison]:
                           "theta = (0.3, 0.4) rad, theta_dot = (1, 0) rad/s",
                           np.abs(printed_angular_velocity(th, td) - w_correct).max()))
     out.append(Comparison("(3.129)", True, "J_v", "theta = (0.3, 0.4) rad",
-                          np.abs(printed_jacobian(th) - jv).max()))
+                          np.abs(printed_jacobian(th) - jv).max(), bound="<= 1e-15"))
     for name, x, agrees in (("cos(theta1) > 0", X_FRONT, True),
                             ("cos(theta1) < 0", X_BEHIND, False)):
         tp, tc = printed_closest_point(x), np.asarray(d["theta"](x), float).ravel()
         out.append(Comparison("(3.135)", agrees, f"theta(x_r), {name}: distance printed - "
                               "nearest point", f"{pt}, x_r = {_fmt(x)} m",
-                              _dist_to(x, tp, d) - _dist_to(x, tc, d)))
+                              _dist_to(x, tp, d) - _dist_to(x, tc, d),
+                              bound="<= 1e-15" if agrees else None))
     with np.errstate(all="ignore"):
         tp = printed_closest_point(X_SIDE)
     out.append(Comparison("(3.135)", False, "theta(x_r), cos(theta1) = 0: printed theta2 "
@@ -159,7 +161,7 @@ def compare() -> list[Comparison]:
         # at cos(theta1) = 0 the error is 1 / (the round-off left in cos(theta1))
         out.append(Comparison("(3.139)-(3.143)", agrees, f"J_vr, {name}",
                               f"{pt}, x_r = {_fmt(x)} m", r,
-                              bound=None if agrees or name != "cos(theta1) = 0" else ">= 1e+10"))
+                              bound="<= 1e-13" if agrees else ">= 1e+10"))
     sxw = S[:3, 3:]
     out.append(Comparison("(5.33)", False, "lower-left block of S equals S_xw",
                           "theta = (0.3, 0.4) rad; max|S_wx - S_xw|",

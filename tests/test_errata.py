@@ -10,11 +10,11 @@ import re
 import pytest
 
 from codegen.paths import ROOT
-from derivations import dumbbell_errata, lame, lyapunov, puma560_errata, torus_printed
+from derivations import dumbbell_errata, lame, lyapunov, puma560_errata, text_errata, torus_printed
 
 ERRATA = (ROOT / "derivations" / "ERRATA.md").read_text()
 ROWS = (torus_printed.compare() + puma560_errata.compare() + dumbbell_errata.compare()
-        + lame.compare() + lyapunov.compare())
+        + lame.compare() + lyapunov.compare() + text_errata.compare())
 NUMBER = r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?"
 BOLD_NUMBERS = re.findall(rf"\*\*({NUMBER})\*\*", ERRATA)
 ALL_NUMBERS = re.findall(rf"(?<![\w.])({NUMBER})(?![\w.])", ERRATA)
