@@ -572,6 +572,10 @@ def compare() -> list[Comparison]:
     add(Comparison("(3.107) remark, derivation", True, "rolling_both: dT/dt - F.v - M.w of the "
                    "derived model (W)", pt_113, abs(power_gap(u_roll, du_roll))))
 
+    # an agreement is round-off: ERRATA.md records its bound, not its digits
+    for r in out:
+        if r.agrees and r.bound is None:
+            r.bound = "<= 1e-14" if r.residual <= 1e-14 else "<= 1e-12"
     return out
 
 
