@@ -134,10 +134,15 @@ def kinematics_against_the_real_robot() -> list[Comparison]:
     akb = float(max(np.abs(P.forward_kinematics(q, L_AKB) - fk_akb(q)).max()
                     for q in (Q, -Q, Q[::-1])))
     proj = float(np.abs(P.forward_kinematics(Q, L) - fk_akb(Q)).max())
+    jac_akb = _akb_jacobian()
+    jr = float(max(np.abs(P.jacobian(q, L_AKB) - jac_akb(q)).max() for q in (Q, -Q, Q[::-1])))
     return [
         Comparison("APPENDIX 0_6T, l1..l4 = AKB", True, "0_6T with AKB's signed lengths "
                    "(l3 = a3 = -0.0203 m) against AKB's published chain", f"{POINT}, -q, reversed q",
                    akb, bound="<= 1e-15"),
+        Comparison("APPENDIX J_r, l1..l4 = AKB", True, "J_r with AKB's signed lengths against "
+                   "the flange-frame Jacobian of AKB's published chain", f"{POINT}, -q, reversed q",
+                   jr, bound="<= 1e-15"),
         Comparison("APPENDIX 0_6T, l3 > 0", False, "0_6T with l3 = +0.0203 m (L_PRINTED) against "
                    "AKB's published chain", POINT, proj),
         Comparison("APPENDIX 0_6T, l3 > 0, real arm", False, "wrist centre of 0_6T with l3 = "
@@ -147,6 +152,15 @@ def kinematics_against_the_real_robot() -> list[Comparison]:
                    "(consensus lengths)", "30 seeded random q", real_robot_fit(L_CONSENSUS_SIGNED),
                    bound="<= 1e-12"),
     ]
+
+
+def _akb_jacobian():
+    r = akb_robot()
+    q = [sp.Symbol(f"q_{i}", real=True) for i in range(6)]
+    kin = dh_robot.kinematics(r, q)
+    lengths = {p.symbol: p.default for p in dh_robot.params(r)}
+    f = sp.lambdify([q], kin.Jr.xreplace(lengths), "numpy")
+    return lambda qq: np.asarray(f(qq), float)
 
 
 def _akb_fkine():
