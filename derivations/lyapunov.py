@@ -22,10 +22,11 @@ Results (sympy proofs in ``proofs()``; states in ``counterexamples()``):
     V-dot = -De_dot^T S K_d De_dot - k_do |w_r|^2 + k_po phi a^T w_d          (exact)
 
 for any K_d; w_d is the angular velocity of the virtual frame, De_dot = J_e Dx_r.
-V-dot <= 0 on the whole state space iff sym(S K_d)-form is >= 0 on the range of J_e and
-k_po = 0: with K_d = k_d I (the servo's) the first term is -k_d |S De_dot|^2; the thesis'
-K_d = blkdiag(k_d I, 0) of (5.57)-(5.58) is indefinite; and the orientation term is linear in
-the velocity, so it wins at small speeds whenever phi a^T w_d > 0.
+V-dot <= 0 on the whole state space iff the form De_dot^T S K_d De_dot + k_do |w_r|^2 is >= 0
+for every twist and k_po = 0: with K_d = k_d I (the servo's) the first term is
+k_d |S De_dot|^2; the thesis' K_d = blkdiag(k_d I, 0) of (5.57)-(5.58) with k_do = 0 is
+indefinite; and the orientation term is linear in the velocity, so it wins at small speeds
+whenever phi a^T w_d > 0.
 """
 from __future__ import annotations
 
