@@ -50,6 +50,22 @@ def compare() -> list[Comparison]:
     out.append(Comparison("(3.134)", False, "(3.134) is the z component of "
                           "|E - x_r| (u x k2): |printed - z component|",
                           "theta = (0.3, 0.4) rad, x_r = (0.05, 0.03, 0.25) m", abs(p134 - cz)))
+    # (3.132)-(3.134) symbolically: the components of (E - x_r) x k2 (|E - x_r| (u x k2))
+    t1_, t2_ = sp.symbols("theta1 theta2", real=True)
+    xr = sp.symbols("x_r y_r z_r", real=True)
+    xc = (torus.x_C, torus.y_C, torus.z_C)
+    c1_, s1_, c2_, s2_ = sp.cos(t1_), sp.sin(t1_), sp.cos(t2_), sp.sin(t2_)
+    cross = (torus.position((t1_, t2_)) - sp.Matrix(xr)).cross(torus.frame((t1_, t2_))[:, 2])
+    printed = sp.Matrix([
+        (xc[1] - xr[1]) * c1_ * c2_ + (xc[2] - xr[2]) * s2_ + torus.L1 * c1_ * s2_,      # (3.132)
+        (xc[2] - xr[2]) * s1_ * c2_ - (xc[0] - xr[0]) * c1_ * c2_,                      # (3.133)
+        (xc[0] - xr[0]) * s2_ + (xc[1] - xr[1]) * s1_ * c2_ + torus.L1 * s1_ * s2_])    # (3.134)
+    signs = [sp.simplify(printed[i] - cross[i]) == 0 for i in range(2)] + \
+        [sp.simplify(printed[2] + cross[2]) == 0]
+    out.append(Comparison("(3.132)–(3.133)", True, "symbolic: (3.132), (3.133) are the x, y "
+                          "components of (E - x_r) x k2 and (3.134) minus its z component; "
+                          "residual = number of the three that fail", "any theta, x_r, C",
+                          float(3 - sum(signs))))
     # 5.1: "S is the projection on the null space of J_v": it projects on null(J_v^T)
     out.append(Comparison("(5.6) text", False, "S projects on null(J_v): rank S - dim "
                           "null(J_v) (dim null(J_v) = 0, J_v has full column rank)",

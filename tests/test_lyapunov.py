@@ -82,13 +82,13 @@ def servo(build_dir):
 RELEASE = 0.6                                           # s: the hand lets go here
 
 
-def push_and_release(servo, tmp_path, kp_orient, moment=5.0):
+def push_and_release(servo, tmp_path, kp_orient, moment=5.0, duration=RELEASE + 0.6):
     """The hand pushes 5 N along theta1 (base x at theta = 0) and holds the handle back with
     a moment (5 N m) about the torus axis (base y) for 0.6 s, then lets go; ideal sensors. Returns
     t, V of (5.19) plus 1/2 k_po phi^2 on the true state, and the derivation's V-dot there."""
     from scipy.spatial.transform import Rotation
     log, cfg = tmp_path / "log.csv", tmp_path / "servo.cfg"
-    keys = dict(duration=RELEASE + 0.6, log=log, user__mode="script",
+    keys = dict(duration=duration, log=log, user__mode="script",
                 user__script=f"0 5 0 0  {RELEASE} 5 0 0  {RELEASE + 0.01} 0 0 0",
                 user__script_moment=f"0 0 {-moment} 0  {RELEASE} 0 {-moment} 0  {RELEASE + 0.01} 0 0 0",
                 gains__kp_orient=kp_orient, ft__noise_force=0, ft__noise_torque=0,
@@ -125,7 +125,7 @@ def push_and_release(servo, tmp_path, kp_orient, moment=5.0):
         axis = rv.T @ r @ (rotvec / ph) if ph > 0 else np.zeros(3)
         pred.append(L.vdot_numeric(th, dist, rv.T @ r @ tw[:3], rv.T @ r @ tw[3:], ph, axis,
                                    L.KD * np.eye(6), kp_orient, L.KDO))
-    return d["ts"], np.array(V), np.array(pred)
+    return d["ts"], np.array(V), np.array(pred), d
 
 
 def _largest_rise(v):
@@ -135,7 +135,7 @@ def _largest_rise(v):
 def test_orientation_pd_makes_V_rise_in_the_loop(servo, tmp_path):
     """With the orientation PD, V rises after the hand lets go (no input: V-dot > 0 of the
     closed loop itself), and the derivation's V-dot at the logged states is the loop's dV/dt."""
-    t, V, pred = push_and_release(servo, tmp_path, L.KPO)
+    t, V, pred, _ = push_and_release(servo, tmp_path, L.KPO)
     free = (t > RELEASE + 0.012) & (t < RELEASE + 0.5)
     assert _largest_rise(V[free]) > 0.1 * V[free][0]       # J; 0.043 of 0.25 J on the machine tried
     assert pred[free].max() > 0.05                         # W
@@ -146,10 +146,22 @@ def test_orientation_pd_makes_V_rise_in_the_loop(servo, tmp_path):
 def test_without_orientation_stiffness_V_never_rises_after_release(servo, tmp_path):
     """k_po = 0, k_do = 2, K_d = k_d I: the conditions of the proof; V only falls, and the
     derivation's V-dot is <= 0 at every logged state."""
-    t, V, pred = push_and_release(servo, tmp_path, 0.0, moment=1.0)   # 5 N m would spin the
+    t, V, pred, _ = push_and_release(servo, tmp_path, 0.0, moment=1.0)   # 5 N m would spin the
     # unstiffened wrist into its joint limit (a safety stop)
     free = (t > RELEASE + 0.012) & (t < RELEASE + 0.5)
     assert _largest_rise(V[free]) <= 1e-4 * V[free][0]
     assert pred[free].max() <= 0
     meas = np.gradient(V, t)
     assert np.sqrt(np.mean((pred[free] - meas[free]) ** 2)) < 0.05
+
+
+def test_lasalle_convergence_with_rotational_damping(servo, tmp_path):
+    """k_po = 0, k_do > 0, K_d = k_d I: V-dot = 0 forces qd = 0, so (LaSalle) the handle
+    comes to rest on the torus: 2.4 s after the release V has fallen by 1000x, the normal
+    error is below 50 um and the joints are nearly at rest (any orientation)."""
+    t, V, pred, d = push_and_release(servo, tmp_path, 0.0, moment=1.0, duration=3.0)
+    v_release = V[np.argmin(np.abs(t - RELEASE - 0.012))]
+    assert V[-1] < 1e-3 * v_release
+    assert abs(d["e_normalm"][-1]) < 5e-5                                 # m
+    qd = np.stack([d[f"qd{i}rads"] for i in range(1, 7)], 1)
+    assert np.abs(qd[-1]).max() < 0.02                                    # rad/s
