@@ -107,6 +107,15 @@ def compare() -> list[Comparison]:
                           "(what drops the lower blocks): max|S_wx De_x|",
                           "theta = (0.3, 0.4) rad, De_x = (0, 0, -0.005) m",
                           np.abs(S[3:, :3] @ de).max(), bound="<= 1e-15"))
+    # (4.26): the slope of the Lame curve |x/a|^n + |y/b|^n = 1 (first quadrant), implicitly
+    x_, y_, a_, b_, n_ = sp.symbols("x y a b n", positive=True)
+    g = (x_ / a_) ** n_ + (y_ / b_) ** n_ - 1
+    slope = -g.diff(x_) / g.diff(y_)
+    printed_426 = -(b_ / a_) ** n_ * (x_ / y_) ** (n_ - 1)
+    out.append(Comparison("(4.26)", True, "slope dy/dx of the Lame curve, symbolic: 0 if "
+                          "sympy proves printed = -g_x/g_y", "x, y > 0 (first quadrant), any n",
+                          0.0 if sp.simplify(sp.powsimp(slope - printed_426, force=True)) == 0
+                          else 1.0))
     out.append(_coriolis_norm())
     return out
 
