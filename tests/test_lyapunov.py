@@ -165,3 +165,11 @@ def test_lasalle_convergence_with_rotational_damping(servo, tmp_path):
     assert abs(d["e_normalm"][-1]) < 5e-5                                 # m
     qd = np.stack([d[f"qd{i}rads"] for i in range(1, 7)], 1)
     assert np.abs(qd[-1]).max() < 0.02                                    # rad/s
+
+
+def test_joint_space_pd_vdot_with_a_moving_target():
+    """(5.64)-(5.70): V-dot = -qd^T K_D qd + qd^T K_D qd_d + qd_d^T K_p e - qd^T J^T F
+    (sympy); the thesis' (5.70) is its qd_d = 0 case, and the (5.69) example is positive."""
+    diff, _ = L.joint_space_pd()
+    assert diff == 0
+    assert L._joint_pd_example() > 0
