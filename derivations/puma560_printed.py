@@ -48,6 +48,9 @@ parameters reported for the PUMA 560 robot" / Corke's Robotics Toolbox
 (a2 = 0.4318, d3 = 0.15005, a3 = 0.0203, d4 = 0.4318 m), identified with the
 thesis' l1 (upper arm, multiplies c2), l2 (shoulder offset, multiplies s1/c1 in
 x1/x2), l3 (forearm offset) and l4 (forearm length) by their places in 0_6T.
+WARNING (ERRATA.md, APPENDIX rows "l3 > 0"): with these all-positive values the printed
+0_6T is the MIRROR IMAGE of the PUMA. In the frames the formulas use (AKB 1986) the forearm
+offset is a3 = -0.0203 m; a controller must use l3 < 0, e.g. puma560_errata.L_AKB.
 """
 from __future__ import annotations
 
