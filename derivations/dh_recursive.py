@@ -73,7 +73,8 @@ class Joint:
     mass: sp.Expr           # kg
     com: sp.Matrix          # centre of mass in the joint frame, m
     inertia: sp.Matrix      # about the centre of mass, joint frame axes, kg m^2
-    armature: sp.Expr       # kg m^2
+    armature: sp.Expr       # kg m^2 (kg for a prismatic joint)
+    kind: str = "revolute"  # or "prismatic": the frame slides by q_i along its z instead
 
 
 @dataclass
@@ -81,6 +82,16 @@ class Chain:
     joints: list[Joint]
     flange_rot: sp.Matrix   # last joint frame <- flange (DH frame n), constant
     flange_pos: sp.Matrix   # flange origin in the last joint frame, m
+
+
+def _prismatic(jt: Joint) -> bool:
+    return jt.kind == "prismatic"
+
+
+def _offset(jt: Joint, qi):
+    """The joint frame's origin in the parent frame at q_i: constant for a revolute joint,
+    slid by q_i along the joint's z for a prismatic one."""
+    return jt.pos + jt.rot * Z * qi if _prismatic(jt) else jt.pos
 
 
 def _rx(angle):
@@ -125,7 +136,7 @@ def axisymmetric_last_link(ch: Chain) -> bool:
     computed in its joint frame before the turn (only the flange wrench sees q_n)."""
     jt = ch.joints[-1]
     i = jt.inertia
-    return (jt.com[0] == 0 and jt.com[1] == 0 and sp.expand(i[0, 0] - i[1, 1]) == 0
+    return (not _prismatic(jt) and jt.com[0] == 0 and jt.com[1] == 0 and sp.expand(i[0, 0] - i[1, 1]) == 0
             and i[0, 1] == 0 and i[0, 2] == 0 and i[1, 2] == 0)
 
 
@@ -188,17 +199,23 @@ class Builder:
     def to_child(self, joint: Joint, q, v):
         """R^T v: a parent-frame vector in the joint's frame."""
         u = joint.rot.T * v
+        if _prismatic(joint):
+            return self.vec(u)
         c, s = self.cos_sin(q)
         return self.vec([c * u[0] + s * u[1], c * u[1] - s * u[0], u[2]])
 
     def to_parent(self, joint: Joint, q, v):
         """R v: a joint-frame vector in the parent's frame."""
+        if _prismatic(joint):
+            return self.vec(joint.rot * v)
         c, s = self.cos_sin(q)
         u = self.vec([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
         return self.vec(joint.rot * u)
 
     def inertia_to_parent(self, joint: Joint, q, j):
         """R J R^T of a symmetric 3x3 J, by the double angle of q."""
+        if _prismatic(joint):
+            return self.mat(joint.rot * j * joint.rot.T)
         c, s = self.cos_sin(q)
         c2 = self.scalar(c * c - s * s, "_c2")       # cos 2q
         s2 = self.scalar(2 * c * s, "_s2")           # sin 2q
@@ -290,18 +307,24 @@ def forward_pass(b: Builder, ch: Chain, q, qd, qdd, base_acc, velocity=False) ->
     out = Motion([], [], [], [], [])
     for i, jt in enumerate(ch.joints):
         # the parent's origin acceleration carried to this joint's origin (parent frame)
-        a_here = dv
-        if not _is_zero(jt.pos):
-            a_here = dv + u * jt.pos
+        a_here, p = dv, _offset(jt, q[i])
+        if not _is_zero(p):
+            a_here = dv + u * p
             if velocity:
-                v = b.vec(v + _cross(w, jt.pos))
+                v = b.vec(v + _cross(w, p))
         if velocity:
             v = b.to_child(jt, q[i], v)
         wp = b.to_child(jt, q[i], w)                  # parent's w in this frame
         dwp = b.to_child(jt, q[i], dw)
         dv = b.to_child(jt, q[i], b.vec(a_here))
-        w = b.vec(wp + Z * qd[i])
-        dw = b.vec(dwp + _zcross(wp, qd[i]) + Z * qdd[i])
+        if _prismatic(jt):                            # sliding: Coriolis 2 w x v_rel
+            w, dw = wp, dwp
+            if velocity:
+                v = b.vec(v + Z * qd[i])
+            dv = b.vec(dv + 2 * _zcross(w, qd[i]) + Z * qdd[i])
+        else:
+            w = b.vec(wp + Z * qd[i])
+            dw = b.vec(dwp + _zcross(wp, qd[i]) + Z * qdd[i])
         u = _u_matrix(b, w, dw)
         out.w.append(w)
         out.dw.append(dw)
@@ -336,12 +359,12 @@ def rnea(b: Builder, ch: Chain, q, qd, qdd, g0, wrench=None) -> list:
             f_c = b.to_parent(nxt, qn, f)
             m_c = b.to_parent(nxt, qn, nm)
             f = b.vec(f_c + force)
-            nm = b.vec(m_c + moment + _cross(jt.com, force) + _cross(nxt.pos, f_c))
+            nm = b.vec(m_c + moment + _cross(jt.com, force) + _cross(_offset(nxt, qn), f_c))
         else:                                          # the flange's wrench, already here
             f_c = f
             f = b.vec(f_c + force)
             nm = b.vec(nm + moment + _cross(jt.com, force))
-        tau[i] = nm[2] + jt.armature * qdd[i]
+        tau[i] = (f[2] if _prismatic(jt) else nm[2]) + jt.armature * qdd[i]
     return tau
 
 
@@ -378,7 +401,7 @@ def composites(b: Builder, ch: Chain, q):
         k, jt = i + 1, ch.joints[i + 1]
         h_k = b.to_parent(jt, q[k], first[k])
         j_k = b.inertia_to_parent(jt, q[k], inert[k])
-        h_k, j_k = _shift(mass[k], h_k, j_k, jt.pos)
+        h_k, j_k = _shift(mass[k], h_k, j_k, _offset(jt, q[k]))
         mass[i] = b.scalar(mass[i] + mass[k])
         first[i] = b.vec(first[i] + h_k)
         inert[i] = b.mat(inert[i] + j_k)
@@ -391,13 +414,16 @@ def gravity(b: Builder, ch: Chain, q, g0) -> list:
     physics has zeros: a joint whose axis is vertical gets exactly 0, and a joint that
     turns a composite about the axis its mass centre lies on never enters."""
     n = len(ch.joints)
-    _, first, _ = composites(b, ch, q)
+    mass, first, _ = composites(b, ch, q)
     acc = sp.Matrix([0, 0, g0])
     out = []
     for i, jt in enumerate(ch.joints):
         acc = b.to_child(jt, q[i], acc)
         h = first[i]
-        out.append(b.scalar(h[0] * acc[1] - h[1] * acc[0]))
+        if _prismatic(jt):                             # the composite's weight along z
+            out.append(b.scalar(mass[i] * acc[2]))
+        else:
+            out.append(b.scalar(h[0] * acc[1] - h[1] * acc[0]))
     return out
 
 
@@ -406,18 +432,23 @@ def crba(b: Builder, ch: Chain, q) -> sp.Matrix:
     origin, so H_ii is the zz entry of the composite's inertia there."""
     n = len(ch.joints)
     q = _unturned(ch, q)
-    _, first, inert = composites(b, ch, q)
+    mass, first, inert = composites(b, ch, q)
     h = sp.zeros(n, n)
     for j in range(n):
-        h[j, j] = b.scalar(inert[j][2, 2] + ch.joints[j].armature)
         # the wrench that gives composite j a unit qdd_j from rest, about its origin
-        f = sp.Matrix([-first[j][1], first[j][0], 0])          # z x h
-        m = inert[j][:, 2]                                       # J z
+        if _prismatic(ch.joints[j]):
+            h[j, j] = b.scalar(mass[j] + ch.joints[j].armature)
+            f = sp.Matrix([0, 0, mass[j]])                       # m z
+            m = sp.Matrix([first[j][1], -first[j][0], 0])       # h x z
+        else:
+            h[j, j] = b.scalar(inert[j][2, 2] + ch.joints[j].armature)
+            f = sp.Matrix([-first[j][1], first[j][0], 0])          # z x h
+            m = inert[j][:, 2]                                       # J z
         for k in range(j, 0, -1):                              # carried towards the base
             jt = ch.joints[k]
             f = b.to_parent(jt, q[k], f)
-            m = b.vec(b.to_parent(jt, q[k], m) + _cross(jt.pos, f))
-            h[k - 1, j] = h[j, k - 1] = m[2]
+            m = b.vec(b.to_parent(jt, q[k], m) + _cross(_offset(jt, q[k]), f))
+            h[k - 1, j] = h[j, k - 1] = f[2] if _prismatic(ch.joints[k - 1]) else m[2]
     return h
 
 
@@ -442,15 +473,15 @@ def aba(b: Builder, ch: Chain, q, qd, tau, g0, wrench=None):
 
     def xf_to_child(jt, qi, m):        # motion vector, parent origin -> this origin
         w, v = m[:3, 0], m[3:, 0]
-        if not _is_zero(jt.pos):
-            v = v + _cross(w, jt.pos)
+        if not _is_zero(_offset(jt, qi)):
+            v = v + _cross(w, _offset(jt, qi))
         return b.vec(b.to_child(jt, qi, w).col_join(b.to_child(jt, qi, v)))
 
     def xf_force_to_parent(jt, qi, f):  # force [n; f] about this origin -> parent origin
         nn = b.to_parent(jt, qi, f[:3, 0])
         ff = b.to_parent(jt, qi, f[3:, 0])
-        if not _is_zero(jt.pos):
-            nn = nn + _cross(jt.pos, ff)
+        if not _is_zero(_offset(jt, qi)):
+            nn = nn + _cross(_offset(jt, qi), ff)
         return b.vec(nn.col_join(ff))
 
     def inertia_to_parent(jt, qi, ia):  # X^T I X for the force/motion pair above
@@ -461,7 +492,7 @@ def aba(b: Builder, ch: Chain, q, qd, tau, g0, wrench=None):
         # B is not symmetric: R B R^T by columns
         b_r = sp.Matrix.hstack(*[b.to_parent(jt, qi, b_[:, k]) for k in range(3)])
         b_r = sp.Matrix.hstack(*[b.to_parent(jt, qi, b_r.T[:, k]) for k in range(3)]).T
-        p = jt.pos
+        p = _offset(jt, qi)
         if not _is_zero(p):
             px = _skew(p)
             # X = [[1, 0], [-px, 1]] (motion: v_child = v + w x p = v - px w);
@@ -471,15 +502,20 @@ def aba(b: Builder, ch: Chain, q, qd, tau, g0, wrench=None):
             return b.mat(x.T * full * x)
         return b.mat(sp.BlockMatrix([[a_r, b_r], [b_r.T, c_r]]).as_explicit())
 
-    s_axis = sp.Matrix([0, 0, 1, 0, 0, 0])
+    axes = [sp.Matrix([0, 0, 0, 0, 0, 1]) if _prismatic(jt) else sp.Matrix([0, 0, 1, 0, 0, 0])
+            for jt in ch.joints]
+    col = [5 if _prismatic(jt) else 2 for jt in ch.joints]     # S_i picks this row
     vel, bias_acc, art, pa = [], [], [], []
     v = sp.zeros(6, 1)
     for i, jt in enumerate(ch.joints):
         vp = xf_to_child(jt, q[i], v) if i else sp.zeros(6, 1)
-        v = b.vec(vp + s_axis * qd[i])
-        # c = v x (S qd) (motion cross product); S qd = qd z (angular)
+        v = b.vec(vp + axes[i] * qd[i])
+        # c = v x (S qd) (motion cross product); S qd = qd z (angular, or linear if sliding)
         w, lin = v[:3, 0], v[3:, 0]
-        c = _zcross(w, qd[i]).col_join(_zcross(lin, qd[i]))
+        if _prismatic(jt):
+            c = sp.zeros(3, 1).col_join(_zcross(w, qd[i]))
+        else:
+            c = _zcross(w, qd[i]).col_join(_zcross(lin, qd[i]))
         c = b.vec(c) if i else sp.zeros(6, 1)      # joint 1 turns from rest: v x Sqd = 0
         ia = _spatial_inertia(jt)
         iv = b.vec(ia * v)
@@ -498,9 +534,9 @@ def aba(b: Builder, ch: Chain, q, qd, tau, g0, wrench=None):
     u_vec, d_piv, u_sc = [None] * n, [None] * n, [None] * n
     for i in reversed(range(n)):
         jt = ch.joints[i]
-        U = art[i][:, 2]
-        d_piv[i] = b.scalar(U[2] + jt.armature, "_D")
-        u_sc[i] = b.scalar(tau[i] - pa[i][2])
+        U = art[i][:, col[i]]
+        d_piv[i] = b.scalar(U[col[i]] + jt.armature, "_D")
+        u_sc[i] = b.scalar(tau[i] - pa[i][col[i]])
         u_vec[i] = U
         if i:
             inv = b.scalar(1 / d_piv[i], "_iD")
@@ -514,7 +550,7 @@ def aba(b: Builder, ch: Chain, q, qd, tau, g0, wrench=None):
     for i, jt in enumerate(ch.joints):
         ap = b.vec(xf_to_child(jt, q[i], a) + bias_acc[i])
         qdd[i] = b.scalar((u_sc[i] - (u_vec[i].T * ap)[0]) / d_piv[i], "_qdd")
-        a = b.vec(ap + s_axis * qdd[i])
+        a = b.vec(ap + axes[i] * qdd[i])
     return qdd, d_piv
 
 

@@ -364,25 +364,49 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
             jt.pos, jt.mass, jt.com = fx(jt.pos), fx(jt.mass), fx(jt.com)
             jt.inertia, jt.armature = fx(jt.inertia), fx(jt.armature)
         ch.flange_pos = fx(ch.flange_pos)
-        b = rec.Builder(gr)
-        hr = rec.crba(b, ch, q)
-        c_mat_dh = [hr.applyfunc(lambda e, v=v: gr.diff(e, v)) for v in q]
-        c_mat = christoffel(c_mat_dh, qd)
-        hdot = rec.time_derivative(b, hr, dict(zip(q, qd)))
-        cq = sp.Matrix(rec.rnea(b, ch, q, qd, zero, 0))
-        g = sp.Matrix(rec.gravity(b, ch, q, g0))
-        jdot_qd = rec.flange_acceleration(b, ch, q, qd)
-        tau_id = sp.Matrix(rec.rnea(b, ch, q, qd, qdd, g0, f_r)) + fr
-        if forward == "ldl":
-            bias = sp.Matrix(rec.rnea(b, ch, q, qd, zero, g0, f_r)) + fr
-            rhs = b.vec(sp.Matrix(tau) - bias)
-            qdd_fd, pivots = gr.spd_solve(hr, rhs)
-            fd_doc = ("by an unrolled LDL^T factorisation of the composite-rigid-body H with "
-                      "the Newton-Euler bias")
-        else:
-            qdd_list, pivots = rec.aba(b, ch, q, qd, list(b.vec(sp.Matrix(tau) - fr)), g0, f_r)
-            qdd_fd = sp.Matrix(qdd_list)
-            fd_doc = "by the articulated-body algorithm"
+        (hr, c_mat, hdot, cq, g, jdot_qd, tau_id, qdd_fd, pivots,
+         fd_doc) = recursive_dynamics(gr, ch, q, qd, qdd, tau, f_r, fr, forward)
+
+    functions = chain_functions(gr, form, (q_arg, qd_arg, qdd_arg, tau_arg, f_arg), t06, j0,
+                                jrr, jdot_qd, hr, c_mat, cq, hdot, g, pe, fr, tau_id, qdd_fd,
+                                pivots, fd_doc)
+    _add_guards(functions, spec_ps, {"forward_dynamics": pivots}, gr)
+    return ModelSpec(name=name, doc=doc, source=source, params=spec_ps, functions=functions)
+
+
+def recursive_dynamics(gr: Graph, ch, q, qd, qdd, tau, f_r, fr, forward: str = "ldl"):
+    """The recursive forms on the graph ``gr`` for the joint-frame chain ``ch``
+    (``dh_recursive.Chain``): H, C, Hdot, C qd, g, Jdot_r qd, inverse dynamics with the
+    friction ``fr``, forward dynamics (``forward``: "ldl" or "aba"), its pivots and how."""
+    from . import dh_recursive as rec
+    n, g0, zero = len(ch.joints), _sym("g0"), [0] * len(ch.joints)
+    b = rec.Builder(gr)
+    hr = rec.crba(b, ch, q)
+    c_mat_dh = [hr.applyfunc(lambda e, v=v: gr.diff(e, v)) for v in q]
+    c_mat = christoffel(c_mat_dh, qd)
+    hdot = rec.time_derivative(b, hr, dict(zip(q, qd)))
+    cq = sp.Matrix(rec.rnea(b, ch, q, qd, zero, 0))
+    g = sp.Matrix(rec.gravity(b, ch, q, g0))
+    jdot_qd = rec.flange_acceleration(b, ch, q, qd)
+    tau_id = sp.Matrix(rec.rnea(b, ch, q, qd, qdd, g0, f_r)) + fr
+    if forward == "ldl":
+        bias = sp.Matrix(rec.rnea(b, ch, q, qd, zero, g0, f_r)) + fr
+        rhs = b.vec(sp.Matrix(tau) - bias)
+        qdd_fd, pivots = gr.spd_solve(hr, rhs)
+        fd_doc = ("by an unrolled LDL^T factorisation of the composite-rigid-body H with "
+                  "the Newton-Euler bias")
+    else:
+        qdd_list, pivots = rec.aba(b, ch, q, qd, list(b.vec(sp.Matrix(tau) - fr)), g0, f_r)
+        qdd_fd = sp.Matrix(qdd_list)
+        fd_doc = "by the articulated-body algorithm"
+    return hr, c_mat, hdot, cq, g, jdot_qd, tau_id, qdd_fd, pivots, fd_doc
+
+
+def chain_functions(gr: Graph, form: str, args, t06, j0, jrr, jdot_qd, hr, c_mat, cq, hdot, g,
+                    pe, fr, tau_id, qdd_fd, pivots, fd_doc) -> list:
+    """The FunctionSpecs of (3.1)-(3.5) from their expressions on ``gr``."""
+    from .spec import FunctionSpec, Output
+    q_arg, qd_arg, qdd_arg, tau_arg, f_arg = args
 
     def uses(*mats):
         return gr.needed([e for m in mats for e in m])
@@ -443,8 +467,7 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
                      [Output.from_matrix("qdd", qdd_fd, "rad/s^2", "n")],
                      locals=uses(qdd_fd, pivots)),
     ]
-    _add_guards(functions, spec_ps, {"forward_dynamics": pivots}, gr)
-    return ModelSpec(name=name, doc=doc, source=source, params=spec_ps, functions=functions)
+    return functions
 
 
 def _tree_sum(gr: Graph, exprs):

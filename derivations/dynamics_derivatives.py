@@ -1,0 +1,119 @@
+"""Partial derivatives of the inverse and forward dynamics, by forward-mode differentiation
+of the recursion graph (``Graph.diff``: each local's derivative is a local).
+
+* d tau / d q and d tau / d qd of tau = RNEA(q, qd, qdd, F_r) + f(qd): the Newton-Euler
+  graph differentiated joint by joint, qdd and F_r held; the friction's derivative is
+  written out (its Max/Min steps as sign(): the value at qd = 0 is the mean of the sides).
+* d qdd / d q = -H^-1 dtau/dq, d qdd / d qd = -H^-1 dtau/dqd, both at qdd = FD(q, qd, tau,
+  F_r), and d qdd / d tau = H^-1 (Carpentier & Mansard 2018, eq. 9): the Newton-Euler graph
+  is rebuilt with qdd as placeholder atoms, differentiated (so qdd is held), and the
+  placeholders replaced by the forward dynamics' locals; H is factorised once (LDL^T) for
+  the forward dynamics and the 3n solves.
+"""
+from __future__ import annotations
+
+import sympy as sp
+
+from . import dh_recursive as rec
+from .graph import Graph
+
+
+def _sym(name):
+    return sp.Symbol(name, real=True)
+
+
+def _seed_trig(b: rec.Builder, q) -> None:
+    """d cos(q)/dq = -sin(q) and d sin(q)/dq = cos(q) as the existing locals, so the
+    derivatives compute no sine or cosine again."""
+    for qi in q:
+        if qi in b._trig:
+            c, s = b._trig[qi]
+            if c.is_Symbol and s.is_Symbol:
+                b.gr._d[(c, qi)] = -s
+                b.gr._d[(s, qi)] = c
+
+
+def friction_derivative(n: int, qd, numbers: dict) -> list:
+    """d f_i / d qd_i of ``dh_robot.friction``."""
+    v_s = _sym("v_s")
+    out = []
+    for i in range(n):
+        j = i + 1
+        bp, bn = _sym(f"B_pos_{j}").xreplace(numbers), _sym(f"B_neg_{j}").xreplace(numbers)
+        tp, tn = _sym(f"Tc_pos_{j}").xreplace(numbers), _sym(f"Tc_neg_{j}").xreplace(numbers)
+        sgn = sp.sign(qd[i])
+        viscous = (bp + bn) / 2 + (bp - bn) / 2 * sgn
+        coulomb = 0
+        if tp != 0 or tn != 0:
+            t = sp.tanh(qd[i] / v_s)
+            coulomb = (1 - t**2) / v_s * ((tp - tn) / 2 + (tp + tn) / 2 * sgn)
+        out.append(viscous + coulomb)
+    return out
+
+
+def ldl(gr: Graph, a: sp.Matrix, tag: str = ""):
+    """L (unit lower, as a matrix of locals) and the pivots D of a = L D L^T."""
+    n = a.rows
+    low = sp.zeros(n, n)
+    d = [None] * n
+    for j in range(n):
+        d[j] = gr.new(a[j, j] - sum(low[j, k] ** 2 * d[k] for k in range(j)), f"_D{tag}")
+        for i in range(j + 1, n):
+            s = a[i, j] - sum(low[i, k] * low[j, k] * d[k] for k in range(j))
+            low[i, j] = 0 if s == 0 else gr.new(s / d[j], f"_L{tag}")
+    return low, d
+
+
+def solve(gr: Graph, low, d, rhs, tag: str = "") -> list:
+    """x with L D L^T x = rhs (zeros in rhs are skipped)."""
+    n = len(d)
+    y = [None] * n
+    for i in range(n):
+        y[i] = gr.new(rhs[i] - sum(low[i, k] * y[k] for k in range(i)), f"_y{tag}")
+    inv = [gr.new(1 / d[i], f"_iD{tag}") for i in range(n)] if tag == "_inv" else None
+    x = [None] * n
+    for i in reversed(range(n)):
+        scaled = y[i] * inv[i] if inv else y[i] / d[i]
+        x[i] = gr.new(scaled - sum(low[k, i] * x[k] for k in range(i + 1, n)), f"_x{tag}")
+    return x
+
+
+def derivatives(gr: Graph, ch: rec.Chain, q, qd, qdd, tau, f_r, fr, dfr, g0):
+    """(dtau_dq, dtau_dqd, dqdd_dq, dqdd_dqd, dqdd_dtau, pivots) as n x n matrices over
+    ``gr``; ``fr`` the friction f(qd), ``dfr`` its diagonal derivative."""
+    n = len(ch.joints)
+    b = rec.Builder(gr)
+    # inverse dynamics: partials of the Newton-Euler graph (friction added after)
+    tau_ne = rec.rnea(b, ch, q, qd, qdd, g0, f_r)
+    _seed_trig(b, q)
+    dtau_dq = sp.Matrix(n, n, lambda i, k: gr.diff(sp.sympify(tau_ne[i]), q[k]))
+    dtau_dqd = sp.Matrix(n, n, lambda i, k: gr.diff(sp.sympify(tau_ne[i]), qd[k])
+                         + (dfr[i] if i == k else 0))
+    # forward dynamics: qdd by LDL^T of H, then the Newton-Euler graph at placeholders
+    h = rec.crba(b, ch, q)
+    low, piv = ldl(gr, h, "_fd")
+    bias = sp.Matrix(rec.rnea(b, ch, q, qd, [0] * n, g0, f_r)) + fr
+    acc = solve(gr, low, piv, list(b.vec(sp.Matrix(tau) - bias)), "_fd")
+    held = [_sym(f"qdd_held_{i}") for i in range(n)]
+    tau_h = rec.rnea(b, ch, q, qd, held, g0, f_r)
+    _seed_trig(b, q)
+    put = dict(zip(held, acc))
+
+    def at_fd(e):
+        return gr.new(sp.sympify(e).xreplace(put), "_h")
+
+    d_q = [[at_fd(gr.diff(sp.sympify(tau_h[i]), q[k])) for i in range(n)] for k in range(n)]
+    d_qd = [[at_fd(gr.diff(sp.sympify(tau_h[i]), qd[k]) + (dfr[i] if i == k else 0))
+             for i in range(n)] for k in range(n)]
+    # every local that holds a placeholder is rewritten in place (they follow acc)
+    gr.locals = [(s, e.xreplace(put) if e.free_symbols & set(held) else e)
+                 for s, e in gr.locals]
+    cols_q = [solve(gr, low, piv, col, "_dq") for col in d_q]
+    cols_qd = [solve(gr, low, piv, col, "_dqd") for col in d_qd]
+    cols_tau = [solve(gr, low, piv, [1 if i == k else 0 for i in range(n)], "_inv")
+                for k in range(n)]
+
+    def mat(cols, sign=1):
+        return sp.Matrix(n, n, lambda i, k: sign * cols[k][i])
+
+    return dtau_dq, dtau_dqd, mat(cols_q, -1), mat(cols_qd, -1), mat(cols_tau), piv
