@@ -32,6 +32,29 @@ def cmd_check(args) -> int:
     return 0
 
 
+def cmd_add_model(args) -> int:
+    """Register a URDF robot as a model (derivations/urdf_models.toml, a copy of the URDF in
+    derivations/urdf/); `hapgen regenerate --model NAME` then derives and emits it."""
+    from derivations import urdf_model, urdf_robot
+    if args.name in models.MODELS and args.name not in models.urdf_models():
+        print(f"add-model: {args.name!r} is a built-in model", file=sys.stderr)
+        return 2
+    try:
+        uc = urdf_model.register(args.name, args.urdf, args.tip, folded=not args.no_folded,
+                                 derivatives=not args.no_derivatives)
+    except urdf_robot.URDFError as err:
+        print(f"add-model: {err}", file=sys.stderr)
+        return 2
+    print(f"{args.name}: {uc.n} joints ({', '.join(f'{j} {k}' for j, k in zip(uc.joint_names, uc.kinds))}), "
+          f"tip {uc.tip}")
+    for note in uc.snapped + [f"merged {m}" for m in uc.merged] + [f"locked at 0: {j}" for j in uc.locked]:
+        print(f"  {note}")
+    names = [args.name] + ([] if args.no_folded else [f"{args.name}_folded"])
+    print("registered in derivations/urdf_models.toml; next: "
+          + " ".join(["hapgen regenerate"] + [f"--model {n}" for n in names]))
+    return 0
+
+
 def cmd_build(args) -> int:
     from . import handle
     t0 = time.perf_counter()
@@ -220,6 +243,14 @@ def main(argv=None) -> int:
                    help="also regenerate in a temporary directory and compare bytes")
     c.set_defaults(fn=cmd_check)
 
+    am = sub.add_parser("add-model", help="register a robot from its URDF as a model")
+    am.add_argument("name", help="model name (lower case, e.g. ur5)")
+    am.add_argument("--urdf", required=True, help="the URDF file (copied into derivations/urdf/)")
+    am.add_argument("--tip", help="the flange link (default: the end of the longest chain)")
+    am.add_argument("--no-folded", action="store_true", help="no NAME_folded variant")
+    am.add_argument("--no-derivatives", action="store_true",
+                    help="without the derivatives of the dynamics")
+    am.set_defaults(fn=cmd_add_model)
     b = sub.add_parser("build", help="build the generated C with CMake into build/")
     b.add_argument("--verbose", action="store_true")
     b.set_defaults(fn=cmd_build)

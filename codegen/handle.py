@@ -19,8 +19,10 @@ from .generate import load_spec
 from .paths import BUILD, GENERATED, ROOT
 
 
-def build(build_dir: Path = BUILD, build_type: str = "Release", quiet: bool = True) -> Path:
-    """Configure and build the CMake project (incremental); return the build directory."""
+def build(build_dir: Path = BUILD, build_type: str = "Release", quiet: bool = True,
+          targets: list[str] | None = None) -> Path:
+    """Configure and build the CMake project (incremental; only ``targets`` if given, e.g.
+    ["hapgen_ur5", "hapgen_ur5_casadi"]); return the build directory."""
     build_dir = Path(build_dir)
     generator = ["-G", "Ninja"] if shutil.which("ninja") else []
     if not shutil.which("cmake"):
@@ -29,7 +31,8 @@ def build(build_dir: Path = BUILD, build_type: str = "Release", quiet: bool = Tr
     if not (build_dir / "CMakeCache.txt").exists():
         subprocess.run(["cmake", "-S", str(ROOT), "-B", str(build_dir), *generator,
                         f"-DCMAKE_BUILD_TYPE={build_type}"], check=True, stdout=out)
-    subprocess.run(["cmake", "--build", str(build_dir)], check=True, stdout=out)
+    only = ["--target", *targets] if targets else []
+    subprocess.run(["cmake", "--build", str(build_dir), *only], check=True, stdout=out)
     return build_dir
 
 

@@ -30,9 +30,10 @@ class ModelEntry:
     module: str
     sources: tuple[str, ...]
     function: str = "derive"
+    args: tuple = ()
 
     def derive(self):
-        return getattr(importlib.import_module(self.module), self.function)()
+        return getattr(importlib.import_module(self.module), self.function)(*self.args)
 
     def all_sources(self) -> list[str]:
         return list(self.sources) + COMMON_SOURCES
@@ -48,6 +49,29 @@ MODELS = {
     "puma560_folded": ModelEntry("puma560_folded", "derivations.puma560", _ROBOT_SOURCES,
                                  "derive_folded"),
 }
+
+
+_URDF_SOURCES = ("derivations/urdf_robot.py", "derivations/urdf_model.py",
+                 "derivations/dynamics_derivatives.py", "derivations/dh_robot.py",
+                 "derivations/dh_recursive.py", "derivations/graph.py")
+
+
+def urdf_models() -> dict:
+    """The models of ``derivations/urdf_models.toml`` (``hapgen add-model``): NAME and, if
+    the entry says folded, NAME_folded; each depends on its copy of the URDF."""
+    from derivations import urdf_model
+    from .paths import ROOT
+    out = {}
+    for name, entry in urdf_model.registry().items():
+        sources = _URDF_SOURCES + (str(entry["urdf"].relative_to(ROOT)),)
+        out[name] = ModelEntry(name, "derivations.urdf_model", sources, "derive", (name,))
+        if entry["folded"]:
+            out[f"{name}_folded"] = ModelEntry(f"{name}_folded", "derivations.urdf_model",
+                                               sources, "derive", (name, True))
+    return out
+
+
+MODELS.update(urdf_models())
 
 
 def get(name: str) -> ModelEntry:

@@ -226,3 +226,40 @@ def derive(name: str, folded: bool = False):
     doc = (f"{uc.name} from its URDF ({Path(entry['urdf']).name}, tip {uc.tip}): kinematics, "
            f"recursive dynamics and their derivatives {what}.")
     return spec(uc, full, doc, entry["source"], folded=folded, derivatives=entry["derivatives"])
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def register(name: str, urdf, tip: str | None = None, folded: bool = True,
+             derivatives: bool = True) -> urdf_robot.URDFChain:
+    """Check that ``urdf`` reads as a chain (``urdf_robot.load``, which raises a URDFError
+    naming the element otherwise), copy it to ``derivations/urdf/<name>.urdf`` and enter it
+    in the registry (replacing an entry of the same name)."""
+    import re
+    import shutil
+    if not re.fullmatch(r"[a-z][a-z0-9_]*", name) or name.endswith("_folded"):
+        raise urdf_robot.URDFError(f"model name {name!r}: expected lower-case letters, digits "
+                                   "and _, starting with a letter, not ending in _folded")
+    uc = urdf_robot.load(urdf, tip)
+    URDF_DIR.mkdir(exist_ok=True)
+    copy = URDF_DIR / f"{name}.urdf"
+    if Path(urdf).resolve() != copy.resolve():
+        shutil.copyfile(urdf, copy)
+    entries = tomllib.loads(REGISTRY.read_text()) if REGISTRY.exists() else {}
+    entries[name] = {"urdf": f"derivations/urdf/{name}.urdf", "tip": uc.tip, "folded": folded,
+                     "source": entries.get(name, {}).get("source", str(Path(urdf).name)),
+                     "derivatives": derivatives}
+    lines = ["# URDF models (read by codegen/models.py; written by `hapgen add-model NAME "
+             "--urdf FILE`).",
+             "# urdf: the copy in this repository; tip: the flange link; folded: also emit "
+             "NAME_folded;", "# derivatives: also the derivatives of the dynamics.", ""]
+    for key, entry in entries.items():
+        lines.append(f"[{key}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in entry.items() if v is not None]
+        lines.append("")
+    REGISTRY.write_text("\n".join(lines))
+    return uc
