@@ -66,18 +66,27 @@ class PinocchioURDF:
         self.model, self.data = model, model.createData()
         self.flange = model.getFrameId(uc.tip)
         self.fr = friction_robot(uc)
+        self._nq = [model.joints[i].nq for i in range(1, model.njoints)]
+
+    def config(self, q):
+        """Pinocchio's configuration of joint positions q: (cos, sin) for a continuous
+        (unbounded) joint."""
+        out = []
+        for qi, nq in zip(np.asarray(q, float), self._nq):
+            out += [np.cos(qi), np.sin(qi)] if nq == 2 else [qi]
+        return np.array(out)
 
     def jacobian(self, q, frame=None):
         pin = self.pin
         frame = pin.ReferenceFrame.LOCAL if frame is None else frame
-        return pin.computeFrameJacobian(self.model, self.data, np.asarray(q, float),
+        return pin.computeFrameJacobian(self.model, self.data, self.config(q),
                                         self.flange, frame).copy()
 
     def _fext(self, q, f_r):
         """The flange's wrench on its environment as Pinocchio's external forces: the
         environment exerts -F_r on the tip body (joint n), at the flange frame."""
         pin = self.pin
-        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
+        pin.framesForwardKinematics(self.model, self.data, self.config(q))
         frame = self.model.frames[self.flange]
         fext = [pin.Force.Zero() for _ in range(self.model.njoints)]
         fext[frame.parentJoint] = -frame.placement.act(pin.Force(np.asarray(f_r, float)))
@@ -95,24 +104,27 @@ class PinocchioURDF:
     def call(self, function: str, *inputs) -> list[np.ndarray]:
         pin, m, d = self.pin, self.model, self.data
         x = [np.asarray(v, float).reshape(-1) for v in inputs]
-        q, n = x[0], self.uc.n
+        n = self.uc.n
+        if function in ("friction",):
+            return [peers.friction(self.fr, x[0])]
+        q_in, q = x[0], self.config(x[0])
         sym = (lambda a: np.triu(a) + np.triu(a, 1).T)
         if function == "inverse_dynamics":
             qd, qdd, f_r = x[1:]
-            return [pin.rnea(m, d, q, qd, qdd, self._fext(q, f_r)).copy()
+            return [pin.rnea(m, d, q, qd, qdd, self._fext(q_in, f_r)).copy()
                     + peers.friction(self.fr, qd)]
         if function == "forward_dynamics":
             qd, tau, f_r = x[1:]
             return [pin.aba(m, d, q, qd, tau - peers.friction(self.fr, qd),
-                            self._fext(q, f_r)).copy()]
+                            self._fext(q_in, f_r)).copy()]
         if function == "inverse_dynamics_derivatives":
             qd, qdd, f_r = x[1:]
-            pin.computeRNEADerivatives(m, d, q, qd, qdd, self._fext(q, f_r))
+            pin.computeRNEADerivatives(m, d, q, qd, qdd, self._fext(q_in, f_r))
             return [d.dtau_dq.copy(), d.dtau_dv.copy() + self._dfriction(qd)]
         if function == "forward_dynamics_derivatives":
             qd, tau, f_r = x[1:]
             pin.computeABADerivatives(m, d, q, qd, tau - peers.friction(self.fr, qd),
-                                      self._fext(q, f_r))
+                                      self._fext(q_in, f_r))
             minv = sym(d.Minv)
             return [d.ddq_dq.copy(), d.ddq_dv.copy() - minv @ self._dfriction(qd), minv]
         if function == "inertia":
@@ -127,14 +139,12 @@ class PinocchioURDF:
             finally:
                 m.gravity.linear = g
         if function == "jacobian":
-            return [self.jacobian(q)]
+            return [self.jacobian(q_in)]
         if function == "jacobian_base":
-            return [self.jacobian(q, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)]
+            return [self.jacobian(q_in, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)]
         if function == "fkine":
             pin.framesForwardKinematics(m, d, q)
             return [d.oMf[self.flange].homogeneous.copy()]
-        if function == "friction":
-            return [peers.friction(self.fr, x[0])]
         raise KeyError(f"function {function!r}: no Pinocchio counterpart")
 
 

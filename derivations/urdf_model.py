@@ -210,7 +210,7 @@ def registry() -> dict:
     data = tomllib.loads(REGISTRY.read_text())
     out = {}
     for name, entry in data.items():
-        urdf = HERE.parent / entry["urdf"]
+        urdf = HERE.parent / entry["urdf"]          # relative to the repository (or absolute)
         out[name] = {"urdf": urdf, "tip": entry.get("tip"), "folded": entry.get("folded", True),
                      "source": entry.get("source", str(entry["urdf"])),
                      "derivatives": entry.get("derivatives", True)}
@@ -250,7 +250,9 @@ def register(name: str, urdf, tip: str | None = None, folded: bool = True,
     if Path(urdf).resolve() != copy.resolve():
         shutil.copyfile(urdf, copy)
     entries = tomllib.loads(REGISTRY.read_text()) if REGISTRY.exists() else {}
-    entries[name] = {"urdf": f"derivations/urdf/{name}.urdf", "tip": uc.tip, "folded": folded,
+    root = HERE.parent
+    where = copy.relative_to(root) if copy.resolve().is_relative_to(root) else copy
+    entries[name] = {"urdf": str(where), "tip": uc.tip, "folded": folded,
                      "source": entries.get(name, {}).get("source", str(Path(urdf).name)),
                      "derivatives": derivatives}
     lines = ["# URDF models (read by codegen/models.py; written by `hapgen add-model NAME "

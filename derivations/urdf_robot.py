@@ -22,8 +22,9 @@ is decided here:
 * friction: <dynamics damping> as viscous (both directions), <dynamics friction> as the
   Coulomb level (+ and -); zero (and then structurally absent) where not given.
 
-Refused, with the element named: a missing or non-positive-definite inertia of a moving
-body, a negative mass, a closed loop (a link with two parent joints, or no root), a
+Refused, with the element named: a moving body without inertia (no <inertial>, or zero
+mass and inertia), an inertia that is not positive semi-definite (the triangle inequality is
+not required: lumped tables like the PUMA's break it), a negative mass, a closed loop (a link with two parent joints, or no root), a
 floating base (floating or planar joints), an unsupported joint type (and mimic joints).
 SI units throughout (m, rad, kg, kg m^2).
 """
@@ -238,22 +239,21 @@ def load(path, tip: str | None = None, snap: float = SNAP) -> URDFChain:
             raise URDFError(f"{where}: mass {m} kg is not >= 0")
         if not np.all(np.isfinite(ic)) or np.max(np.abs(ic - ic.T)) > 0:
             raise URDFError(f"{where}: inertia is not a finite symmetric matrix")
-        if m == 0 and np.any(ic != 0):
-            raise URDFError(f"{where}: a massless link with non-zero inertia")
-        if m > 0 and np.min(np.linalg.eigvalsh(ic)) <= 0:
+        eig = np.linalg.eigvalsh(ic)
+        if eig[0] < -1e-12 * max(eig[-1], 1e-300):
             raise URDFError(f"{where}: inertia about the centre of mass is not positive "
-                            f"definite (eigenvalues {np.linalg.eigvalsh(ic)})")
+                            f"semi-definite (eigenvalues {eig} kg m^2)")
         body.has_inertial = True
-        if m == 0:
+        if m == 0 and not np.any(ic):
             continue
         origin = np.eye(4) if inert.origin is None else np.asarray(inert.origin, float)
         ri = _snap(r @ origin[:3, :3], f"{where} origin", snapped)
         c = r @ origin[:3, 3] + p
         _add(body, m, c, ri @ ic @ ri.T)
     for k, (j, body) in enumerate(zip(chain_joints, bodies)):
-        if not body.has_inertial or body.mass <= 0:
+        if not body.has_inertial or (body.mass <= 0 and not np.any(body.inertia)):
             raise URDFError(f"joint {j.name!r} moves links {body.links} and none has an "
-                            "<inertial> with mass > 0: the dynamics need the inertia")
+                            "<inertial> with mass or inertia: the dynamics need them")
     b, rf, pf = frame[tip]
     dyn = [j.dynamics for j in chain_joints]
     return URDFChain(
@@ -265,17 +265,18 @@ def load(path, tip: str | None = None, snap: float = SNAP) -> URDFChain:
 
 
 def _add(body: Body, m, c, i_c):
-    """Merge a point-free rigid body (mass m at c, inertia i_c about c) into ``body``:
+    """Merge a rigid body (mass m at c, inertia i_c about c; m may be 0) into ``body``:
     the combined COM, and both inertias moved to it by the parallel-axis theorem."""
-    if body.mass == 0:
-        body.mass, body.com, body.inertia = m, np.array(c, float), np.array(i_c, float)
+    c = np.asarray(c, float)
+    if body.mass == 0 and not np.any(body.inertia):    # the first: its numbers as they are
+        body.mass, body.com, body.inertia = m, c, np.array(i_c, float)
         return
     total = body.mass + m
-    com = (body.mass * body.com + m * np.asarray(c)) / total
+    com = c if total == 0 else (body.mass * body.com + m * c) / total
 
     def steiner(mass, d):
         return mass * (float(d @ d) * np.eye(3) - np.outer(d, d))
 
     body.inertia = (body.inertia + steiner(body.mass, body.com - com)
-                    + i_c + steiner(m, np.asarray(c) - com))
+                    + np.asarray(i_c, float) + steiner(m, c - com))
     body.mass, body.com = total, com

@@ -5,4 +5,4 @@
 #
 
 # The models present in generated/; the top-level CMakeLists.txt builds each one.
-set(HAPGEN_MODELS dumbbell puma560 puma560_folded torus ur5 ur5_folded)
+set(HAPGEN_MODELS dumbbell panda panda_folded puma560 puma560_folded torus ur5 ur5_folded)
