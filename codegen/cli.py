@@ -128,7 +128,9 @@ def cmd_bench(args) -> int:
     from . import handle
     from .paths import BUILD, GENERATED
 
-    handle.build()
+    # only the requested models' targets (the URDF models' builds are large)
+    handle.build(targets=[t for m in args.model for t in (f"hapgen_{m}", f"hapgen_{m}_casadi",
+                                                           f"bench_{m}")] if args.model else None)
     out_dir = BUILD / "bench"
     out_dir.mkdir(parents=True, exist_ok=True)
     lines = ["| model | function | ours ns/call (min-max) | CasADi C ns/call (min-max) | "
@@ -162,6 +164,18 @@ def cmd_bench(args) -> int:
                    "in one harness, interleaved; Pinocchio C++; ns per call (median of 15 "
                    "batches), one seeded domain point; ratio > 1: the peer is faster.\n\n"
                    + bench_table(rows, ours_ops) + "\n")
+    urdf = [m for m in args.model or sorted(models.MODELS) if m in models.urdf_models()]
+    if urdf and not args.no_peers:
+        from .urdf_bench import bench_rows as urdf_rows
+        from .urdf_bench import table as urdf_table
+        rows = [r for m in urdf for r in urdf_rows(m, BUILD, args.reps)]
+        (out_dir / "urdf_peers.json").write_text(json.dumps(rows, indent=1) + "\n")
+        report += ("\nURDF models against their peers (codegen/urdf_bench.py): our C and the "
+                   "CasADi SX recursion (RNEA / CRBA / ABA, derivatives by CasADi's AD) in one "
+                   "harness, interleaved; Pinocchio C++ (rnea, crba, aba, computeRNEADerivatives, "
+                   "computeABADerivatives); median ns of 15 batches at one seeded state; errors: "
+                   "worst relative over 50 states against Pinocchio (Python) on the same URDF.\n\n"
+                   + urdf_table(rows) + "\n")
     (out_dir / "report.md").write_text(report)
     print(report + f"\n(written to {out_dir}/report.md and <model>.json)")
     return 0

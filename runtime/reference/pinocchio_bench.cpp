@@ -19,7 +19,12 @@
  * coriolis_vector (rnea at qdd = 0 on the model without gravity), gravity
  * (computeGeneralizedGravity), inertia (crba, lower triangle filled), forward_dynamics
  * (aba on tau - friction, the flange wrench as an external force), nonlinear_effects
- * (nonLinearEffects: C qd + g).
+ * (nonLinearEffects: C qd + g), inverse_dynamics_derivatives (computeRNEADerivatives with
+ * the flange wrench, friction's derivative added: dtau/dq then dtau/dqd) and
+ * forward_dynamics_derivatives (computeABADerivatives on tau - friction: dqdd/dq,
+ * dqdd/dqd with friction's derivative, Minv with its lower triangle filled), one after
+ * the other in the storage order of Pinocchio's Data (H column-major, the derivatives
+ * row-major).
  */
 #include <algorithm>
 #include <chrono>
@@ -31,8 +36,10 @@
 #include <string>
 #include <vector>
 
+#include "pinocchio/algorithm/aba-derivatives.hpp"
 #include "pinocchio/algorithm/aba.hpp"
 #include "pinocchio/algorithm/crba.hpp"
+#include "pinocchio/algorithm/rnea-derivatives.hpp"
 #include "pinocchio/algorithm/rnea.hpp"
 #include "pinocchio/multibody.hpp"
 
@@ -87,6 +94,15 @@ static void friction(const Robot &r, const Vec &qd, Vec &f) {
   }
 }
 
+static void dfriction(const Robot &r, const Vec &qd, Vec &df) {
+  for (int i = 0; i < qd.size(); ++i) {
+    const double t = std::tanh(qd(i) / r.v_s), sg = (qd(i) > 0) - (qd(i) < 0);
+    df(i) = (r.B_pos(i) + r.B_neg(i)) / 2 + (r.B_pos(i) - r.B_neg(i)) / 2 * sg
+            + (1 - t * t) / r.v_s * ((r.Tc_pos(i) - r.Tc_neg(i)) / 2
+                                     + (r.Tc_pos(i) + r.Tc_neg(i)) / 2 * sg);
+  }
+}
+
 int main(int argc, char **argv) {
   if (argc < 3) {
     std::fprintf(stderr, "usage: %s MODEL_FILE REPS < points\n", argv[0]);
@@ -106,7 +122,7 @@ int main(int argc, char **argv) {
     std::istringstream ls(line);
     std::string fn;
     if (!(ls >> fn)) continue;
-    Vec q(n), qd(n), x3(n), f(n), out;
+    Vec q(n), qd(n), x3(n), f(n), df(n), out;
     Eigen::Matrix<double, 6, 1> F_r;
     for (int i = 0; i < n; ++i) ls >> q(i);
     for (int i = 0; i < n; ++i) ls >> qd(i);
@@ -116,9 +132,11 @@ int main(int argc, char **argv) {
     pin::container::aligned_vector<pin::Force> fext(r.model.njoints, pin::Force::Zero());
     const Vec zero = Vec::Zero(n);
     static const char *names[] = {"inverse_dynamics", "coriolis_vector", "gravity", "inertia",
-                                  "forward_dynamics", "nonlinear_effects"};
+                                  "forward_dynamics", "nonlinear_effects",
+                                  "inverse_dynamics_derivatives",
+                                  "forward_dynamics_derivatives"};
     int which = -1;   // resolved once: no string compare inside the timed loop
-    for (int k = 0; k < 6; ++k)
+    for (int k = 0; k < 8; ++k)
       if (fn == names[k]) which = k;
     auto call = [&]() {
       if (which == 0) {
@@ -140,6 +158,26 @@ int main(int argc, char **argv) {
         out = pin::aba(r.model, data, q, qd, x3 - f, fext);
       } else if (which == 5) {
         out = pin::nonLinearEffects(r.model, data, q, qd);
+      } else if (which == 6) {
+        fext.back() = -r.flange.act(pin::Force(F_r));
+        pin::computeRNEADerivatives(r.model, data, q, qd, x3, fext);
+        dfriction(r, qd, df);
+        data.dtau_dv.diagonal() += df;
+        out.resize(2 * n * n);
+        out << Eigen::Map<const Vec>(data.dtau_dq.data(), n * n),
+            Eigen::Map<const Vec>(data.dtau_dv.data(), n * n);
+      } else if (which == 7) {
+        fext.back() = -r.flange.act(pin::Force(F_r));
+        friction(r, qd, f);
+        pin::computeABADerivatives(r.model, data, q, qd, x3 - f, fext);
+        data.Minv.triangularView<Eigen::StrictlyLower>() =
+            data.Minv.transpose().triangularView<Eigen::StrictlyLower>();
+        dfriction(r, qd, df);
+        data.ddq_dv.noalias() -= data.Minv * df.asDiagonal();
+        out.resize(3 * n * n);
+        out << Eigen::Map<const Vec>(data.ddq_dq.data(), n * n),
+            Eigen::Map<const Vec>(data.ddq_dv.data(), n * n),
+            Eigen::Map<const Vec>(data.Minv.data(), n * n);
       } else {
         return false;
       }
