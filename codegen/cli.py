@@ -76,13 +76,14 @@ def cmd_verify(args) -> int:
     if problems:
         print("warning: generated/ is stale; checking it as it is:\n  "
               + "\n  ".join(map(str, problems)), file=sys.stderr)
-    handle.build()
+    handle.build(targets=[t for m in args.model for t in (f"hapgen_{m}", f"hapgen_{m}_casadi")]
+                 if args.model else None)
     results = []
     if not args.no_symbolic:
         from derivations import recursive_identities, robot_identities
         results += (identities.torus_symbolic() + robot_identities.symbolic()
                     + recursive_identities.results())
-    for model in args.model or sorted(identities.CHECKS):
+    for model in args.model or sorted(identities.CHECKS):     # URDF models included
         for ev in handle.evaluators(model, rebuild=False):
             if args.backend and ev.name not in args.backend:
                 continue

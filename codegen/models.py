@@ -59,15 +59,22 @@ _URDF_SOURCES = ("derivations/urdf_robot.py", "derivations/urdf_model.py",
 def urdf_models() -> dict:
     """The models of ``derivations/urdf_models.toml`` (``hapgen add-model``): NAME and, if
     the entry says folded, NAME_folded; each depends on its copy of the URDF."""
-    from derivations import urdf_model
+    import functools
+
+    from derivations import derivative_identities, identities, urdf_model
     from .paths import ROOT
     out = {}
     for name, entry in urdf_model.registry().items():
-        sources = _URDF_SOURCES + (str(entry["urdf"].relative_to(ROOT)),)
+        sources = _URDF_SOURCES + ("derivations/derivative_identities.py",
+                                   str(entry["urdf"].relative_to(ROOT)))
         out[name] = ModelEntry(name, "derivations.urdf_model", sources, "derive", (name,))
         if entry["folded"]:
             out[f"{name}_folded"] = ModelEntry(f"{name}_folded", "derivations.urdf_model",
                                                sources, "derive", (name, True))
+        # their identity checks (the gate of `hapgen regenerate`, `hapgen verify`)
+        for model in ((name, f"{name}_folded") if entry["folded"] else (name,)):
+            identities.CHECKS.setdefault(model, functools.partial(
+                derivative_identities.checks_of, name))
     return out
 
 

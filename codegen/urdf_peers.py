@@ -34,6 +34,18 @@ def friction_robot(uc, params: dict | None = None):
         friction_velocity=p.get("v_s", 1e-3))
 
 
+def friction_derivative(fr, qd) -> np.ndarray:
+    """diag(d f_i / d qd_i) of ``peers.friction`` for ``fr`` (viscous_pos, ..., as a
+    DHRobot has them); at qd = 0 the mean of both sides."""
+    qd = np.asarray(qd, float)
+    t = np.tanh(qd / fr.friction_velocity)
+    sg = np.sign(qd)
+    bp, bn = np.array(fr.viscous_pos), np.array(fr.viscous_neg)
+    tp, tn = np.array(fr.coulomb_pos), np.array(fr.coulomb_neg)
+    return np.diag((bp + bn) / 2 + (bp - bn) / 2 * sg + (1 - t**2) / fr.friction_velocity
+                   * ((tp - tn) / 2 + (tp + tn) / 2 * sg))
+
+
 def _snap(r):
     r = np.array(r, float)
     for target in (0.0, 1.0, -1.0):
@@ -93,13 +105,7 @@ class PinocchioURDF:
         return fext
 
     def _dfriction(self, qd):
-        fr, qd = self.fr, np.asarray(qd, float)
-        t = np.tanh(qd / fr.friction_velocity)
-        sg = np.sign(qd)
-        bp, bn = np.array(fr.viscous_pos), np.array(fr.viscous_neg)
-        tp, tn = np.array(fr.coulomb_pos), np.array(fr.coulomb_neg)
-        return np.diag((bp + bn) / 2 + (bp - bn) / 2 * sg + (1 - t**2) / fr.friction_velocity
-                       * ((tp - tn) / 2 + (tp + tn) / 2 * sg))
+        return friction_derivative(self.fr, qd)
 
     def call(self, function: str, *inputs) -> list[np.ndarray]:
         pin, m, d = self.pin, self.model, self.data

@@ -46,12 +46,12 @@ DERIVATIVE_IDENTITIES = [
 ]
 
 
-def checks(spec):
-    """(identities, sampler) for a URDF robot spec: the robot identities, and the
-    derivative ones where the spec has the derivative functions."""
-    n = spec.function("inertia").inputs[0].size
-    names = {f.name for f in spec.functions}
-    ids = list(IDENTITIES)
-    if "forward_dynamics_derivatives" in names:
-        ids += DERIVATIVE_IDENTITIES
+def checks_of(name: str):
+    """(identities, sampler) of the URDF model ``name`` (the key of
+    ``derivations/urdf_models.toml``): the robot identities at states of its size, and the
+    derivative ones where the model has the derivative functions."""
+    from . import urdf_model, urdf_robot
+    entry = urdf_model.registry()[name]
+    n = urdf_robot.load(entry["urdf"], entry["tip"]).n
+    ids = list(IDENTITIES) + (DERIVATIVE_IDENTITIES if entry["derivatives"] else [])
     return ids, lambda n_points, seed: samples(n_points, seed, n=n)

@@ -292,7 +292,7 @@ def spec_params(robot: DHRobot, folded: bool = False) -> list[Param]:
 
 
 def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = False,
-               form: str = "recursive", forward: str = "ldl"):
+               form: str = "recursive", forward: str = "ldl", derivatives: bool = False):
     """Every function of (3.1)-(3.5) for ``robot`` as a ModelSpec.
 
     ``form``: "recursive" (what is emitted: Newton-Euler, composite rigid bodies and the
@@ -302,7 +302,9 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
     forward dynamics, LDL^T of the composite-rigid-body H with the Newton-Euler bias, or
     the articulated-body algorithm.  ``folded``: substitute the numbers of every parameter
     except g0 and v_s (which stay in the struct so that gravity can be turned off and the
-    friction step tuned)."""
+    friction step tuned).  ``derivatives`` (recursive form): also
+    ``inverse_dynamics_derivatives`` and ``forward_dynamics_derivatives``
+    (``dynamics_derivatives``)."""
     from . import dh_recursive as rec
     from .spec import Argument, FunctionSpec, ModelSpec, Output
 
@@ -370,7 +372,16 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
     functions = chain_functions(gr, form, (q_arg, qd_arg, qdd_arg, tau_arg, f_arg), t06, j0,
                                 jrr, jdot_qd, hr, c_mat, cq, hdot, g, pe, fr, tau_id, qdd_fd,
                                 pivots, fd_doc)
-    _add_guards(functions, spec_ps, {"forward_dynamics": pivots}, gr)
+    guard_pivots = {"forward_dynamics": pivots}
+    if derivatives:
+        if form != "recursive":
+            raise ValueError("derivatives: only with form='recursive'")
+        from . import dynamics_derivatives
+        extra, piv = dynamics_derivatives.function_specs(
+            gr, ch, (q_arg, qd_arg, qdd_arg, tau_arg, f_arg), fr, numbers)
+        functions += extra
+        guard_pivots["forward_dynamics_derivatives"] = piv
+    _add_guards(functions, spec_ps, guard_pivots, gr)
     return ModelSpec(name=name, doc=doc, source=source, params=spec_ps, functions=functions)
 
 

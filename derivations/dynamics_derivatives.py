@@ -117,3 +117,39 @@ def derivatives(gr: Graph, ch: rec.Chain, q, qd, qdd, tau, f_r, fr, dfr, g0):
         return sp.Matrix(n, n, lambda i, k: sign * cols[k][i])
 
     return dtau_dq, dtau_dqd, mat(cols_q, -1), mat(cols_qd, -1), mat(cols_tau), piv
+
+
+def function_specs(gr: Graph, ch: rec.Chain, args, fr, values: dict):
+    """The FunctionSpecs ``inverse_dynamics_derivatives`` and ``forward_dynamics_derivatives``
+    of the chain ``ch`` on ``gr`` (``args``: the q, qd, qdd, tau, F_r Arguments; ``fr`` the
+    friction; ``values`` the numbers substituted for parameters), and the pivots of the
+    factorisation for the H guard."""
+    from .spec import FunctionSpec, Output
+    q_arg, qd_arg, qdd_arg, tau_arg, f_arg = args
+    q, qd, qdd, tau, f_r = (a.symbols for a in args)
+    n, g0 = len(q), _sym("g0")
+    dfr = friction_derivative(n, qd, values)
+    (dq, dqd, fq, fqd, finv,
+     piv) = derivatives(gr, ch, q, qd, qdd, tau, f_r, fr, dfr, g0)
+
+    def uses(*mats):
+        return gr.needed([e for m in mats for e in m])
+
+    functions = [
+        FunctionSpec("inverse_dynamics_derivatives", "Partial derivatives of the inverse "
+                     "dynamics tau(q, qd, qdd, F_r) by forward-mode differentiation of the "
+                     "Newton-Euler graph (dtau/dqdd = H).", "(3.5)",
+                     [q_arg, qd_arg, qdd_arg, f_arg],
+                     [Output.from_matrix("dtau_dq", dq, "N m/rad", "nxn, [i, k] = dtau_i/dq_k"),
+                      Output.from_matrix("dtau_dqd", dqd, "N m s/rad", "nxn")],
+                     locals=uses(dq, dqd)),
+        FunctionSpec("forward_dynamics_derivatives", "Partial derivatives of the forward "
+                     "dynamics qdd(q, qd, tau, F_r): -H^-1 dtau/dq and -H^-1 dtau/dqd at "
+                     "qdd = FD, and H^-1 (LDL^T of the composite-rigid-body H).", "(3.5)",
+                     [q_arg, qd_arg, tau_arg, f_arg],
+                     [Output.from_matrix("dqdd_dq", fq, "1/s^2", "nxn, [i, k] = dqdd_i/dq_k"),
+                      Output.from_matrix("dqdd_dqd", fqd, "1/s", "nxn"),
+                      Output.from_matrix("dqdd_dtau", finv, "1/(kg m^2)", "nxn, H^-1")],
+                     locals=uses(fq, fqd, finv, piv)),
+    ]
+    return functions, piv

@@ -305,13 +305,6 @@ def torus_symbolic(null_space_filter=None) -> list[Result]:
 def check_model(name: str, spec, backend: str = "sympy", evaluator=None,
                 n_points: int = 200, seed: int = 20001) -> list[Result]:
     """Numeric identity checks of model ``name`` through one evaluator."""
-    if name not in CHECKS and "inertia" in {f.name for f in spec.functions}:
-        from . import derivative_identities         # a URDF robot: checks sized by its spec
-        identities_, sampler = derivative_identities.checks(spec)
-        if evaluator is None:
-            from codegen.evaluate import SympyEvaluator
-            evaluator = SympyEvaluator(spec)
-        return run_numeric(identities_, evaluator, sampler(n_points, seed))
     if name not in CHECKS:
         raise KeyError(f"no identity checks registered for model {name!r}")
     if evaluator is None:

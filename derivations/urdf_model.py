@@ -30,7 +30,6 @@ REGISTRY = HERE / "urdf_models.toml"
 URDF_DIR = HERE / "urdf"
 AXES = "xyz"
 INERTIA = dh_robot.INERTIA
-DERIVATIVES = ("inverse_dynamics_derivatives", "forward_dynamics_derivatives")
 
 
 def _sym(name):
@@ -168,30 +167,9 @@ def spec(uc, name: str, doc: str, source: str, folded: bool = False,
                                          tau_id, qdd_fd, pivots, fd_doc)
     guard_pivots = {"forward_dynamics": pivots}
     if derivatives:
-        dfr = dynamics_derivatives.friction_derivative(n, qd, values)
-        (dq, dqd, fq, fqd, finv,
-         piv) = dynamics_derivatives.derivatives(gr, ch, q, qd, qdd, tau, f_r, fr, dfr, g0)
-
-        def uses(*mats):
-            return gr.needed([e for m in mats for e in m])
-
-        functions += [
-            FunctionSpec("inverse_dynamics_derivatives", "Partial derivatives of the inverse "
-                         "dynamics tau(q, qd, qdd, F_r) by forward-mode differentiation of the "
-                         "Newton-Euler graph (dtau/dqdd = H).", "(3.5)",
-                         [q_arg, qd_arg, qdd_arg, f_arg],
-                         [Output.from_matrix("dtau_dq", dq, "N m/rad", "nxn, [i, k] = dtau_i/dq_k"),
-                          Output.from_matrix("dtau_dqd", dqd, "N m s/rad", "nxn")],
-                         locals=uses(dq, dqd)),
-            FunctionSpec("forward_dynamics_derivatives", "Partial derivatives of the forward "
-                         "dynamics qdd(q, qd, tau, F_r): -H^-1 dtau/dq and -H^-1 dtau/dqd at "
-                         "qdd = FD, and H^-1 (LDL^T of the composite-rigid-body H).", "(3.5)",
-                         [q_arg, qd_arg, tau_arg, f_arg],
-                         [Output.from_matrix("dqdd_dq", fq, "1/s^2", "nxn, [i, k] = dqdd_i/dq_k"),
-                          Output.from_matrix("dqdd_dqd", fqd, "1/s", "nxn"),
-                          Output.from_matrix("dqdd_dtau", finv, "1/(kg m^2)", "nxn, H^-1")],
-                         locals=uses(fq, fqd, finv, piv)),
-        ]
+        extra, piv = dynamics_derivatives.function_specs(
+            gr, ch, (q_arg, qd_arg, qdd_arg, tau_arg, f_arg), fr, values)
+        functions += extra
         guard_pivots["forward_dynamics_derivatives"] = piv
     dh_robot._add_guards(functions, spec_ps, guard_pivots, gr)
     notes = uc.snapped + [f"merged: {m}" for m in uc.merged] + [f"locked at 0: {j}"

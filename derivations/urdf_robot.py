@@ -250,7 +250,7 @@ def load(path, tip: str | None = None, snap: float = SNAP) -> URDFChain:
         ri = _snap(r @ origin[:3, :3], f"{where} origin", snapped)
         c = r @ origin[:3, 3] + p
         _add(body, m, c, ri @ ic @ ri.T)
-    for k, (j, body) in enumerate(zip(chain_joints, bodies)):
+    for j, body in zip(chain_joints, bodies):
         if not body.has_inertial or (body.mass <= 0 and not np.any(body.inertia)):
             raise URDFError(f"joint {j.name!r} moves links {body.links} and none has an "
                             "<inertial> with mass or inertia: the dynamics need them")

@@ -258,3 +258,28 @@ def test_add_model_command(tmp_path, monkeypatch, capsys):
     assert re.search(r"joint 'j1'.*floating", capsys.readouterr().err)
     assert "bad" not in urdf_model.registry()
     assert Path(urdf_model.REGISTRY).read_text().count("[arm]") == 1
+
+
+def test_puma_derivatives_option_matches_pinocchio():
+    """``robot_spec(..., derivatives=True)`` (off for the emitted PUMA: enabling it adds
+    functions, so every generated PUMA file changes) against Pinocchio's analytical
+    derivatives of the PUMA model of codegen/peers.py, armature and friction included."""
+    from codegen import peers
+    from derivations import dh_robot
+    dh = puma560.robot()
+    ev = SympyEvaluator(dh_robot.robot_spec(dh, "puma560_d", "test", "test", derivatives=True))
+    model = peers.pinocchio_model(dh)
+    data = model.createData()
+    worst_ = 0.0
+    for x in states(100, 23, 6):
+        q, qd, qdd, tau = x["q"], x["qd"], x["qdd"], x["tau"]
+        dq, dqd = ev.call("inverse_dynamics_derivatives", q, qd, qdd, np.zeros(6))
+        pin.computeRNEADerivatives(model, data, q, qd, qdd)
+        df = urdf_peers.friction_derivative(dh, qd)
+        worst_ = max(worst_, rel_err(dq, data.dtau_dq), rel_err(dqd, data.dtau_dv + df))
+        fq, fqd, finv = ev.call("forward_dynamics_derivatives", q, qd, tau, np.zeros(6))
+        pin.computeABADerivatives(model, data, q, qd, tau - peers.friction(dh, qd))
+        minv = np.triu(data.Minv) + np.triu(data.Minv, 1).T
+        worst_ = max(worst_, rel_err(fq, data.ddq_dq), rel_err(fqd, data.ddq_dv - minv @ df),
+                     rel_err(finv, minv))
+    assert worst_ <= BOUND
