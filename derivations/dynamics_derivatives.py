@@ -52,29 +52,30 @@ def friction_derivative(n: int, qd, numbers: dict) -> list:
 
 
 def ldl(gr: Graph, a: sp.Matrix, tag: str = ""):
-    """L (unit lower, as a matrix of locals) and the pivots D of a = L D L^T."""
+    """L (unit lower, as a matrix of locals), the pivots D of a = L D L^T and their
+    reciprocals (one division per pivot: the 3n + 1 solves then only multiply)."""
     n = a.rows
     low = sp.zeros(n, n)
-    d = [None] * n
+    d, inv = [None] * n, [None] * n
     for j in range(n):
         d[j] = gr.new(a[j, j] - sum(low[j, k] ** 2 * d[k] for k in range(j)), f"_D{tag}")
+        inv[j] = gr.new(1 / d[j], f"_iD{tag}")
         for i in range(j + 1, n):
             s = a[i, j] - sum(low[i, k] * low[j, k] * d[k] for k in range(j))
-            low[i, j] = 0 if s == 0 else gr.new(s / d[j], f"_L{tag}")
-    return low, d
+            low[i, j] = 0 if s == 0 else gr.new(s * inv[j], f"_L{tag}")
+    return low, d, inv
 
 
-def solve(gr: Graph, low, d, rhs, tag: str = "") -> list:
-    """x with L D L^T x = rhs (zeros in rhs are skipped)."""
-    n = len(d)
+def solve(gr: Graph, low, inv, rhs, tag: str = "") -> list:
+    """x with L D L^T x = rhs, ``inv`` = 1/D (zeros in rhs are skipped)."""
+    n = len(inv)
     y = [None] * n
     for i in range(n):
         y[i] = gr.new(rhs[i] - sum(low[i, k] * y[k] for k in range(i)), f"_y{tag}")
-    inv = [gr.new(1 / d[i], f"_iD{tag}") for i in range(n)] if tag == "_inv" else None
     x = [None] * n
     for i in reversed(range(n)):
-        scaled = y[i] * inv[i] if inv else y[i] / d[i]
-        x[i] = gr.new(scaled - sum(low[k, i] * x[k] for k in range(i + 1, n)), f"_x{tag}")
+        x[i] = gr.new(y[i] * inv[i] - sum(low[k, i] * x[k] for k in range(i + 1, n)),
+                      f"_x{tag}")
     return x
 
 
@@ -91,9 +92,9 @@ def derivatives(gr: Graph, ch: rec.Chain, q, qd, qdd, tau, f_r, fr, dfr, g0):
                          + (dfr[i] if i == k else 0))
     # forward dynamics: qdd by LDL^T of H, then the Newton-Euler graph at placeholders
     h = rec.crba(b, ch, q)
-    low, piv = ldl(gr, h, "_fd")
+    low, piv, inv = ldl(gr, h, "_fd")
     bias = sp.Matrix(rec.rnea(b, ch, q, qd, [0] * n, g0, f_r)) + fr
-    acc = solve(gr, low, piv, list(b.vec(sp.Matrix(tau) - bias)), "_fd")
+    acc = solve(gr, low, inv, list(b.vec(sp.Matrix(tau) - bias)), "_fd")
     held = [_sym(f"qdd_held_{i}") for i in range(n)]
     tau_h = rec.rnea(b, ch, q, qd, held, g0, f_r)
     _seed_trig(b, q)
@@ -108,9 +109,9 @@ def derivatives(gr: Graph, ch: rec.Chain, q, qd, qdd, tau, f_r, fr, dfr, g0):
     # every local that holds a placeholder is rewritten in place (they follow acc)
     gr.locals = [(s, e.xreplace(put) if e.free_symbols & set(held) else e)
                  for s, e in gr.locals]
-    cols_q = [solve(gr, low, piv, col, "_dq") for col in d_q]
-    cols_qd = [solve(gr, low, piv, col, "_dqd") for col in d_qd]
-    cols_tau = [solve(gr, low, piv, [1 if i == k else 0 for i in range(n)], "_inv")
+    cols_q = [solve(gr, low, inv, col, "_dq") for col in d_q]
+    cols_qd = [solve(gr, low, inv, col, "_dqd") for col in d_qd]
+    cols_tau = [solve(gr, low, inv, [1 if i == k else 0 for i in range(n)], "_inv")
                 for k in range(n)]
 
     def mat(cols, sign=1):
