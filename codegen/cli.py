@@ -81,6 +81,29 @@ def cmd_check(args) -> int:
     return 0
 
 
+def cmd_add_model(args) -> int:
+    """Register a URDF robot as a model (derivations/urdf_models.toml, a copy of the URDF in
+    derivations/urdf/); `hapgen regenerate --model NAME` then derives and emits it."""
+    from derivations import urdf_model, urdf_robot
+    if args.name in models.MODELS and args.name not in models.urdf_models():
+        print(f"add-model: {args.name!r} is a built-in model", file=sys.stderr)
+        return 2
+    try:
+        uc = urdf_model.register(args.name, args.urdf, args.tip, folded=not args.no_folded,
+                                 derivatives=not args.no_derivatives)
+    except urdf_robot.URDFError as err:
+        print(f"add-model: {err}", file=sys.stderr)
+        return 2
+    print(f"{args.name}: {uc.n} joints ({', '.join(f'{j} {k}' for j, k in zip(uc.joint_names, uc.kinds))}), "
+          f"tip {uc.tip}")
+    for note in uc.snapped + [f"merged {m}" for m in uc.merged] + [f"locked at 0: {j}" for j in uc.locked]:
+        print(f"  {note}")
+    names = [args.name] + ([] if args.no_folded else [f"{args.name}_folded"])
+    print("registered in derivations/urdf_models.toml; next: "
+          + " ".join(["hapgen regenerate"] + [f"--model {n}" for n in names]))
+    return 0
+
+
 def cmd_build(args) -> int:
     from . import handle
     stale_gate(args.allow_stale, "hapgen build")
@@ -103,13 +126,14 @@ def cmd_verify(args) -> int:
     if problems:
         print("warning: generated/ is stale; checking it as it is:\n  "
               + "\n  ".join(map(str, problems)), file=sys.stderr)
-    handle.build()
+    handle.build(targets=[t for m in args.model for t in (f"hapgen_{m}", f"hapgen_{m}_casadi")]
+                 if args.model else None)
     results = []
     if not args.no_symbolic:
         from derivations import recursive_identities, robot_identities
         results += (identities.torus_symbolic() + robot_identities.symbolic()
                     + recursive_identities.results())
-    for model in args.model or sorted(identities.CHECKS):
+    for model in args.model or sorted(identities.CHECKS):     # URDF models included
         for ev in handle.evaluators(model, rebuild=False):
             if args.backend and ev.name not in args.backend:
                 continue
@@ -158,7 +182,9 @@ def cmd_bench(args) -> int:
     from . import handle
     from .paths import BUILD, GENERATED
 
-    handle.build()
+    # only the requested models' targets (the URDF models' builds are large)
+    handle.build(targets=[t for m in args.model for t in (f"hapgen_{m}", f"hapgen_{m}_casadi",
+                                                           f"bench_{m}")] if args.model else None)
     out_dir = BUILD / "bench"
     out_dir.mkdir(parents=True, exist_ok=True)
     lines = ["| model | function | ours ns/call (min-max) | CasADi C ns/call (min-max) | "
@@ -192,6 +218,18 @@ def cmd_bench(args) -> int:
                    "in one harness, interleaved; Pinocchio C++; ns per call (median of 15 "
                    "batches), one seeded domain point; ratio > 1: the peer is faster.\n\n"
                    + bench_table(rows, ours_ops) + "\n")
+    urdf = [m for m in args.model or sorted(models.MODELS) if m in models.urdf_models()]
+    if urdf and not args.no_peers:
+        from .urdf_bench import bench_rows as urdf_rows
+        from .urdf_bench import table as urdf_table
+        rows = [r for m in urdf for r in urdf_rows(m, BUILD, args.reps)]
+        (out_dir / "urdf_peers.json").write_text(json.dumps(rows, indent=1) + "\n")
+        report += ("\nURDF models against their peers (codegen/urdf_bench.py): our C and the "
+                   "CasADi SX recursion (RNEA / CRBA / ABA, derivatives by CasADi's AD) in one "
+                   "harness, interleaved; Pinocchio C++ (rnea, crba, aba, computeRNEADerivatives, "
+                   "computeABADerivatives); median ns of 15 batches at one seeded state; errors: "
+                   "worst relative over 50 states against Pinocchio (Python) on the same URDF.\n\n"
+                   + urdf_table(rows) + "\n")
     (out_dir / "report.md").write_text(report)
     print(report + f"\n(written to {out_dir}/report.md and <model>.json)")
     return 0
@@ -277,6 +315,14 @@ def main(argv=None) -> int:
                    help="also regenerate in a temporary directory and compare bytes")
     c.set_defaults(fn=cmd_check)
 
+    am = sub.add_parser("add-model", help="register a robot from its URDF as a model")
+    am.add_argument("name", help="model name (lower case, e.g. ur5)")
+    am.add_argument("--urdf", required=True, help="the URDF file (copied into derivations/urdf/)")
+    am.add_argument("--tip", help="the flange link (default: the end of the longest chain)")
+    am.add_argument("--no-folded", action="store_true", help="no NAME_folded variant")
+    am.add_argument("--no-derivatives", action="store_true",
+                    help="without the derivatives of the dynamics")
+    am.set_defaults(fn=cmd_add_model)
     b = sub.add_parser("build", help="build the generated C with CMake into build/")
     b.add_argument("--verbose", action="store_true")
     b.add_argument("--allow-stale", action="store_true",

@@ -292,7 +292,7 @@ def spec_params(robot: DHRobot, folded: bool = False) -> list[Param]:
 
 
 def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = False,
-               form: str = "recursive", forward: str = "ldl"):
+               form: str = "recursive", forward: str = "ldl", derivatives: bool = False):
     """Every function of (3.1)-(3.5) for ``robot`` as a ModelSpec.
 
     ``form``: "recursive" (what is emitted: Newton-Euler, composite rigid bodies and the
@@ -302,7 +302,9 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
     forward dynamics, LDL^T of the composite-rigid-body H with the Newton-Euler bias, or
     the articulated-body algorithm.  ``folded``: substitute the numbers of every parameter
     except g0 and v_s (which stay in the struct so that gravity can be turned off and the
-    friction step tuned)."""
+    friction step tuned).  ``derivatives`` (recursive form): also
+    ``inverse_dynamics_derivatives`` and ``forward_dynamics_derivatives``
+    (``dynamics_derivatives``)."""
     from . import dh_recursive as rec
     from .spec import Argument, FunctionSpec, ModelSpec, Output
 
@@ -343,8 +345,7 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
     # functions of a model share their recursions' locals.
     gr = Graph("w")
     jrr = sp.Matrix(6, n, gr.add(list(jr)))
-    both = gr.add(list(t06) + list(jr))        # the pose function: one set of sin and cos
-    t_pose, j_pose = sp.Matrix(4, 4, both[:16]), sp.Matrix(6, n, both[16:])
+    pose = pose_on_graph(gr, t06, jr)
     if form == "lagrange":
         h = fx(mass_matrix(robot, q))
         g = fx(gravity_vector(robot, q))
@@ -366,25 +367,67 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
             jt.pos, jt.mass, jt.com = fx(jt.pos), fx(jt.mass), fx(jt.com)
             jt.inertia, jt.armature = fx(jt.inertia), fx(jt.armature)
         ch.flange_pos = fx(ch.flange_pos)
-        b = rec.Builder(gr)
-        hr = rec.crba(b, ch, q)
-        c_mat_dh = [hr.applyfunc(lambda e, v=v: gr.diff(e, v)) for v in q]
-        c_mat = christoffel(c_mat_dh, qd)
-        hdot = rec.time_derivative(b, hr, dict(zip(q, qd)))
-        cq = sp.Matrix(rec.rnea(b, ch, q, qd, zero, 0))
-        g = sp.Matrix(rec.gravity(b, ch, q, g0))
-        jdot_qd = rec.flange_acceleration(b, ch, q, qd)
-        tau_id = sp.Matrix(rec.rnea(b, ch, q, qd, qdd, g0, f_r)) + fr
-        if forward == "ldl":
-            bias = sp.Matrix(rec.rnea(b, ch, q, qd, zero, g0, f_r)) + fr
-            rhs = b.vec(sp.Matrix(tau) - bias)
-            qdd_fd, pivots = gr.spd_solve(hr, rhs)
-            fd_doc = ("by an unrolled LDL^T factorisation of the composite-rigid-body H with "
-                      "the Newton-Euler bias")
-        else:
-            qdd_list, pivots = rec.aba(b, ch, q, qd, list(b.vec(sp.Matrix(tau) - fr)), g0, f_r)
-            qdd_fd = sp.Matrix(qdd_list)
-            fd_doc = "by the articulated-body algorithm"
+        (hr, c_mat, hdot, cq, g, jdot_qd, tau_id, qdd_fd, pivots,
+         fd_doc) = recursive_dynamics(gr, ch, q, qd, qdd, tau, f_r, fr, forward)
+
+    functions = chain_functions(gr, form, (q_arg, qd_arg, qdd_arg, tau_arg, f_arg), t06, j0,
+                                jrr, jdot_qd, hr, c_mat, cq, hdot, g, pe, fr, tau_id, qdd_fd,
+                                pivots, fd_doc, pose)
+    guard_pivots = {"forward_dynamics": pivots}
+    if derivatives:
+        if form != "recursive":
+            raise ValueError("derivatives: only with form='recursive'")
+        from . import dynamics_derivatives
+        extra, piv = dynamics_derivatives.function_specs(
+            gr, ch, (q_arg, qd_arg, qdd_arg, tau_arg, f_arg), fr, numbers)
+        functions += extra
+        guard_pivots["forward_dynamics_derivatives"] = piv
+    _add_guards(functions, spec_ps, guard_pivots, gr)
+    return ModelSpec(name=name, doc=doc, source=source, params=spec_ps, functions=functions)
+
+
+def recursive_dynamics(gr: Graph, ch, q, qd, qdd, tau, f_r, fr, forward: str = "ldl"):
+    """The recursive forms on the graph ``gr`` for the joint-frame chain ``ch``
+    (``dh_recursive.Chain``): H, C, Hdot, C qd, g, Jdot_r qd, inverse dynamics with the
+    friction ``fr``, forward dynamics (``forward``: "ldl" or "aba"), its pivots and how."""
+    from . import dh_recursive as rec
+    n, g0, zero = len(ch.joints), _sym("g0"), [0] * len(ch.joints)
+    b = rec.Builder(gr)
+    hr = rec.crba(b, ch, q)
+    c_mat_dh = [hr.applyfunc(lambda e, v=v: gr.diff(e, v)) for v in q]
+    c_mat = christoffel(c_mat_dh, qd)
+    hdot = rec.time_derivative(b, hr, dict(zip(q, qd)))
+    cq = sp.Matrix(rec.rnea(b, ch, q, qd, zero, 0))
+    g = sp.Matrix(rec.gravity(b, ch, q, g0))
+    jdot_qd = rec.flange_acceleration(b, ch, q, qd)
+    tau_id = sp.Matrix(rec.rnea(b, ch, q, qd, qdd, g0, f_r)) + fr
+    if forward == "ldl":
+        bias = sp.Matrix(rec.rnea(b, ch, q, qd, zero, g0, f_r)) + fr
+        rhs = b.vec(sp.Matrix(tau) - bias)
+        qdd_fd, pivots = gr.spd_solve(hr, rhs)
+        fd_doc = ("by an unrolled LDL^T factorisation of the composite-rigid-body H with "
+                  "the Newton-Euler bias")
+    else:
+        qdd_list, pivots = rec.aba(b, ch, q, qd, list(b.vec(sp.Matrix(tau) - fr)), g0, f_r)
+        qdd_fd = sp.Matrix(qdd_list)
+        fd_doc = "by the articulated-body algorithm"
+    return hr, c_mat, hdot, cq, g, jdot_qd, tau_id, qdd_fd, pivots, fd_doc
+
+
+def pose_on_graph(gr: Graph, t06, jr):
+    """0_6T and J_r (plain expressions) CSE'd together, for the pose function: one set of
+    sin and cos."""
+    both = gr.add(list(t06) + list(jr))
+    return sp.Matrix(4, 4, both[:16]), sp.Matrix(6, len(both[16:]) // 6, both[16:])
+
+
+def chain_functions(gr: Graph, form: str, args, t06, j0, jrr, jdot_qd, hr, c_mat, cq, hdot, g,
+                    pe, fr, tau_id, qdd_fd, pivots, fd_doc, pose=None) -> list:
+    """The FunctionSpecs of (3.1)-(3.5) from their expressions on ``gr``; ``pose``: the
+    (T, J_r) of ``pose_on_graph``, else no pose function."""
+    from .spec import FunctionSpec, Output
+    q_arg, qd_arg, qdd_arg, tau_arg, f_arg = args
+    t_pose, j_pose = pose if pose is not None else (None, None)
 
     def uses(*mats):
         return gr.needed([e for m in mats for e in m])
@@ -404,13 +447,6 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
                      "uses it (^R x_dot_r = J_r qd).", "(3.4), APPENDIX", [q_arg],
                      [Output.from_matrix("J_r", jrr, "m/rad (rows 1-3), 1", f"{twist}, flange frame")],
                      locals=uses(jrr)),
-        FunctionSpec("pose", "0_6T and J_r together, sharing the sin and cos of each joint "
-                     "(what a Cartesian controller needs every sample).", "(3.1)-(3.4)", [q_arg],
-                     [Output.from_matrix("T", t_pose, "m (column 4), 1", "4x4 homogeneous "
-                                         "transform base <- flange"),
-                      Output.from_matrix("J_r", j_pose, "m/rad (rows 1-3), 1",
-                                         f"{twist}, flange frame")],
-                     locals=uses(t_pose, j_pose)),
         FunctionSpec("jacobian_dot_qd", "Jdot_r qd, the velocity-product term of the flange "
                      "acceleration in the flange frame (d/dt of the components of J_r)"
                      + (", by the velocity and acceleration recursion at qdd = 0."
@@ -452,8 +488,16 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
                      [Output.from_matrix("qdd", qdd_fd, "rad/s^2", "n")],
                      locals=uses(qdd_fd, pivots)),
     ]
-    _add_guards(functions, spec_ps, {"forward_dynamics": pivots}, gr)
-    return ModelSpec(name=name, doc=doc, source=source, params=spec_ps, functions=functions)
+    if pose is not None:       # after the Jacobians: what a Cartesian controller calls
+        functions.insert(3, FunctionSpec(
+                         "pose", "0_6T and J_r together, sharing the sin and cos of each joint "
+                         "(what a Cartesian controller needs every sample).", "(3.1)-(3.4)", [q_arg],
+                         [Output.from_matrix("T", t_pose, "m (column 4), 1", "4x4 homogeneous "
+                                             "transform base <- flange"),
+                          Output.from_matrix("J_r", j_pose, "m/rad (rows 1-3), 1",
+                                             f"{twist}, flange frame")],
+                         locals=uses(t_pose, j_pose)))
+    return functions
 
 
 def _tree_sum(gr: Graph, exprs):
