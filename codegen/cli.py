@@ -115,7 +115,10 @@ def cmd_build(args) -> int:
 
 PEER_MODELS = ("puma560", "puma560_folded")   # robot models with peers (codegen/peers_bench.py)
 SLOW_BACKENDS = {"sympy->numpy": 100}   # points at most, for the large robot models
-MODEL_POINTS = {"dumbbell": 60}         # points at most: 75 identities x 9 modes each
+MODEL_POINTS = {"dumbbell": 60,         # points at most: 75 identities x 9 modes each
+                # the URDF models' derivative checks by central differences are the slowest;
+                # tests/test_urdf.py checks every one of them against Pinocchio at 1000 states
+                "panda": 300, "panda_folded": 200, "ur5_folded": 300}
 
 
 def cmd_verify(args) -> int:

@@ -44,16 +44,23 @@ def test_committed_generated_code_is_a_fresh_regeneration():
         + "\n".join(map(str, problems)))
 
 
+# one model of each derivation path (closed form, Kane, DH recursion, URDF recursion): the
+# folded variants and the Panda take the same paths at twice the time
+SEED_MODELS = ["torus", "dumbbell", "puma560", "ur5"]
+
+
 def test_regeneration_is_deterministic_across_hash_seeds(project, tmp_path):
     """A regeneration under a fixed hash seed gives the committed bytes, which were made
-    under another (random) seed; the deep check above uses a third."""
+    under another (random) seed; the deep check above uses a third (all models)."""
     out = tmp_path / "seed12345"
     code = ("import sys; from pathlib import Path; from codegen import generate; "
-            f"generate.regenerate(target=Path({str(out)!r}), verify=False)")
+            f"generate.regenerate({SEED_MODELS!r}, target=Path({str(out)!r}), verify=False)")
     env = {**os.environ, "PYTHONPATH": str(project), "PYTHONHASHSEED": "12345"}
     subprocess.run([sys.executable, "-c", code], cwd=project, env=env, check=True)
-    fresh, committed = _tree(out), _tree(project / "generated")
-    assert fresh.keys() == committed.keys()
+    fresh = {f: b for f, b in _tree(out).items() if f.split("/")[0] in SEED_MODELS}
+    committed = {f: b for f, b in _tree(project / "generated").items()
+                 if f.split("/")[0] in SEED_MODELS}
+    assert fresh.keys() == committed.keys() and len(fresh) > 100
     differing = [f for f in fresh if fresh[f] != committed[f]]
     assert not differing
 
