@@ -17,10 +17,10 @@ import sympy as sp
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from sympy.printing.c import C99CodePrinter
 
-from derivations.spec import ModelSpec
+from hapgen.derivations.spec import ModelSpec
 
-from . import GENERATOR, __version__
-from .paths import TEMPLATES
+from hapgen.codegen import GENERATOR, __version__
+from hapgen.codegen.paths import TEMPLATES
 
 
 class _Printer(C99CodePrinter):

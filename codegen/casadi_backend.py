@@ -16,7 +16,7 @@ from __future__ import annotations
 import casadi as ca
 import sympy as sp
 
-from derivations.spec import FunctionSpec, ModelSpec
+from hapgen.derivations.spec import FunctionSpec, ModelSpec
 
 _UNARY = {
     sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.exp: ca.exp, sp.log: ca.log,

@@ -5,8 +5,8 @@ import argparse
 import sys
 import time
 
-from . import __version__, generate, models
-from .cli_args import positive_float, positive_int
+from hapgen.codegen import __version__, generate, models
+from hapgen.codegen.cli_args import positive_float, positive_int
 
 BACKENDS = ("generated C", "sympy->numpy", "CasADi Function.load", "CasADi generated C")
 
@@ -84,7 +84,7 @@ def cmd_check(args) -> int:
 def cmd_add_model(args) -> int:
     """Register a URDF robot as a model (derivations/urdf_models.toml, a copy of the URDF in
     derivations/urdf/); `hapgen regenerate --model NAME` then derives and emits it."""
-    from derivations import urdf_model, urdf_robot
+    from hapgen.derivations import urdf_model, urdf_robot
     if args.name in models.MODELS and args.name not in models.urdf_models():
         print(f"add-model: {args.name!r} is a built-in model", file=sys.stderr)
         return 2
@@ -105,7 +105,7 @@ def cmd_add_model(args) -> int:
 
 
 def cmd_build(args) -> int:
-    from . import handle
+    from hapgen.codegen import handle
     stale_gate(args.allow_stale, "hapgen build")
     t0 = time.perf_counter()
     d = handle.build(quiet=not args.verbose)
@@ -113,7 +113,7 @@ def cmd_build(args) -> int:
     return 0
 
 
-PEER_MODELS = ("puma560", "puma560_folded")   # robot models with peers (codegen/peers_bench.py)
+PEER_MODELS = ("puma560", "puma560_folded")   # robot models with peers (codegen/bench/peers_bench.py)
 SLOW_BACKENDS = {"sympy->numpy": 100}   # points at most, for the large robot models
 MODEL_POINTS = {"dumbbell": 60,         # points at most: 75 identities x 9 modes each
                 # the URDF models' derivative checks by central differences are the slowest;
@@ -122,8 +122,8 @@ MODEL_POINTS = {"dumbbell": 60,         # points at most: 75 identities x 9 mode
 
 
 def cmd_verify(args) -> int:
-    from derivations import identities
-    from . import handle
+    from hapgen.derivations import identities
+    from hapgen.codegen import handle
 
     problems = check_generated()
     if problems:
@@ -133,7 +133,7 @@ def cmd_verify(args) -> int:
                  if args.model else None)
     results = []
     if not args.no_symbolic:
-        from derivations import recursive_identities, robot_identities
+        from hapgen.derivations import recursive_identities, robot_identities
         results += (identities.torus_symbolic() + robot_identities.symbolic()
                     + recursive_identities.results())
     for model in args.model or sorted(identities.CHECKS):     # URDF models included
@@ -159,7 +159,8 @@ def cmd_verify(args) -> int:
 def cmd_drift(args) -> int:
     """Energy, momentum and constraint drift of every dumbbell mode, run as a model of its
     own (contacts bilateral) by the hybrid C module with RK4."""
-    from . import dumbbell_hybrid, handle
+    from hapgen.runtime import dumbbell_hybrid
+    from hapgen.codegen import handle
 
     handle.build()
     rows = [dumbbell_hybrid.drift(mode, args.duration, h, correct)
@@ -174,7 +175,7 @@ def cmd_drift(args) -> int:
 def cmd_bench(args) -> int:
     """Our C against CasADi's C, per function: ns per call (median over 15 batches, with the
     fastest and slowest batch), operation counts, and the largest difference of the outputs.
-    With --report DIR: the full speed-against-error report (codegen/bench_report.py)."""
+    With --report DIR: the full speed-against-error report (codegen/bench/report.py)."""
     if args.report:
         return bench_full_report(args)
     import json
@@ -182,8 +183,8 @@ def cmd_bench(args) -> int:
 
     import casadi as ca
 
-    from . import handle
-    from .paths import BUILD, GENERATED
+    from hapgen.codegen import handle
+    from hapgen.codegen.paths import BUILD, GENERATED
 
     # only the requested models' targets (the URDF models' builds are large)
     handle.build(targets=[t for m in args.model for t in (f"hapgen_{m}", f"hapgen_{m}_casadi",
@@ -214,20 +215,20 @@ def cmd_bench(args) -> int:
     report = "\n".join(lines) + "\n"
     peer_models = [m for m in args.model or sorted(models.MODELS) if m in PEER_MODELS]
     if peer_models and not args.no_peers:
-        from .peers_bench import bench_rows, bench_table
+        from hapgen.codegen.bench.peers_bench import bench_rows, bench_table
         rows = [r for m in peer_models for r in bench_rows(m, BUILD, args.reps)]
         (out_dir / "peers.json").write_text(json.dumps(rows, indent=1) + "\n")
-        report += ("\nPeers (codegen/peers.py): our C and the CasADi SX RNEA / CRBA / ABA "
+        report += ("\nPeers (codegen/bench/peers.py): our C and the CasADi SX RNEA / CRBA / ABA "
                    "in one harness, interleaved; Pinocchio C++; ns per call (median of 15 "
                    "batches), one seeded domain point; ratio > 1: the peer is faster.\n\n"
                    + bench_table(rows, ours_ops) + "\n")
     urdf = [m for m in args.model or sorted(models.MODELS) if m in models.urdf_models()]
     if urdf and not args.no_peers:
-        from .urdf_bench import bench_rows as urdf_rows
-        from .urdf_bench import table as urdf_table
+        from hapgen.codegen.bench.urdf_bench import bench_rows as urdf_rows
+        from hapgen.codegen.bench.urdf_bench import table as urdf_table
         rows = [r for m in urdf for r in urdf_rows(m, BUILD, args.reps)]
         (out_dir / "urdf_peers.json").write_text(json.dumps(rows, indent=1) + "\n")
-        report += ("\nURDF models against their peers (codegen/urdf_bench.py): our C and the "
+        report += ("\nURDF models against their peers (codegen/bench/urdf_bench.py): our C and the "
                    "CasADi SX recursion (RNEA / CRBA / ABA, derivatives by CasADi's AD) in one "
                    "harness, interleaved; Pinocchio C++ (rnea, crba, aba, computeRNEADerivatives, "
                    "computeABADerivatives); median ns of 15 batches at one seeded state; errors: "
@@ -244,7 +245,8 @@ def bench_full_report(args) -> int:
     wall map (wall_map/), linked from report.md."""
     from pathlib import Path
 
-    from . import bench_report, integrators_report, wall_map
+    from hapgen.codegen.bench import report as bench_report
+    from hapgen.runtime.studies import integrators as integrators_report, wall_map
     out = Path(args.report)
     argv = ["--out", str(out), "--reps", str(args.reps), "--points", str(args.points)]
     for m in args.model or []:
@@ -267,7 +269,7 @@ def bench_full_report(args) -> int:
 
 
 def cmd_errata(args) -> int:
-    from derivations import (dumbbell_errata, lame, lyapunov, puma560_errata, text_errata,
+    from hapgen.derivations import (dumbbell_errata, lame, lyapunov, puma560_errata, text_errata,
                              torus_printed)
     print(torus_printed.format_table(torus_printed.compare() + puma560_errata.compare()
                                      + lame.compare() + lyapunov.compare()
@@ -289,7 +291,7 @@ def cmd_errata(args) -> int:
 def cmd_run(args) -> int:
     """Run a scene on the servo loop (build/hapgen_servo): validate, build, run with a
     progress bar, then write plots and summary.{json,md}; exit 3 on a safety stop."""
-    from . import scene
+    from hapgen.runtime import scene
     try:
         return scene.run(args.scene, out=args.out, plots=not args.no_plots,
                          gate=lambda: stale_gate(args.allow_stale, "hapgen run"))
@@ -362,7 +364,7 @@ def main(argv=None) -> int:
 
     d = sub.add_parser("drift", help="energy, momentum and constraint drift of every "
                        "dumbbell mode (hybrid C module, RK4)")
-    from .dumbbell_hybrid import MODE_NAMES
+    from hapgen.runtime.dumbbell_hybrid import MODE_NAMES
     d.add_argument("--duration", type=positive_float, default=2.0,
                    help="seconds per run (default 2)")
     d.add_argument("--step", type=positive_float, action="append",
@@ -386,7 +388,7 @@ def main(argv=None) -> int:
                     help="run on a stale or hand-edited generated/ anyway (with a warning)")
     rn.set_defaults(fn=cmd_run)
 
-    from . import stability, wall_map
+    from hapgen.runtime.studies import stability, wall_map
     st = sub.add_parser("stability", help="smallest stable virtual mass and inertia of the "
                         "admittance display against sample rate and integrator (7.1)")
     stability.add_arguments(st)
@@ -397,7 +399,7 @@ def main(argv=None) -> int:
     wall_map.add_arguments(wm)
     wm.set_defaults(fn=wall_map.run_args)
 
-    from . import integrators_report
+    from hapgen.runtime.studies import integrators as integrators_report
     ig = sub.add_parser("integrators", help="integrators (Euler, semi-implicit Euler, "
                         "midpoint, RK4, implicit midpoint) for every dumbbell mode and the "
                         "PUMA plant: cost per simulated second against error, energy and "
@@ -405,7 +407,7 @@ def main(argv=None) -> int:
     integrators_report.add_arguments(ig)
     ig.set_defaults(fn=integrators_report.run_args)
 
-    from . import pruning
+    from hapgen.runtime.studies import pruning
     pr = sub.add_parser("prune", help="prune the PUMA 560's H, g and C qd to a scene's "
                         "workspace by accuracy; writes prune.{md,csv,json,png}")
     pruning.add_arguments(pr)
@@ -418,7 +420,16 @@ def main(argv=None) -> int:
             h > args.duration for h in args.step):
         p.error(f"argument --step: every step must be at most --duration "
                 f"({args.duration:g} s), got {max(args.step):g}")
-    from .scene import RunError, SceneError
+    from .paths import PACKAGE_SOURCE, NotACheckout, require_checkout
+    try:
+        root = require_checkout()
+    except NotACheckout as err:
+        print(f"hapgen {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    # which tree this run reads and writes (and, if it differs, where the code comes from)
+    code = "" if root == PACKAGE_SOURCE else f" (hapgen code from {PACKAGE_SOURCE})"
+    print(f"hapgen: checkout {root}{code}", file=sys.stderr)
+    from hapgen.runtime.scene import RunError, SceneError
     try:
         return args.fn(args)
     except (CliError, SceneError, RunError, OSError) as err:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from derivations.spec import ModelSpec, input_symbols, param_symbols
+from hapgen.derivations.spec import ModelSpec, input_symbols, param_symbols
 
 
 class DomainError(ValueError):

@@ -25,10 +25,10 @@ from pathlib import Path
 
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
-from derivations.spec import ModelSpec, canonical_json, sha256_text
+from hapgen.derivations.spec import ModelSpec, canonical_json, sha256_text
 
-from . import GENERATOR, __version__, c_backend, casadi_backend, models
-from .paths import GENERATED, ROOT, TEMPLATES
+from hapgen.codegen import GENERATOR, __version__, c_backend, casadi_backend, models
+from hapgen.codegen.paths import GENERATED, ROOT, TEMPLATES
 
 MANIFEST = "MANIFEST.json"
 
@@ -90,7 +90,7 @@ def _emit_model(entry: models.ModelEntry, out: Path, verify: bool) -> ModelRepor
     t0 = time.perf_counter()
     spec = entry.derive()
     if verify:
-        from derivations import identities
+        from hapgen.derivations import identities
         failures = [r for r in identities.check_model(entry.name, spec, backend="sympy",
                                                       n_points=identities.GATE_POINTS.get(
                                                           entry.name, identities.GATE_POINTS_DEFAULT))

@@ -1,10 +1,10 @@
 """Build the generated C with CMake and load it into Python.
 
-    >>> from codegen import handle
+    >>> from hapgen.codegen import handle
     >>> torus = handle.load("torus")              # builds if needed
     >>> theta, = torus.call("closest_point", [0.1, 0.03, 0.25])
 
-``load`` returns a :class:`codegen.evaluate.CEvaluator` on the compiled shared
+``load`` returns a :class:`hapgen.codegen.evaluate.CEvaluator` on the compiled shared
 library, which refuses a library built from a different spec than the one in
 ``generated/``.
 """
@@ -14,9 +14,9 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from .evaluate import CasadiEvaluator, CEvaluator, SympyEvaluator
-from .generate import load_spec
-from .paths import BUILD, GENERATED, ROOT
+from hapgen.codegen.evaluate import CasadiEvaluator, CEvaluator, SympyEvaluator
+from hapgen.codegen.generate import load_spec
+from hapgen.codegen.paths import BUILD, GENERATED, ROOT
 
 
 def build(build_dir: Path = BUILD, build_type: str = "Release", quiet: bool = True,

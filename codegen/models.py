@@ -40,13 +40,13 @@ class ModelEntry:
 
 
 MODELS = {
-    "dumbbell": ModelEntry("dumbbell", "derivations.dumbbell",
+    "dumbbell": ModelEntry("dumbbell", "hapgen.derivations.dumbbell",
                            ("derivations/dumbbell.py", "derivations/kane.py",
                             "derivations/graph.py", "derivations/dumbbell_identities.py",
                             "derivations/identities.py")),
-    "torus": ModelEntry("torus", "derivations.torus", ("derivations/torus.py",)),
-    "puma560": ModelEntry("puma560", "derivations.puma560", _ROBOT_SOURCES),
-    "puma560_folded": ModelEntry("puma560_folded", "derivations.puma560", _ROBOT_SOURCES,
+    "torus": ModelEntry("torus", "hapgen.derivations.torus", ("derivations/torus.py",)),
+    "puma560": ModelEntry("puma560", "hapgen.derivations.puma560", _ROBOT_SOURCES),
+    "puma560_folded": ModelEntry("puma560_folded", "hapgen.derivations.puma560", _ROBOT_SOURCES,
                                  "derive_folded"),
 }
 
@@ -61,15 +61,15 @@ def urdf_models() -> dict:
     the entry says folded, NAME_folded; each depends on its copy of the URDF."""
     import functools
 
-    from derivations import derivative_identities, identities, urdf_model
-    from .paths import ROOT
+    from hapgen.derivations import derivative_identities, identities, urdf_model
+    from hapgen.codegen.paths import ROOT
     out = {}
     for name, entry in urdf_model.registry().items():
         sources = _URDF_SOURCES + ("derivations/derivative_identities.py",
                                    str(entry["urdf"].relative_to(ROOT)))
-        out[name] = ModelEntry(name, "derivations.urdf_model", sources, "derive", (name,))
+        out[name] = ModelEntry(name, "hapgen.derivations.urdf_model", sources, "derive", (name,))
         if entry["folded"]:
-            out[f"{name}_folded"] = ModelEntry(f"{name}_folded", "derivations.urdf_model",
+            out[f"{name}_folded"] = ModelEntry(f"{name}_folded", "hapgen.derivations.urdf_model",
                                                sources, "derive", (name, True))
         # their identity checks (the gate of `hapgen regenerate`, `hapgen verify`)
         for model in ((name, f"{name}_folded") if entry["folded"] else (name,)):

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .identities import NumericIdentity
-from .robot_identities import FD, IDENTITIES, _call, _rel, samples  # noqa: F401
+from hapgen.derivations.identities import NumericIdentity
+from hapgen.derivations.robot_identities import FD, IDENTITIES, _call, _rel, samples  # noqa: F401
 
 H_STEP = 1e-6
 
@@ -50,7 +50,7 @@ def checks_of(name: str):
     """(identities, sampler) of the URDF model ``name`` (the key of
     ``derivations/urdf_models.toml``): the robot identities at states of its size, and the
     derivative ones where the model has the derivative functions."""
-    from . import urdf_model, urdf_robot
+    from hapgen.derivations import urdf_model, urdf_robot
     entry = urdf_model.registry()[name]
     n = urdf_robot.load(entry["urdf"], entry["tip"]).n
     ids = list(IDENTITIES) + (DERIVATIVE_IDENTITIES if entry["derivatives"] else [])

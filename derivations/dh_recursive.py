@@ -29,7 +29,7 @@ Tz(d_i) Tx(a_i) Rx(alpha_i).  In this form the placements are constant, so that
 * sin and cos of each joint are computed once; rotations by Rz(q) of a symmetric inertia
   use the double angle (Rz J Rz^T costs 11 operations, not 45).
 
-Every non-trivial component is a local of the shared graph (``derivations.graph.Graph``),
+Every non-trivial component is a local of the shared graph (``hapgen.derivations.graph.Graph``),
 with identical expressions merged, so functions share the recursion's locals and CSE in
 the backend works on small expressions.
 """
@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from .graph import Graph
+from hapgen.derivations.graph import Graph
 
 Z = sp.Matrix([0, 0, 1])
 
@@ -52,7 +52,7 @@ def structural_zeros(robot) -> dict:
     """{parameter symbol: 0} for the lengths, masses, centres of mass and inertias that are
     exactly zero in ``robot``: they are part of the robot's structure, not parameters (a
     robot with another value there is another DHRobot, derived anew)."""
-    from .dh_robot import AXES, INERTIA
+    from hapgen.derivations.dh_robot import AXES, INERTIA
     zeros = {}
     for i in range(robot.n):
         j = i + 1
@@ -95,18 +95,18 @@ def _offset(jt: Joint, qi):
 
 
 def _rx(angle):
-    from .dh_robot import _exact_trig, _rot_x
+    from hapgen.derivations.dh_robot import _exact_trig, _rot_x
     return _rot_x(*_exact_trig(angle))
 
 
 def _rz(angle):
-    from .dh_robot import _exact_trig, _rot_z
+    from hapgen.derivations.dh_robot import _exact_trig, _rot_z
     return _rot_z(*_exact_trig(angle))
 
 
 def chain(robot, zeros: dict | None = None) -> Chain:
     """``robot`` in joint frames, with its parameters as symbols (``zeros`` substituted)."""
-    from .dh_robot import link_inertial
+    from hapgen.derivations.dh_robot import link_inertial
     zeros = structural_zeros(robot) if zeros is None else zeros
     joints = []
     post_rot, post_pos = sp.eye(3), sp.zeros(3, 1)      # DH frame i-1 <- previous joint frame

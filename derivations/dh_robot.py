@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from .graph import Graph  # noqa: F401  (re-exported: robot_spec uses it)
-from .spec import Guard, Param
+from hapgen.derivations.graph import Graph  # noqa: F401  (re-exported: robot_spec uses it)
+from hapgen.derivations.spec import Guard, Param
 
 AXES = "xyz"
 INERTIA = ("xx", "yy", "zz", "xy", "yz", "xz")
@@ -285,7 +285,7 @@ FORMS = ("recursive", "lagrange")
 def spec_params(robot: DHRobot, folded: bool = False) -> list[Param]:
     """The parameter struct: every parameter of ``params`` that is not a structural zero
     (``dh_recursive.structural_zeros``); folded, only g0 and v_s."""
-    from .dh_recursive import structural_zeros
+    from hapgen.derivations.dh_recursive import structural_zeros
     zeros = structural_zeros(robot)
     kept = [p for p in params(robot) if p.symbol not in zeros]
     return [p for p in kept if p.name in ("g0", "v_s")] if folded else kept
@@ -305,8 +305,8 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
     friction step tuned).  ``derivatives`` (recursive form): also
     ``inverse_dynamics_derivatives`` and ``forward_dynamics_derivatives``
     (``dynamics_derivatives``)."""
-    from . import dh_recursive as rec
-    from .spec import Argument, FunctionSpec, ModelSpec, Output
+    from hapgen.derivations import dh_recursive as rec
+    from hapgen.derivations.spec import Argument, FunctionSpec, ModelSpec, Output
 
     if form not in FORMS:
         raise ValueError(f"form: expected one of {FORMS}, got {form!r}")
@@ -377,7 +377,7 @@ def robot_spec(robot: DHRobot, name: str, doc: str, source: str, folded: bool = 
     if derivatives:
         if form != "recursive":
             raise ValueError("derivatives: only with form='recursive'")
-        from . import dynamics_derivatives
+        from hapgen.derivations import dynamics_derivatives
         extra, piv = dynamics_derivatives.function_specs(
             gr, ch, (q_arg, qd_arg, qdd_arg, tau_arg, f_arg), fr, numbers)
         functions += extra
@@ -390,7 +390,7 @@ def recursive_dynamics(gr: Graph, ch, q, qd, qdd, tau, f_r, fr, forward: str = "
     """The recursive forms on the graph ``gr`` for the joint-frame chain ``ch``
     (``dh_recursive.Chain``): H, C, Hdot, C qd, g, Jdot_r qd, inverse dynamics with the
     friction ``fr``, forward dynamics (``forward``: "ldl" or "aba"), its pivots and how."""
-    from . import dh_recursive as rec
+    from hapgen.derivations import dh_recursive as rec
     n, g0, zero = len(ch.joints), _sym("g0"), [0] * len(ch.joints)
     b = rec.Builder(gr)
     hr = rec.crba(b, ch, q)
@@ -425,7 +425,7 @@ def chain_functions(gr: Graph, form: str, args, t06, j0, jrr, jdot_qd, hr, c_mat
                     pe, fr, tau_id, qdd_fd, pivots, fd_doc, pose=None) -> list:
     """The FunctionSpecs of (3.1)-(3.5) from their expressions on ``gr``; ``pose``: the
     (T, J_r) of ``pose_on_graph``, else no pose function."""
-    from .spec import FunctionSpec, Output
+    from hapgen.derivations.spec import FunctionSpec, Output
     q_arg, qd_arg, qdd_arg, tau_arg, f_arg = args
     t_pose, j_pose = pose if pose is not None else (None, None)
 

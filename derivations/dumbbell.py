@@ -63,9 +63,9 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from .graph import Graph
-from .kane import Body, TimeDerivative, Vec, kane, kinetic_energy
-from .spec import (INPUT_NOT_FINITE, Argument, FunctionSpec, Guard, ModelSpec, Output, Param,
+from hapgen.derivations.graph import Graph
+from hapgen.derivations.kane import Body, TimeDerivative, Vec, kane, kinetic_energy
+from hapgen.derivations.spec import (INPUT_NOT_FINITE, Argument, FunctionSpec, Guard, ModelSpec, Output, Param,
                    finite_guard, guard_parameters, range_guard, result_guard)
 
 NAME = "dumbbell"

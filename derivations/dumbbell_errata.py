@@ -33,8 +33,8 @@ import json
 
 import numpy as np
 
-from . import dumbbell_printed as P
-from .torus_printed import Comparison
+from hapgen.derivations import dumbbell_printed as P
+from hapgen.derivations.torus_printed import Comparison
 
 PARAMS = {"m_D": 2.0, "m_w1": 0.6, "m_w2": 0.6, "r": 0.02, "R": 0.1, "L": 0.4, "g": 9.81}
 PARAMS_UNEQUAL = dict(PARAMS, m_w1=0.7, m_w2=0.5)
@@ -67,10 +67,10 @@ _NEEDED = ("rotation_euler", "euler_rates", "euler_from_rotation", "rigid_rhs", 
 @functools.lru_cache(maxsize=1)
 def _evaluator():
     """The committed spec (its hash checked), only the functions used here, with numpy."""
-    from codegen.evaluate import SympyEvaluator
-    from codegen.paths import GENERATED
+    from hapgen.codegen.evaluate import SympyEvaluator
+    from hapgen.codegen.paths import GENERATED
 
-    from .spec import ModelSpec, canonical_json, sha256_text
+    from hapgen.derivations.spec import ModelSpec, canonical_json, sha256_text
 
     doc = json.loads((GENERATED / "dumbbell" / "dumbbell.spec.json").read_text())
     if sha256_text(canonical_json(doc["spec"])) != doc["spec_sha256"]:
@@ -134,7 +134,7 @@ def wheel_frame_derived(rot):
     normal n = (k_F - (k_F . i_D) i_D)/|...| (directions(), horizontal_normal())."""
     import sympy as sp
 
-    from . import dumbbell
+    from hapgen.derivations import dumbbell
 
     rot_s = sp.Matrix(rot.tolist())
     _, e_fwd, _ = dumbbell.directions(rot_s)
@@ -582,5 +582,5 @@ def compare() -> list[Comparison]:
 
 
 def format_table(rows: list[Comparison]) -> str:
-    from .torus_printed import format_table as fmt
+    from hapgen.derivations.torus_printed import format_table as fmt
     return fmt(rows)

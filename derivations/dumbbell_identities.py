@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dumbbell import MODES
-from .identities import NumericIdentity
+from hapgen.derivations.dumbbell import MODES
+from hapgen.derivations.identities import NumericIdentity
 
 FD = 1e-6      # tolerance of checks against central differences (relative)
 H = 1e-5       # central-difference step (s)

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from . import dh_recursive as rec
-from .graph import Graph
+from hapgen.derivations import dh_recursive as rec
+from hapgen.derivations.graph import Graph
 
 
 def _sym(name):
@@ -125,7 +125,7 @@ def function_specs(gr: Graph, ch: rec.Chain, args, fr, values: dict):
     of the chain ``ch`` on ``gr`` (``args``: the q, qd, qdd, tau, F_r Arguments; ``fr`` the
     friction; ``values`` the numbers substituted for parameters), and the pivots of the
     factorisation for the H guard."""
-    from .spec import FunctionSpec, Output
+    from hapgen.derivations.spec import FunctionSpec, Output
     q_arg, qd_arg, qdd_arg, tau_arg, f_arg = args
     q, qd, qdd, tau, f_r = (a.symbols for a in args)
     n, g0 = len(q), _sym("g0")

@@ -254,7 +254,7 @@ def torus_symbolic(null_space_filter=None) -> list[Result]:
 
     ``null_space_filter`` (J_v -> S) replaces the derivation's filter, so a test can
     show that the proofs fail for a wrong one."""
-    from . import torus as t
+    from hapgen.derivations import torus as t
 
     th = t.THETA.symbols
     jv = t.jacobian(th)
@@ -308,7 +308,7 @@ def check_model(name: str, spec, backend: str = "sympy", evaluator=None,
     if name not in CHECKS:
         raise KeyError(f"no identity checks registered for model {name!r}")
     if evaluator is None:
-        from codegen.evaluate import SympyEvaluator
+        from hapgen.codegen.evaluate import SympyEvaluator
         if backend != "sympy":
             raise ValueError("pass an evaluator for backends other than 'sympy'")
         evaluator = SympyEvaluator(spec)
@@ -332,12 +332,12 @@ def _torus_checks():
 
 
 def _robot_checks():
-    from . import robot_identities
+    from hapgen.derivations import robot_identities
     return robot_identities.IDENTITIES, robot_identities.samples
 
 
 def _dumbbell_checks():
-    from . import dumbbell_identities
+    from hapgen.derivations import dumbbell_identities
     return dumbbell_identities.IDENTITIES, dumbbell_identities.samples
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from .torus_printed import Comparison
+from hapgen.derivations.torus_printed import Comparison
 
 
 def push_back(p, centre, a2, b2, n):

@@ -14,7 +14,7 @@ error's potential added:
 here).  The state of the end point is parametrised without the closest-point map: x_r =
 E(theta) + d k2(theta), d the signed normal distance (|d| < L2, so theta is the nearest
 point), and its twist (v, w) in D components; theta-dot and d-dot follow from v by solving
-the kinematics, independently of derivations.torus.closest_point_jacobian (which the tests
+the kinematics, independently of hapgen.derivations.torus.closest_point_jacobian (which the tests
 compare with it).
 
 Results (sympy proofs in ``proofs()``; states in ``counterexamples()``):
@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from . import torus
+from hapgen.derivations import torus
 
 # Gains of the servo loop's default scene (runtime/scenes/torus.toml); the thesis prints none.
 KP, KD, KPO, KDO = 5000.0, 100.0, 50.0, 2.0          # N/m, N s/m, N m/rad, N m s/rad
@@ -243,7 +243,7 @@ def _joint_pd_example() -> float:
 
 def compare():
     """Chapter 5's claims as Comparison rows (ERRATA.md, section 'Chapter 5 in full')."""
-    from .torus_printed import Comparison
+    from hapgen.derivations.torus_printed import Comparison
 
     c = counterexamples()
     k = _KIN_NUM()

@@ -8,7 +8,7 @@ parameter in the struct, and ``puma560_folded`` with the numbers folded in.
 """
 from __future__ import annotations
 
-from . import dh_robot, puma560_params
+from hapgen.derivations import dh_robot, puma560_params
 
 SOURCE = ("Zafer (2000), (3.1)-(3.5) and APPENDIX; parameters: Corke & Armstrong-Helouvry "
           "(1994), Robotics Toolbox mdl_puma560")

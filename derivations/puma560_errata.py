@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from . import dh_robot, puma560_printed as P
-from .torus_printed import Comparison
+from hapgen.derivations import dh_robot, puma560_printed as P
+from hapgen.derivations.torus_printed import Comparison
 
 Q = np.array([0.3, -0.7, 0.5, 1.1, -0.4, 0.9])        # rad, the stated point
 QD = np.array([0.8, -0.5, 0.6, 1.0, -0.7, 0.4])       # rad/s
@@ -223,7 +223,7 @@ def explicit_vs_full(n_points: int = 300, seed: int = 0) -> list[tuple[str, floa
     """The printed explicit model against the full Lagrange model of akb_robot():
     (quantity, worst and median absolute error, worst and median error relative to the
     largest entry of the full model's value) over random q in [-pi, pi], qd in [-2, 2]."""
-    from codegen.evaluate import SympyEvaluator
+    from hapgen.codegen.evaluate import SympyEvaluator
 
     spec = dh_robot.robot_spec(akb_robot(), "puma560_akb", "", "", folded=True)
     ev = SympyEvaluator(spec)

@@ -116,7 +116,7 @@ def compare(recursive, lagrange, points: int = 2, seed: int = 12,
 def planar_symbolic() -> dict[str, sp.Expr]:
     """A planar 2R arm (full inertias, armature, friction, a flange wrench): the recursive
     and Lagrange forms subtracted and simplified by sympy, per function."""
-    from . import dh_robot
+    from hapgen.derivations import dh_robot
     arm = dh_robot.DHRobot(
         name="planar2", convention="standard", alpha=(0.0, 0.0), a=(0.4, 0.3), d=(0.0, 0.1),
         offset=(0.0, 0.0), mass=(2.0, 1.0), com=((-0.2, 0.01, 0.02), (-0.15, 0.02, 0.01)),
@@ -152,9 +152,9 @@ def _inline(f):
 
 def results(points: int = 2):
     """``identities.Result`` rows for ``hapgen verify``."""
-    from . import puma560
-    from .dh_robot import robot_spec
-    from .identities import Result
+    from hapgen.derivations import puma560
+    from hapgen.derivations.dh_robot import robot_spec
+    from hapgen.derivations.identities import Result
     robot = puma560.robot()
     rec = robot_spec(robot, "puma560", "", "", form="recursive", forward=puma560.FORWARD)
     lag = robot_spec(robot, "puma560", "", "", form="lagrange")

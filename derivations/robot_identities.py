@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .identities import NumericIdentity
+from hapgen.derivations.identities import NumericIdentity
 
 FD = 1e-6     # tolerance of the checks against central differences
 
@@ -154,8 +154,8 @@ def symbolic(christoffel=None) -> list:
     the derivation's, so a test can show that a wrong one fails."""
     import sympy as sp
 
-    from . import dh_robot
-    from .identities import Result, symbolic_zero
+    from hapgen.derivations import dh_robot
+    from hapgen.derivations.identities import Result, symbolic_zero
 
     christoffel = christoffel or dh_robot.christoffel
 

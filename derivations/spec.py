@@ -216,7 +216,7 @@ class ModelSpec:
         return cls.from_dict(json.loads(text))
 
     def hash(self) -> str:
-        """sha256 of the canonical JSON.  A spec read by ``codegen.generate.load_spec``
+        """sha256 of the canonical JSON.  A spec read by ``hapgen.codegen.generate.load_spec``
         carries the hash of the text it was read from (``_hash``), saving a re-print."""
         cached = getattr(self, "_hash", None)
         return cached if cached is not None else sha256_text(self.to_json())

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from . import torus
-from .torus_printed import PARAMS, THETA, X_FRONT, Comparison, _derived, printed_frame, \
+from hapgen.derivations import torus
+from hapgen.derivations.torus_printed import PARAMS, THETA, X_FRONT, Comparison, _derived, printed_frame, \
     printed_position
 
 KP = 5000.0                                           # N/m, the servo's k_p (lyapunov.KP)
@@ -123,8 +123,8 @@ def compare() -> list[Comparison]:
 def _coriolis_norm(n: int = 200, seed: int = 15) -> Comparison:
     """5.2: '||C(q, qd)|| = alpha_1 ||qd||' for the derived PUMA (spectral norm): the spread
     of the ratio over random states; an equality would make it 0."""
-    from codegen.evaluate import SympyEvaluator
-    from codegen.handle import spec
+    from hapgen.codegen.evaluate import SympyEvaluator
+    from hapgen.codegen.handle import spec
 
     ev = SympyEvaluator(spec("puma560"))
     rng = np.random.default_rng(seed)

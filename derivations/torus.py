@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .spec import (INPUT_NOT_FINITE, Argument, FunctionSpec, Guard, ModelSpec, Output, Param,
+from hapgen.derivations.spec import (INPUT_NOT_FINITE, Argument, FunctionSpec, Guard, ModelSpec, Output, Param,
                    finite_guard, guard_parameters)
 
 NAME = "torus"

@@ -1,7 +1,7 @@
 """The thesis' printed formulas for section 3.3, (4.17) and chapter 5, as printed.
 
 Each comparison evaluates a printed formula (typed in from the thesis with numpy,
-independently of ``derivations.torus``) and the derivation's compiled-free sympy
+independently of ``hapgen.derivations.torus``) and the derivation's compiled-free sympy
 form at a stated point, and reports the residual.  These numbers are the ones in
 ``derivations/ERRATA.md`` (``hapgen errata`` prints them; tests/test_errata.py
 checks that the two agree).
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from . import torus
+from hapgen.derivations import torus
 
 # The stated point for every comparison.
 PARAMS = {"L1": 0.20, "L2": 0.08, "x_C": 0.0, "y_C": 0.0, "z_C": 0.0}

@@ -20,10 +20,10 @@ from types import SimpleNamespace
 
 import sympy as sp
 
-from . import dh_recursive as rec
-from . import dh_robot, dynamics_derivatives, urdf_robot
-from .graph import Graph
-from .spec import Param
+from hapgen.derivations import dh_recursive as rec
+from hapgen.derivations import dh_robot, dynamics_derivatives, urdf_robot
+from hapgen.derivations.graph import Graph
+from hapgen.derivations.spec import Param
 
 HERE = Path(__file__).resolve().parent
 REGISTRY = HERE / "urdf_models.toml"
@@ -136,7 +136,7 @@ def spec(uc, name: str, doc: str, source: str, folded: bool = False,
          derivatives: bool = True):
     """Every function of ``dh_robot.robot_spec`` for the URDF chain ``uc`` (and, with
     ``derivatives``, the partial derivatives of the inverse and forward dynamics)."""
-    from .spec import Argument, FunctionSpec, ModelSpec, Output
+    from hapgen.derivations.spec import Argument, FunctionSpec, ModelSpec, Output
 
     n = uc.n
     mixed = "prismatic" in uc.kinds

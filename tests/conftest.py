@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from codegen import handle
-from derivations import identities
+from hapgen.codegen import handle
+from hapgen.derivations import identities
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from codegen.paths import BUILD
+from hapgen.codegen.paths import BUILD
 
 EXE = BUILD / "hapgen_admittance"
 # push and stop along x, then y, then z: triangles of 6 N peak, 0.5 s each (1.5 N s)
@@ -115,11 +115,11 @@ def test_rotation_with_torque_feedback_tracks_the_orientation(admittance, tmp_pa
 
 
 def run_scene(name, out):
-    from codegen import scene
-    from codegen.paths import ROOT
+    from hapgen.runtime import scene
+    from hapgen.codegen.paths import ROOT
     code = scene.run(ROOT / "runtime" / "scenes" / f"{name}.toml", out=out)
     summary = json.loads((out / "summary.json").read_text())
-    from codegen import plots_dumbbell
+    from hapgen.runtime import plots_dumbbell
     return code, summary, plots_dumbbell.read_log(out / "servo.csv")
 
 
@@ -220,7 +220,7 @@ def test_no_switch_injects_energy(scene_runs, name):
     energy minus the work of the force on it does not rise (impacts take energy, releases
     keep it), beyond the step's own quadrature error."""
     code, summary, log = scene_runs[name]
-    from codegen import plots_dumbbell
+    from hapgen.runtime import plots_dumbbell
     residual = log["E"] - plots_dumbbell.work_of_user(log)
     step = np.diff(residual)
     switch = np.diff(log["mode"]) != 0
@@ -264,11 +264,11 @@ def test_through_the_shoulder_singularity_the_inverse_degrades_gracefully(admitt
 
 
 def test_smallest_stable_mass_both_sides_and_the_observer_stops(admittance):
-    """The loop with a gripping hand (codegen/stability.py): well above the boundaries
+    """The loop with a gripping hand (runtime/studies/stability.py): well above the boundaries
     found by `hapgen stability` (1 kHz: translation 3.6 g; rotation 74 g, 3.8e-5 kg m^2) the
     display is stable, well below it is not; a translational instability generates energy
     and the passivity observer stops it safely (exit 3, named) long before anything is NaN."""
-    from codegen import stability as st
+    from hapgen.runtime.studies import stability as st
     for axis, good, bad in (("translation", 0.01, 1e-4), ("rotation", 0.3, 0.002)):
         assert st.run_trial(st.Trial(axis, 1000, "rk4", 1.0)).stable
         assert st.run_trial(st.Trial(axis, 1000, "rk4", good)).stable
@@ -302,7 +302,7 @@ def test_minimum_mass_search_gives_the_same_boundary_locally_and_on_dask(admitta
     bisection steps) gives the identical boundary on local processes and on a local Dask
     cluster; the boundary lies inside the bracket the search reports."""
     distributed = pytest.importorskip("dask.distributed")
-    from codegen import stability as st
+    from hapgen.runtime.studies import stability as st
     kw = dict(rates=(1000,), integrators=("euler", "rk4"), axes=("translation",), steps=3)
     local = st.study(**kw)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,

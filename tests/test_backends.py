@@ -3,7 +3,7 @@ agrees with a 50-digit mpmath evaluation of the derivation."""
 import numpy as np
 import pytest
 
-from codegen.evaluate import ReferenceEvaluator
+from hapgen.codegen.evaluate import ReferenceEvaluator
 from conftest import rel_err
 
 THETA_FUNCTIONS = ["position", "frame", "jacobian", "null_space_filter"]
@@ -50,9 +50,9 @@ def test_bad_input_names_the_field(c_torus):
 
 
 def test_library_refuses_a_different_spec(spec, build_dir):
-    from codegen import handle
-    from codegen.evaluate import CEvaluator
-    from derivations.spec import ModelSpec
+    from hapgen.codegen import handle
+    from hapgen.codegen.evaluate import CEvaluator
+    from hapgen.derivations.spec import ModelSpec
 
     other = ModelSpec.from_dict(spec.to_dict())
     other.params[0] = type(other.params[0])("L1", "m", "changed", 0.5)

@@ -1,4 +1,4 @@
-"""The speed-against-error report (codegen/bench_report.py) on the torus, its 50-digit
+"""The speed-against-error report (codegen/bench/report.py) on the torus, its 50-digit
 reference against the project's evalf reference, and the numeric C RNEA against the
 generated PUMA dynamics and the numpy RNEA of tests/reference_robot.py.
 
@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 import reference_robot as ref
-from codegen import bench_report, handle
-from codegen.evaluate import DomainError, ReferenceEvaluator
+from hapgen.codegen.bench import report as bench_report
+from hapgen.codegen import handle
+from hapgen.codegen.evaluate import DomainError, ReferenceEvaluator
 
 POINTS = 4
 TORUS_FUNCTIONS = 8
@@ -135,7 +136,7 @@ def rnea(tmp_path_factory):
 
 
 def _puma_reference():
-    from derivations import puma560
+    from hapgen.derivations import puma560
     r = puma560.robot()
     inertia = [[[i[0], i[3], i[5]], [i[3], i[1], i[4]], [i[5], i[4], i[2]]] for i in r.inertia]
     return ref.Robot(convention="standard", a=r.a, d=r.d, alpha=r.alpha, offset=r.offset,

@@ -6,7 +6,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from codegen.paths import GENERATED, ROOT
+from hapgen.codegen.paths import GENERATED, ROOT
 
 TORUS_C = GENERATED / "torus" / "torus.c"
 

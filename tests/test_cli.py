@@ -7,13 +7,14 @@ import sys
 
 import pytest
 
-from codegen import cli, generate, scene
-from codegen.paths import ROOT
+from hapgen.codegen import cli, generate
+from hapgen.runtime import scene
+from hapgen.codegen.paths import ROOT
 
 
 def hapgen(*argv, timeout=120):
     """The CLI in a fresh interpreter (as a user runs it)."""
-    return subprocess.run([sys.executable, "-m", "codegen.cli", *argv], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "hapgen.codegen.cli", *argv], cwd=ROOT,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -91,8 +92,8 @@ STALE = [generate.Problem("generated/torus/torus.c", "differs from what was gene
 def test_build_refuses_a_stale_generated_naming_the_file(monkeypatch, capsys):
     monkeypatch.setattr(generate, "check", lambda deep=False: STALE)
     built = []
-    import codegen.handle
-    monkeypatch.setattr(codegen.handle, "build", lambda **kw: built.append(kw) or ROOT)
+    import hapgen.codegen.handle
+    monkeypatch.setattr(hapgen.codegen.handle, "build", lambda **kw: built.append(kw) or ROOT)
     assert cli.main(["build"]) == 2
     err = capsys.readouterr().err
     assert "generated/torus/torus.c" in err and "--allow-stale" in err and not built
@@ -131,9 +132,9 @@ def test_run_with_allow_stale_warns_and_runs(monkeypatch, tmp_path, capsys, buil
 
 def test_verify_with_nothing_to_check_is_not_a_pass(monkeypatch, capsys):
     """0 checks (every backend filtered out) is an error, not '0 hold, 0 do not'."""
-    import codegen.handle
+    import hapgen.codegen.handle
     monkeypatch.setattr(generate, "check", lambda deep=False: [])
-    monkeypatch.setattr(codegen.handle, "build", lambda **kw: ROOT)
-    monkeypatch.setattr(codegen.handle, "evaluators", lambda model, rebuild=False: [])
+    monkeypatch.setattr(hapgen.codegen.handle, "build", lambda **kw: ROOT)
+    monkeypatch.setattr(hapgen.codegen.handle, "evaluators", lambda model, rebuild=False: [])
     assert cli.main(["verify", "--no-symbolic", "--model", "torus"]) == 2
     assert "no identity checks ran" in capsys.readouterr().err

@@ -3,7 +3,7 @@ hard cases, and its refusal where the nearest point is not unique."""
 import numpy as np
 import pytest
 
-from codegen.evaluate import DomainError
+from hapgen.codegen.evaluate import DomainError
 
 P = {"L1": 0.20, "L2": 0.08, "x_C": 0.1, "y_C": -0.2, "z_C": 0.3}
 

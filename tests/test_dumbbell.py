@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import reference_dumbbell as ref
-from codegen import handle
-from codegen.evaluate import DomainError, ReferenceEvaluator
-from derivations import dumbbell_identities as di
-from derivations.dumbbell import MODES
+from hapgen.codegen import handle
+from hapgen.codegen.evaluate import DomainError, ReferenceEvaluator
+from hapgen.derivations import dumbbell_identities as di
+from hapgen.derivations.dumbbell import MODES
 
 POINTS = 60
 

@@ -4,8 +4,8 @@ conservation and energy laws as the references, and its safe stops."""
 import numpy as np
 import pytest
 
-from codegen import dumbbell_hybrid as dh
-from derivations import dumbbell_identities as di
+from hapgen.runtime import dumbbell_hybrid as dh
+from hapgen.derivations import dumbbell_identities as di
 
 H = 1e-3        # s, the display's 1 kHz
 

@@ -47,7 +47,7 @@ import pytest
 import sympy as sp
 import sympy.physics.mechanics as me
 
-from codegen import handle
+from hapgen.codegen import handle
 
 N_STATES = 20
 TOL = 1e-9                 # relative tolerance of every comparison with the generated code

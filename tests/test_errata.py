@@ -9,8 +9,8 @@ import re
 
 import pytest
 
-from codegen.paths import ROOT
-from derivations import dumbbell_errata, lame, lyapunov, puma560_errata, text_errata, torus_printed
+from hapgen.codegen.paths import ROOT
+from hapgen.derivations import dumbbell_errata, lame, lyapunov, puma560_errata, text_errata, torus_printed
 
 ERRATA = (ROOT / "derivations" / "ERRATA.md").read_text()
 ROWS = (torus_printed.compare() + puma560_errata.compare() + dumbbell_errata.compare()

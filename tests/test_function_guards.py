@@ -8,7 +8,7 @@ for rotation inputs, [-1, 1] otherwise, the model's defaults for the parameters)
 some entries are replaced by NaN, +-inf, +-1e300, +-denormals, 0, +-1e+-160, arbitrary
 doubles, or the valid value negated or scaled by 10^k (huge, tiny and negative parameters);
 sometimes all parameters are scaled together.  The compiled C is called through the Python
-handle's ctypes library (``codegen.handle``), with the output arrays pre-filled with a
+handle's ctypes library (``hapgen.codegen.handle``), with the output arrays pre-filled with a
 sentinel, and the invariant is asserted:
 
 * status OK   -> every output element is finite (so each was written);
@@ -36,13 +36,13 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 import reference_dumbbell as ref
-from codegen import handle
-from codegen.evaluate import CEvaluator, DomainError
-from codegen.paths import GENERATED
-from derivations import dumbbell_identities as di
-from derivations import identities
-from derivations.dumbbell import MODES
-from derivations.spec import params_used
+from hapgen.codegen import handle
+from hapgen.codegen.evaluate import CEvaluator, DomainError
+from hapgen.codegen.paths import GENERATED
+from hapgen.derivations import dumbbell_identities as di
+from hapgen.derivations import identities
+from hapgen.derivations.dumbbell import MODES
+from hapgen.derivations.spec import params_used
 
 _EXAMPLES = int(os.environ.get("HAPGEN_HYPOTHESIS_EXAMPLES", 60 if os.environ.get("CI") else 200))
 # no shrinking: the failure message prints the whole call, and shrinking the (x)failing

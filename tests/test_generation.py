@@ -9,19 +9,35 @@ from pathlib import Path
 
 import pytest
 
-from codegen import generate
-from codegen.paths import GENERATED, ROOT
+from hapgen.codegen import generate
+from hapgen.codegen.paths import GENERATED, ROOT
 
 
 def _copy_project(dest: Path) -> Path:
-    for d in ("derivations", "codegen", "generated"):
+    """A second checkout: the sources and generated/, and a pyproject.toml so that hapgen,
+    run in it, finds it (as git finds its repository)."""
+    for d in ("derivations", "codegen", "runtime", "generated"):
         shutil.copytree(ROOT / d, dest / d, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "pyproject.toml", dest / "pyproject.toml")
     return dest
 
 
+def python_env(tree: Path, **extra) -> dict:
+    """The environment under which ``import hapgen.…`` loads the code of ``tree`` (not the
+    installed checkout's): a package ``hapgen`` on PYTHONPATH whose subpackages are links
+    to the tree's folders; PYTHONPATH comes before the installed package's finder."""
+    shim = tree / ".pyshim" / "hapgen"
+    if not shim.exists():
+        shim.mkdir(parents=True)
+        (shim / "__init__.py").write_text("")
+        for d in ("derivations", "codegen", "runtime"):
+            (shim / d).symlink_to(tree / d, target_is_directory=True)
+    return {**os.environ, "PYTHONPATH": str(shim.parent), **extra}
+
+
 def _hapgen(cwd: Path, *args, seed="0"):
-    env = {**os.environ, "PYTHONPATH": str(cwd), "PYTHONHASHSEED": seed}
-    return subprocess.run([sys.executable, "-m", "codegen.cli", *args], cwd=cwd, env=env,
+    env = python_env(cwd, PYTHONHASHSEED=seed)
+    return subprocess.run([sys.executable, "-m", "hapgen.codegen.cli", *args], cwd=cwd, env=env,
                           capture_output=True, text=True)
 
 
@@ -53,9 +69,9 @@ def test_regeneration_is_deterministic_across_hash_seeds(project, tmp_path):
     """A regeneration under a fixed hash seed gives the committed bytes, which were made
     under another (random) seed; the deep check above uses a third (all models)."""
     out = tmp_path / "seed12345"
-    code = ("import sys; from pathlib import Path; from codegen import generate; "
+    code = ("import sys; from pathlib import Path; from hapgen.codegen import generate; "
             f"generate.regenerate({SEED_MODELS!r}, target=Path({str(out)!r}), verify=False)")
-    env = {**os.environ, "PYTHONPATH": str(project), "PYTHONHASHSEED": "12345"}
+    env = python_env(project, PYTHONHASHSEED="12345")
     subprocess.run([sys.executable, "-c", code], cwd=project, env=env, check=True)
     fresh = {f: b for f, b in _tree(out).items() if f.split("/")[0] in SEED_MODELS}
     committed = {f: b for f, b in _tree(project / "generated").items()

@@ -52,13 +52,13 @@ import pytest
 import sympy as sp
 
 import reference_robot as ref
-from codegen import dumbbell_hybrid as dh
-from codegen import handle
-from codegen.evaluate import DomainError, ReferenceEvaluator
-from derivations import dumbbell_identities as di
-from derivations import lame, puma560_params
-from derivations.dumbbell import MODES
-from derivations.spec import input_symbols, param_symbols
+from hapgen.runtime import dumbbell_hybrid as dh
+from hapgen.codegen import handle
+from hapgen.codegen.evaluate import DomainError, ReferenceEvaluator
+from hapgen.derivations import dumbbell_identities as di
+from hapgen.derivations import lame, puma560_params
+from hapgen.derivations.dumbbell import MODES
+from hapgen.derivations.spec import input_symbols, param_symbols
 
 LIMITS = np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3])        # N m, servo.cpp defaults
 JOINT_LOWER = np.array([-2.79, -3.93, -0.79, -1.92, -1.75, -4.64])

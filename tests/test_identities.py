@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from codegen import c_backend
-from codegen.evaluate import CEvaluator, SympyEvaluator
-from derivations import identities
-from derivations.spec import ModelSpec
+from hapgen.codegen import c_backend
+from hapgen.codegen.evaluate import CEvaluator, SympyEvaluator
+from hapgen.derivations import identities
+from hapgen.derivations.spec import ModelSpec
 
 BACKENDS = ["sympy->numpy", "generated C", "CasADi Function.load", "CasADi generated C"]
 
@@ -63,7 +63,7 @@ def test_checker_passes_the_real_model(spec):
 
 def test_checker_reports_a_filter_without_the_inverse(spec):
     """S = I - J_v J_v^T (forgetting (J_v^T J_v)^-1) is symmetric but not a projector."""
-    from derivations import torus
+    from hapgen.derivations import torus
     jv = torus.jacobian(_theta(spec))
 
     def change(m, s):
@@ -88,7 +88,7 @@ def test_checker_reports_the_printed_closest_point(spec):
 
 def test_checker_reports_the_printed_error_jacobian_of_5_49(spec):
     """J_c = J_v([J_vr 0] blkdiag(R_v, R_v) - [I_2 0]) breaks S + S J_c = 0."""
-    from derivations import torus
+    from hapgen.derivations import torus
     x = [sp.Symbol(f"x_r_{i}", real=True) for i in range(3)]
     th = _theta(spec)
     jv_r = torus.jacobian(th).subs(torus.trig_at_closest_point(x, th))
@@ -111,7 +111,7 @@ def test_checker_reports_a_1e_9_perturbation(spec):
 
 def test_checker_reports_a_broken_model_through_the_real_c_pipeline(spec, tmp_path):
     """Render, compile and load a broken spec (S without the inverse) as real C."""
-    from derivations import torus
+    from hapgen.derivations import torus
     jv = torus.jacobian(_theta(spec))
     broken = _broken(spec, "null_space_filter", "S", lambda m, s: sp.eye(6) - jv * jv.T)
     for name, text in c_backend.render(broken, broken.hash(), "broken.spec.json").items():

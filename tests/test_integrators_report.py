@@ -1,4 +1,4 @@
-"""codegen.integrators_report against properties it must show and that it does not compute
+"""hapgen.runtime.studies.integrators against properties it must show and that it does not compute
 itself: the convergence orders read off its error column (least squares here), bounded
 energy error of semi-implicit Euler against the linear drift of explicit Euler, the
 implicit midpoint's energy against explicit midpoint and Euler on long runs, RK4's larger
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen import integrators_report as ir
+from hapgen.runtime.studies import integrators as ir
 
 EXPECTED_ORDER = {"euler": 1, "semi_implicit_euler": 1, "midpoint": 2, "rk4": 4,
                   "implicit_midpoint": 2}

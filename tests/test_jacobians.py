@@ -3,7 +3,7 @@ central differences of the compiled C, and 50-digit differences of the derivatio
 import numpy as np
 import sympy as sp
 
-from derivations.spec import input_symbols, param_symbols
+from hapgen.derivations.spec import input_symbols, param_symbols
 
 
 def _central(f, x, h):

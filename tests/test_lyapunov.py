@@ -8,10 +8,10 @@ import subprocess
 import numpy as np
 import pytest
 
-from codegen import handle
-from codegen.paths import BUILD
-from derivations import lyapunov as L
-from derivations import torus
+from hapgen.codegen import handle
+from hapgen.codegen.paths import BUILD
+from hapgen.derivations import lyapunov as L
+from hapgen.derivations import torus
 
 EXE = BUILD / "hapgen_servo"
 Q0 = np.array([0.0, -1.0, 0.45, 0.0, 1.1, 0.0])          # rad, the servo's default start

@@ -1,4 +1,4 @@
-"""The generated robot dynamics against independent peers (codegen/peers.py): Pinocchio,
+"""The generated robot dynamics against independent peers (codegen/bench/peers.py): Pinocchio,
 and CasADi SX implementations of RNEA / CRBA / ABA; the Pinocchio model builder itself
 against the sympy derivation of small standard- and modified-DH robots; and identities
 between the generated functions (H from inverse dynamics, forward after inverse dynamics).
@@ -8,8 +8,9 @@ Error: normwise, max|y - y_ref| / max(max|y_ref|, 1e-300), the worst over the st
 import numpy as np
 import pytest
 
-from codegen import handle, peers, peers_bench
-from derivations import dh_robot, puma560
+from hapgen.codegen import handle
+from hapgen.codegen.bench import peers, peers_bench
+from hapgen.derivations import dh_robot, puma560
 
 pin = pytest.importorskip("pinocchio")
 

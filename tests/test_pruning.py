@@ -1,4 +1,4 @@
-"""codegen.pruning: the interval bounds of sin and cos are correct, the exact expansion is
+"""hapgen.runtime.studies.pruning: the interval bounds of sin and cos are correct, the exact expansion is
 the spec's function, pruning keeps |pruned - full| <= tol over the workspace box (and fewer
 terms for a larger tol), the pruned spec goes through the generator and the C compiler,
 and check_trajectory reports the error along a trajectory.
@@ -13,9 +13,10 @@ import tempfile
 import numpy as np
 import pytest
 
-from codegen import handle, pruning
-from codegen.evaluate import SympyEvaluator
-from derivations.spec import ModelSpec
+from hapgen.codegen import handle
+from hapgen.runtime.studies import pruning
+from hapgen.codegen.evaluate import SympyEvaluator
+from hapgen.derivations.spec import ModelSpec
 
 FUNCTIONS = pruning.FUNCTIONS
 TOLS = (1e-2, 1e-4)
@@ -175,7 +176,7 @@ def test_tol_zero_in_C_reproduces_the_full_model(pruned, build_dir, points, full
         y = runner.evaluate(ev, fn, q, qd if fn == "coriolis_vector" else None)
         ref = full_values[fn]
         assert np.abs(y - ref).max() <= 1e-12 * max(np.abs(ref).max(), 1.0), fn
-    # the ctypes evaluator of codegen.evaluate agrees with the batch runner
+    # the ctypes evaluator of hapgen.codegen.evaluate agrees with the batch runner
     h, = ev.call("inertia", q[0])
     assert np.array_equal(h.reshape(-1), runner.evaluate(ev, "inertia", q[:1])[0])
 

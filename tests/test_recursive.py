@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from codegen import handle
-from codegen.bench_report import Mpmath50, rel_error
-from derivations import dh_robot, dh_recursive, puma560, recursive_identities as ri
+from hapgen.codegen import handle
+from hapgen.codegen.bench.report import Mpmath50, rel_error
+from hapgen.derivations import dh_robot, dh_recursive, puma560, recursive_identities as ri
 
 DYNAMICS = ("inverse_dynamics", "forward_dynamics", "inertia", "coriolis_vector", "gravity")
 OTHERS = ("coriolis", "inertia_dot", "jacobian_dot_qd")

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import reference_robot as ref
-from codegen import c_backend, handle
-from codegen.evaluate import CEvaluator, SympyEvaluator
-from derivations import dh_robot, puma560, puma560_params, robot_identities, identities
+from hapgen.codegen import c_backend, handle
+from hapgen.codegen.evaluate import CEvaluator, SympyEvaluator
+from hapgen.derivations import dh_robot, puma560, puma560_params, robot_identities, identities
 
 
 def puma_reference() -> ref.Robot:
@@ -198,7 +198,7 @@ def test_second_robot_identities(elbow):
                                       "inverse_dynamics"])
 def test_puma_c_agrees_with_50_digit_reference(build_dir, function):
     """The compiled C against the spec evaluated by mpmath at 50 digits."""
-    from codegen.evaluate import ReferenceEvaluator
+    from hapgen.codegen.evaluate import ReferenceEvaluator
     puma = handle.load("puma560", build_dir, rebuild=False)
     ref50 = ReferenceEvaluator(puma.spec, digits=50)
     n_in = len(puma.spec.function(function).inputs)

@@ -1,4 +1,4 @@
-"""Scenes (codegen.scene) and the figures of a servo run (codegen.plots): validation
+"""Scenes (hapgen.runtime.scene) and the figures of a servo run (hapgen.runtime.plots): validation
 errors that name the field, the flat config of the servo contract, plots and figures of
 merit from a synthetic log, the runner against a stand-in executable, and `hapgen run`
 end to end on build/hapgen_servo."""
@@ -13,13 +13,13 @@ import tomllib
 import numpy as np
 import pytest
 
-from codegen import plots, scene
-from codegen.paths import ROOT
+from hapgen.runtime import plots, scene
+from hapgen.codegen.paths import ROOT
 
 SCENES = ["torus", "shift_wide", "shift_narrow"]
 
 # The keys of the servo contract (/tmp/prompts/servo_contract.md), written out here
-# independently of codegen.scene.DEFAULTS.
+# independently of hapgen.runtime.scene.DEFAULTS.
 CONTRACT_KEYS = """duration controller_rate plant_rate log log_every seed display torus.L1
 torus.L2 torus.theta_start gains.kp gains.kd gains.kp_orient gains.kd_orient robot.q0
 robot.torque_limit robot.joint_lower robot.joint_upper robot.encoder_resolution
@@ -270,7 +270,7 @@ def test_config_file_is_key_value_lines(tmp_path):
 
 
 def test_missing_models_only_are_regenerated(monkeypatch):
-    from codegen import generate
+    from hapgen.codegen import generate
     assert scene.missing_models(["puma560", "torus"]) == []
     assert scene.missing_models(["torus", "no_such_model"]) == ["no_such_model"]
     calls = []
@@ -492,7 +492,7 @@ def servo():
 
 def test_hapgen_run_torus_end_to_end(servo, tmp_path):
     out = tmp_path / "torus"
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "run",
+    r = subprocess.run([sys.executable, "-m", "hapgen.codegen.cli", "run",
                         "runtime/scenes/torus.toml", "--out", str(out)],
                        cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
@@ -528,7 +528,7 @@ def test_hapgen_run_reports_a_safety_stop(servo, tmp_path):
         "stall_at = -1.0", "stall_at = 0.6").replace('name = "torus"', 'name = "stall"')
     path = tmp_path / "stall.toml"
     path.write_text(text)
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "run", str(path), "--out",
+    r = subprocess.run([sys.executable, "-m", "hapgen.codegen.cli", "run", str(path), "--out",
                         str(tmp_path / "out"), "--no-plots"],
                        cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 3, r.stderr
@@ -541,7 +541,7 @@ def test_hapgen_run_reports_a_safety_stop(servo, tmp_path):
 def test_hapgen_run_rejects_a_bad_scene_before_building(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text('[scene]\nname = "bad"\n[gains]\nkp = "fast"\n')
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "run", str(path)], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-m", "hapgen.codegen.cli", "run", str(path)], cwd=ROOT,
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert 'error: scene bad.toml: [gains].kp must be a number > 0 (N/m), got "fast"' \
@@ -639,7 +639,7 @@ def test_hapgen_run_reports_a_runaway_as_a_safety_stop(servo, tmp_path):
     assert "kp = 1e12" in text
     path = tmp_path / "runaway.toml"
     path.write_text(text)
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "run", str(path), "--out",
+    r = subprocess.run([sys.executable, "-m", "hapgen.codegen.cli", "run", str(path), "--out",
                         str(tmp_path / "out"), "--no-plots"],
                        cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 3, r.stderr[-500:]

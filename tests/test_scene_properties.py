@@ -4,7 +4,7 @@ The committed scenes are mutated (a key set to a bad type, an out-of-range or no
 number, a key or table removed or added, a path's times reversed) and the invariant is
 asserted rather than examples: every case ends in
 
-- a :class:`codegen.scene.SceneError` whose message names a mutated field, raised before
+- a :class:`hapgen.runtime.scene.SceneError` whose message names a mutated field, raised before
   any simulation, or
 - a valid scene whose flat config has only finite numbers, and which, run for 0.2 s on
   the executable, ends in ok with a finite log, a safety stop with a reason (exit 3), or a
@@ -26,8 +26,8 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from codegen import scene
-from codegen.paths import BUILD, ROOT
+from hapgen.runtime import scene
+from hapgen.codegen.paths import BUILD, ROOT
 
 CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 settings.register_profile("scene-ci", derandomize=True, max_examples=300, deadline=None,

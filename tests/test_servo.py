@@ -8,7 +8,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from codegen.paths import BUILD, ROOT
+from hapgen.codegen.paths import BUILD, ROOT
 
 EXE = BUILD / "hapgen_servo"
 LIMITS = np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3])      # N m, the default limits

@@ -1,4 +1,4 @@
-"""codegen.sweeps: the same seeded task list gives bit-identical results, in task order,
+"""hapgen.runtime.studies.sweeps: the same seeded task list gives bit-identical results, in task order,
 serially in this process, on local worker processes and on a local Dask cluster; errors
 are clear (unpicklable function, missing Dask, failing task)."""
 import os
@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from codegen import sweeps
-from codegen.sweeps import run_tasks, seed_tasks, selfcheck_task
+from hapgen.runtime.studies import sweeps
+from hapgen.runtime.studies.sweeps import run_tasks, seed_tasks, selfcheck_task
 
 N_TASKS = 12
 

@@ -12,10 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen import cli, handle, urdf_peers
-from codegen.evaluate import SympyEvaluator
-from codegen.paths import GENERATED
-from derivations import puma560, urdf_model, urdf_robot
+from hapgen.codegen import cli, handle
+from hapgen.codegen.bench import urdf_peers
+from hapgen.codegen.evaluate import SympyEvaluator
+from hapgen.codegen.paths import GENERATED
+from hapgen.derivations import puma560, urdf_model, urdf_robot
 
 import urdf_text
 
@@ -111,7 +112,7 @@ def test_snapping_is_recorded_and_bounded(built):
 
 
 def test_urdf_copies_are_those_of_example_robot_data():
-    from codegen.peers_bench import cmeel_prefix
+    from hapgen.codegen.bench.peers_bench import cmeel_prefix
     share = cmeel_prefix()
     robots = None if share is None else share / "share" / "example-robot-data" / "robots"
     if robots is None or not robots.exists():
@@ -158,7 +159,7 @@ def test_puma_urdf_matches_the_dh_model(tmp_path):
     ours = SympyEvaluator(urdf_model.spec(uc, "puma_urdf", "test", "test", derivatives=False))
     ref = SympyEvaluator(handle.spec("puma560"))
     ja = np.array(dh.armature)
-    from codegen.peers import friction
+    from hapgen.codegen.bench.peers import friction
     worst_ = {}
     for x in states(200, 21, 6):
         q, qd, qdd, f_r = x["q"], x["qd"], x["qdd"], x["F_r"]
@@ -263,9 +264,9 @@ def test_add_model_command(tmp_path, monkeypatch, capsys):
 def test_puma_derivatives_option_matches_pinocchio():
     """``robot_spec(..., derivatives=True)`` (off for the emitted PUMA: enabling it adds
     functions, so every generated PUMA file changes) against Pinocchio's analytical
-    derivatives of the PUMA model of codegen/peers.py, armature and friction included."""
-    from codegen import peers
-    from derivations import dh_robot
+    derivatives of the PUMA model of codegen/bench/peers.py, armature and friction included."""
+    from hapgen.codegen.bench import peers
+    from hapgen.derivations import dh_robot
     dh = puma560.robot()
     ev = SympyEvaluator(dh_robot.robot_spec(dh, "puma560_d", "test", "test", derivatives=True))
     model = peers.pinocchio_model(dh)

@@ -1,4 +1,4 @@
-"""codegen.wall_map against independent references: the plant discretisation against
+"""hapgen.runtime.studies.wall_map against independent references: the plant discretisation against
 RK4, the bisection-by-simulation K_max of a bilateral wall against the stability
 boundary of the discrete linear loop (roots of its characteristic polynomial, built
 here from the pulse transfer function), the unilateral wall against the Colgate-Schenkel
@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from codegen import wall_map as wm
+from hapgen.runtime.studies import wall_map as wm
 
 M, B_PHYS = 2.0, 2.0      # kg, N s/m: the map's defaults, written out
 

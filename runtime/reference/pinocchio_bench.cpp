@@ -1,10 +1,10 @@
 /*
  * Pinocchio (C++) timing of the robot dynamics the generated code computes, for
- * codegen/peers_bench.py: the peer "Pinocchio C++" of `hapgen bench --report`.
+ * codegen/bench/peers_bench.py: the peer "Pinocchio C++" of `hapgen bench --report`.
  *
  *     pinocchio_bench MODEL_FILE REPS < points
  *
- * MODEL_FILE (written by codegen/peers_bench.py from a DHRobot): whitespace-separated
+ * MODEL_FILE (written by codegen/bench/peers_bench.py from a DHRobot): whitespace-separated
  * numbers
  *     n
  *     per joint i = 1..n: placement of joint frame i in joint frame i-1 (R row-major 9, p 3,

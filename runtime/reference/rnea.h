@@ -2,7 +2,7 @@
  * Numeric recursive Newton-Euler (RNEA) for serial revolute robots, standard DH.
  *
  * A plain, hand-written reference for benchmarking the generated closed-form dynamics
- * (codegen/bench_report.py): it shares no code with the symbolic derivation.  SI units:
+ * (codegen/bench/report.py): it shares no code with the symbolic derivation.  SI units:
  * m, rad, kg, kg m^2, N, N m, s.  Arrays are flat and row-major; no globals, no
  * allocation, re-entrant.
  *

@@ -53,7 +53,7 @@ void check(int status, const char *what, const char *(*message)(int) = nullptr);
 std::string format_g(double v);                        // printf's %g
 
 // Size limits of a run, checked by hapgen_servo itself (the executables run without the
-// Python front end too) and by codegen/scene.py: beyond them a run would exhaust memory or
+// Python front end too) and by runtime/scene.py: beyond them a run would exhaust memory or
 // take hours, and the double -> integer conversions of the tick counts would overflow.
 constexpr double MAX_RATE = 1e7;            // [Hz] controller_rate, plant_rate
 constexpr double MAX_PLANT_STEPS = 1e7;     // duration x plant_rate

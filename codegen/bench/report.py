@@ -11,11 +11,11 @@ in the same row.  Backends:
 * ``CasADi VM`` - the saved Functions (``Function.load``) run by CasADi's virtual machine,
   timed as ``fn.map(N, "serial")`` on a batch of N points (one Python call per batch);
 * ``numpy``     - the spec's expressions printed by sympy's NumPyPrinter
-  (:class:`codegen.evaluate.SympyEvaluator`), called once on arrays of N points;
+  (:class:`hapgen.codegen.evaluate.SympyEvaluator`), called once on arrays of N points;
 * ``RNEA (C)``  - for the PUMA models: a plain numeric recursive Newton-Euler in C
   (``runtime/reference/rnea.c``), for inverse dynamics, H, g, C qd and forward dynamics;
 * ``SX peer (C)``, ``Pinocchio C++`` - for the PUMA models, the peers of those five
-  functions (codegen/peers.py, codegen/peers_bench.py): CasADi SX RNEA / CRBA / ABA through
+  functions (codegen/bench/peers.py, codegen/bench/peers_bench.py): CasADi SX RNEA / CRBA / ABA through
   CasADi's C, timed in one harness interleaved with our C, and Pinocchio in C++ (a row
   "not built: <reason>" where the pin wheel's headers cannot be compiled here).
 
@@ -24,11 +24,11 @@ Error: for each output array y (spec shape) at a point, ``max|y - y_ref| / max(m
 worst over the outputs and the points.  The reference evaluates the spec's locals, guards
 and outputs in mpmath at 50 significant digits, with the exact binary values of the double
 inputs (:class:`Mpmath50`; ~100x faster than the ``evalf`` of
-:class:`codegen.evaluate.ReferenceEvaluator`, which tests/test_bench_report.py checks it
+:class:`hapgen.codegen.evaluate.ReferenceEvaluator`, which tests/test_bench_report.py checks it
 against).  Points that a guard of the reference refuses (DomainError) are skipped and
 counted.
 
-    python3 -m codegen.bench_report --out out/bench --model torus --points 10
+    python3 -m hapgen.codegen.bench.report --out out/bench --model torus --points 10
 """
 from __future__ import annotations
 
@@ -48,10 +48,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .evaluate import CasadiEvaluator, CEvaluator, DomainError, SympyEvaluator, _Base
-from .paths import BUILD, GENERATED, ROOT
-from .peers_bench import TIMING as PEER_TIMING
-from .peers_bench import peers_table
+from hapgen.codegen.evaluate import CasadiEvaluator, CEvaluator, DomainError, SympyEvaluator, _Base
+from hapgen.codegen.paths import BUILD, GENERATED, ROOT
+from hapgen.codegen.bench.peers_bench import TIMING as PEER_TIMING
+from hapgen.codegen.bench.peers_bench import peers_table
 
 BACKENDS = ("our C", "CasADi C", "CasADi VM", "numpy", "RNEA (C)", "SX peer (C)",
             "Pinocchio C++")
@@ -125,12 +125,12 @@ class _Robot(ctypes.Structure):
 
 
 class Rnea:
-    """The C RNEA (runtime/reference/rnea.c) of a standard-DH ``derivations.dh_robot.DHRobot``
+    """The C RNEA (runtime/reference/rnea.c) of a standard-DH ``hapgen.derivations.dh_robot.DHRobot``
     (default: the PUMA 560), with the spec's function names and output shapes."""
 
     def __init__(self, library: Path, robot=None):
         if robot is None:
-            from derivations import puma560
+            from hapgen.derivations import puma560
             robot = puma560.robot()
         if robot.convention != "standard" or any(robot.offset):
             raise ValueError("the C RNEA takes standard DH without joint offsets")
@@ -203,14 +203,14 @@ class Rnea:
 class Mpmath50(_Base):
     """The spec's locals, guards and outputs printed by sympy's MpmathPrinter and evaluated
     in order with ``mpmath.mp.dps = digits``; inputs and parameters enter as the exact
-    binary values of the doubles.  Same interface as the evaluators of codegen.evaluate."""
+    binary values of the doubles.  Same interface as the evaluators of hapgen.codegen.evaluate."""
     name = "mpmath"
 
     def __init__(self, spec, digits: int = 50):
         import mpmath
         from sympy.printing.pycode import MpmathPrinter
 
-        from derivations.spec import input_symbols, param_symbols
+        from hapgen.derivations.spec import input_symbols, param_symbols
 
         super().__init__(spec)
         self.digits, self._mp = digits, mpmath
@@ -267,7 +267,7 @@ def sample_inputs(model: str, f, rng, params: dict) -> list[np.ndarray]:
     torus: theta in (-pi, pi]^2, x_r in a box 3 (L1 + L2) wide round the centre;
     robots: q in [-pi, pi], qd in [-2, 2] rad/s, qdd in [-5, 5] rad/s^2, tau and F_r in
     [-20, 20] (as tests/test_robot.py); dumbbell: the pose on the mode's contact manifold
-    (derivations.dumbbell_identities.manifold_pose; 'free' for functions of no mode), speeds
+    (hapgen.derivations.dumbbell_identities.manifold_pose; 'free' for functions of no mode), speeds
     in [-3, 3], force in [-20, 20] N, moment in [-2, 2] N m, Euler angles with |beta| < 1.5,
     quaternions normal."""
     out = []
@@ -280,8 +280,8 @@ def sample_inputs(model: str, f, rng, params: dict) -> list[np.ndarray]:
                 out.append(c + rng.uniform(-1.5, 1.5, 3) * (params["L1"] + params["L2"]))
         return out
     if model == "dumbbell":
-        from derivations.dumbbell import MODES
-        from derivations.dumbbell_identities import manifold_pose
+        from hapgen.derivations.dumbbell import MODES
+        from hapgen.derivations.dumbbell_identities import manifold_pose
 
         mode = next((m for m in MODES if f.name.startswith(m + "_")), "free")
         rot, pos = manifold_pose(mode, params, rng)
@@ -384,7 +384,7 @@ def _row(model, function, backend, ns=(math.nan,) * 3, err=math.nan, ops=None, n
 def measure_model(model: str, build_dir: Path, reps: int, points: int, batch: int,
                   batches: int, seed: int, digits: int = 50, log=print) -> list[dict]:
     """All rows (function x backend) of one model; see the module docstring."""
-    from . import handle
+    from hapgen.codegen import handle
 
     t0 = time.perf_counter()
     spec = handle.spec(model)
@@ -400,7 +400,7 @@ def measure_model(model: str, build_dir: Path, reps: int, points: int, batch: in
             if model in ROBOT_MODELS else None)
     peer = None
     if model in ROBOT_MODELS:
-        from .peers_bench import Peers
+        from hapgen.codegen.bench.peers_bench import Peers
         peer = Peers(model, build_dir, log)
     bench = _bench_executable(build_dir, model, reps)
     log(f"{model}: {len(spec.functions)} functions, set-up {time.perf_counter() - t0:.1f} s")
@@ -592,7 +592,7 @@ def write_report(out_dir, models=None, reps: int = 2000, points: int = 20,
     reps: calls per batch of the C benchmarks (15 batches); points: seeded random points
     per function for the error; batch, batches: points per batch and batches of the
     CasADi VM and numpy timings; digits: of the mpmath reference."""
-    from . import models as registry
+    from hapgen.codegen import models as registry
 
     t0 = time.perf_counter()
     models = list(models or sorted(registry.MODELS))
@@ -659,7 +659,7 @@ def write_report(out_dir, models=None, reps: int = 2000, points: int = 20,
 
 
 def main(argv=None) -> int:
-    from . import models as registry
+    from hapgen.codegen import models as registry
 
     p = argparse.ArgumentParser(prog="bench_report", description="ns/call against worst "
                                 "relative error of every function on every backend")

@@ -4,7 +4,7 @@ Like the thesis' explicit PUMA model (APPENDIX), which dropped small terms, this
 drops the terms of H(q) (``inertia``), g(q) (``gravity``) and C(q, qd) qd
 (``coriolis_vector``) whose bound over a scene's workspace is below a tolerance, and emits
 the rest as a model of its own (``puma560_pruned``: same function names, inputs and
-outputs as ``puma560``) through the existing generator (:mod:`codegen.c_backend`).
+outputs as ``puma560``) through the existing generator (:mod:`hapgen.codegen.c_backend`).
 
 Method
 ------
@@ -56,8 +56,8 @@ C qd), or (``relative=True``) relative to the output's largest |element| sampled
 workspace (seeded random points and the box corners; the sampled maximum is <= the true
 one, so the absolute tolerance used is conservative).
 
-    python3 -m codegen.pruning --out out/prune          # the torus scene's workspace
-    python3 -m codegen.pruning --scene runtime/scenes/shift_wide.toml --tol 1e-3 --tol 0
+    python3 -m hapgen.runtime.studies.pruning --out out/prune          # the torus scene's workspace
+    python3 -m hapgen.runtime.studies.pruning --scene runtime/scenes/shift_wide.toml --tol 1e-3 --tol 0
 
 :func:`write_report` writes prune.md, prune.csv, prune.json and prune.png;
 :func:`check_trajectory` evaluates a pruned and a full model along a logged trajectory;
@@ -84,7 +84,7 @@ from typing import Sequence
 import numpy as np
 import sympy as sp
 
-from derivations.spec import Argument, FunctionSpec, ModelSpec, Output, Param
+from hapgen.derivations.spec import Argument, FunctionSpec, ModelSpec, Output, Param
 
 NJ = 6
 FUNCTIONS = ("inertia", "gravity", "coriolis_vector")
@@ -225,9 +225,9 @@ class Workspace:
     def from_scene(cls, scene=None, half_width=DEFAULT_HALF_WIDTH,
                    qd_max=DEFAULT_QD_MAX) -> "Workspace":
         """The scene's robot.q0 +- half_width clipped to its joint limits.  ``scene``: a
-        path to a scene TOML, a :class:`codegen.scene.Scene`, a flat config dict, or None
+        path to a scene TOML, a :class:`hapgen.runtime.scene.Scene`, a flat config dict, or None
         (the default scene, runtime/scenes/torus.toml)."""
-        from . import scene as scenes
+        from hapgen.runtime import scene as scenes
         if scene is None or isinstance(scene, (str, Path)):
             scene = scenes.load_scene(scene or scenes.DEFAULT_SCENE)
         cfg = scene if isinstance(scene, dict) else scene.config
@@ -701,7 +701,7 @@ class PrunedModel:
         return eval_polys([_float_poly(e.kept) for e in pf.elements], self.basis, q, qd)
 
     def call(self, function: str, *inputs, params=None):
-        """Evaluator interface (codegen.evaluate): one point; params are not used."""
+        """Evaluator interface (hapgen.codegen.evaluate): one point; params are not used."""
         f = self.functions[function]
         q = np.asarray(inputs[0], float).reshape(1, NJ)
         qd = np.asarray(inputs[1], float).reshape(1, NJ) if len(inputs) > 1 else None
@@ -743,7 +743,7 @@ def prune(spec: ModelSpec | None = None, workspace: Workspace | None = None,
     output's sampled max with ``relative``; a dict gives one per function).
     ``expanded``: the result of :func:`expand_model` for the same basis, to reuse."""
     if spec is None:
-        from . import handle
+        from hapgen.codegen import handle
         spec = handle.spec("puma560")
     workspace = workspace or Workspace.from_scene()
     b = basis if isinstance(basis, Basis) else Basis.make(basis, workspace)
@@ -920,7 +920,7 @@ def pruned_spec(pm: PrunedModel) -> ModelSpec:
            f"within the box |pruned - full| <= tol ({kind}) for every output element; "
            f"outside it nothing is claimed. Basis: {pm.basis.describe()}.")
     source = (f"{pm.full_spec.name} spec {pm.full_spec.hash()[:12]} pruned by "
-              "codegen/pruning.py")
+              "runtime/studies/pruning.py")
     params = [Param("tol", "output units" if not pm.relative else "1",
                     "tolerance this model was pruned to (informational: the functions do "
                     "not read it)", float(tol))]
@@ -934,7 +934,7 @@ def emit(spec: ModelSpec, out_dir: Path) -> tuple[Path, Path, dict]:
     """Write <name>.spec.json, <name>.h and <name>.c into out_dir through the generator
     (the C is rendered from the spec file, as ``hapgen regenerate`` does); return the spec
     path, the C path and {function: operations after CSE} as the generator counts them."""
-    from . import c_backend, generate
+    from hapgen.codegen import c_backend, generate
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     spec_path = out_dir / f"{spec.name}.spec.json"
@@ -972,7 +972,7 @@ def compile_library(c_path: Path, lib_path: Path | None = None, log=None) -> Pat
 def build_pruned(pm: PrunedModel, build_dir: Path, log=None):
     """Emit and compile; return (CEvaluator, ops, seconds to compile, spec path).  The
     directory is named by the spec hash, so an unchanged model is not rebuilt."""
-    from .evaluate import CEvaluator
+    from hapgen.codegen.evaluate import CEvaluator
     spec = pm.spec()
     h = spec.hash()
     d = Path(build_dir) / f"{spec.name}_{h[:12]}"
@@ -980,7 +980,7 @@ def build_pruned(pm: PrunedModel, build_dir: Path, log=None):
     t0 = time.perf_counter()
     lib = compile_library(c_path, log=log)
     dt = time.perf_counter() - t0
-    from .generate import load_spec
+    from hapgen.codegen.generate import load_spec
     return CEvaluator(load_spec(spec_path), lib), ops, dt, spec_path
 
 
@@ -989,9 +989,9 @@ def full_library(build_dir: Path, model: str = "puma560", spec: ModelSpec | None
     """The generated C of the full model (generated/<model>/<model>.c) compiled into
     build_dir/<model>_<hash>/ (once); returns (CEvaluator, {function: ops}, seconds spent
     compiling, 0 when cached)."""
-    from . import handle
-    from .evaluate import CEvaluator
-    from .paths import GENERATED
+    from hapgen.codegen import handle
+    from hapgen.codegen.evaluate import CEvaluator
+    from hapgen.codegen.paths import GENERATED
     spec = spec or handle.spec(model)
     d = Path(build_dir) / f"{model}_{spec.hash()[:12]}"
     d.mkdir(parents=True, exist_ok=True)
@@ -1009,7 +1009,7 @@ def full_library(build_dir: Path, model: str = "puma560", spec: ModelSpec | None
 
 
 _HELPER = r"""
-/* codegen/pruning.py: call a generated function (by pointer) on many points, and time it. */
+/* runtime/studies/pruning.py: call a generated function (by pointer) on many points, and time it. */
 #define _POSIX_C_SOURCE 199309L
 #include <stdlib.h>
 #include <time.h>
@@ -1138,7 +1138,7 @@ def check_trajectory(pruned, full, q_log, qd_log, tol=None, functions=None,
     angles [rad] and rates [rad/s]) and return, per function, the largest |pruned - full|
     over the samples and elements, the tolerance and whether it is met.
 
-    ``pruned``, ``full``: a :class:`PrunedModel` or any evaluator of codegen.evaluate
+    ``pruned``, ``full``: a :class:`PrunedModel` or any evaluator of hapgen.codegen.evaluate
     (CEvaluator, SympyEvaluator, ...).  ``tol``: a number, {function: number}, or None (the
     PrunedModel's absolute tolerances).  ``workspace`` (default: the PrunedModel's): samples
     outside it are counted, and their worst error reported apart - the bound is claimed
@@ -1198,15 +1198,15 @@ def load_log(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def default_build_dir() -> Path:
     """out/prune/build in the checkout: the cache of compiled models (named by spec hash)."""
-    from .paths import ROOT
+    from hapgen.codegen.paths import ROOT
     return ROOT / "out" / "prune" / "build"
 
 
 def full_evaluator(build_dir: Path | None = None, spec: ModelSpec | None = None, log=None):
     """The full puma560 C: the library `hapgen build` made, if it is there and built from
     the current spec (read only), else our own compile into ``build_dir``."""
-    from . import handle
-    from .evaluate import CEvaluator
+    from hapgen.codegen import handle
+    from hapgen.codegen.evaluate import CEvaluator
     spec = spec or handle.spec("puma560")
     try:
         return CEvaluator(spec, handle.library("puma560"))
@@ -1270,7 +1270,7 @@ def trajectory_markdown(res: dict) -> str:
 _SYMPY_EXPAND = r"""
 import json, sys, time
 import sympy as sp
-from codegen import handle
+from hapgen.codegen import handle
 spec = handle.spec("puma560")
 f = spec.function(sys.argv[1])
 env = {p.symbol: sp.Float(p.default, 17) for p in spec.params}
@@ -1290,7 +1290,7 @@ for k, e in enumerate(exprs):
 def time_sympy_expand(function: str, limit: float = 120.0) -> dict:
     """Seconds ``sympy.expand`` takes on the outputs of ``function`` (locals inlined,
     parameters as 17-digit Floats), in a subprocess stopped after ``limit`` s."""
-    from .paths import ROOT
+    from hapgen.codegen.paths import ROOT
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-c", _SYMPY_EXPAND, function], cwd=str(ROOT),
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
@@ -1349,7 +1349,7 @@ def write_report(out_dir, tolerances=DEFAULT_TOLERANCES, workspace: Workspace | 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     build_dir = Path(build_dir or default_build_dir())
-    from . import handle
+    from hapgen.codegen import handle
     ws = workspace or Workspace.from_scene()
     t0 = time.perf_counter()
     spec = handle.spec("puma560")
@@ -1643,7 +1643,7 @@ def plot(rows, path: Path, functions, title: str = "") -> Path:
 # -- command line -----------------------------------------------------------------------
 
 def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    from .cli_args import nonnegative_float, positive_float, positive_int
+    from hapgen.codegen.cli_args import nonnegative_float, positive_float, positive_int
     ap.add_argument("--out", default="out/prune", help="output directory (default out/prune)")
     ap.add_argument("--tol", type=nonnegative_float, action="append",
                     help="tolerance (repeatable; default 1e-1 1e-2 1e-3 1e-4 1e-6 0): absolute "
@@ -1708,7 +1708,7 @@ def run_args(args) -> int:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python3 -m codegen.pruning", description=(
+    ap = argparse.ArgumentParser(prog="python3 -m hapgen.runtime.studies.pruning", description=(
         "prune the PUMA 560's H, g and C qd to a scene's workspace by accuracy; emit, "
         "compile and measure the pruned models"))
     add_arguments(ap)

@@ -174,7 +174,7 @@ def write_summary(summary: dict, out_dir) -> str:
 # -- plots -------------------------------------------------------------------------
 
 def torus_point(theta1, theta2, L1, L2) -> np.ndarray:
-    """E(theta) - C (m), derivations.torus.position: shape (..., 3)."""
+    """E(theta) - C (m), hapgen.derivations.torus.position: shape (..., 3)."""
     r = L1 + L2 * np.cos(theta2)
     return np.stack([r * np.sin(theta1), -L2 * np.sin(theta2), r * np.cos(theta1)], axis=-1)
 

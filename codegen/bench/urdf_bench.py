@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import peers, peers_bench, urdf_peers
-from .paths import GENERATED
+from hapgen.codegen.bench import peers, peers_bench, urdf_peers
+from hapgen.codegen.paths import GENERATED
 
 # function: (spec inputs after the parameters, output sizes in units of n)
 CASES = {
@@ -35,7 +35,7 @@ CASES = {
 _C_NAME = {"q": "q", "qd": "qd", "qdd": "x3", "tau": "x3", "F_r": "F_r"}
 
 _HEAD = r"""/* Our C (libhapgen_%(model)s.so) against the CasADi SX peer (peers_%(model)s.c), same
- * flags, same run, interleaved batch by batch; written by codegen/urdf_bench.py.
+ * flags, same run, interleaved batch by batch; written by codegen/bench/urdf_bench.py.
  *     harness REPS < lines "FUNCTION x_1 ... x_(3n+6)", x = [q; qd; qdd or tau; F_r] */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
@@ -118,7 +118,7 @@ def harness_source(model: str, n: int) -> str:
 
 
 def chain_of(model: str):
-    from derivations import urdf_model, urdf_robot
+    from hapgen.derivations import urdf_model, urdf_robot
     entry = urdf_model.registry()[model.removesuffix("_folded")]
     return entry["urdf"], urdf_robot.load(entry["urdf"], entry["tip"])
 
@@ -198,7 +198,7 @@ def bench_rows(model: str, build_dir: Path, reps: int, n_err: int = 50) -> list[
     and the worst relative error of each against Pinocchio (Python) on the same URDF."""
     import casadi as ca
 
-    from . import handle
+    from hapgen.codegen import handle
     urdf, uc = chain_of(model)
     n = uc.n
     out = Path(build_dir) / "peers"
@@ -272,12 +272,12 @@ def table(rows: list[dict]) -> str:
 
 
 def main(argv=None) -> int:
-    """``python3 -m codegen.urdf_bench --model ur5 [--reps R]``."""
+    """``python3 -m hapgen.codegen.bench.urdf_bench --model ur5 [--reps R]``."""
     import argparse
 
-    from . import handle
-    from .paths import BUILD
-    ap = argparse.ArgumentParser(prog="codegen.urdf_bench", description=main.__doc__)
+    from hapgen.codegen import handle
+    from hapgen.codegen.paths import BUILD
+    ap = argparse.ArgumentParser(prog="hapgen.codegen.bench.urdf_bench", description=main.__doc__)
     ap.add_argument("--model", action="append", required=True)
     ap.add_argument("--reps", type=int, default=2000)
     args = ap.parse_args(argv)

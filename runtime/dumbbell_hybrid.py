@@ -1,6 +1,6 @@
 """Python handle on the dumbbell's hybrid C module (runtime/hybrid/dumbbell_hybrid.c).
 
-    >>> from codegen.dumbbell_hybrid import Hybrid
+    >>> from hapgen.runtime.dumbbell_hybrid import Hybrid
     >>> sim = Hybrid(params={"g": 0.0}, surface="rolling")
     >>> s = sim.state(pos=[0, 0, 0.27], rot=np.eye(3), u=np.zeros(8))
     >>> info = sim.settle(s)                 # both wheels on the plane: rolling_both
@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import handle
-from .paths import BUILD
+from hapgen.codegen import handle
+from hapgen.codegen.paths import BUILD
 
 WHEELS = {"free": 0, "rigid": 1, "locked": 2}
 SURFACES = {"none": 0, "frictionless": 1, "rolling": 2}
@@ -241,8 +241,8 @@ def drift(mode: str, duration: float = 2.0, h: float = 1e-3, correct_drift: bool
     (energy and momentum conserved), contact modes with gravity (energy T + V conserved:
     the plane does no work), and report the worst drift of the conserved quantities and of
     the constraints."""
-    from derivations import dumbbell_identities as di
-    from derivations.dumbbell import MODES
+    from hapgen.derivations import dumbbell_identities as di
+    from hapgen.derivations.dumbbell import MODES
 
     wheels, surface = SURFACE_OF_MODE[mode]
     contact = bool(MODES[mode].contacts)

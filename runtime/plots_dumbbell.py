@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import plots
+from hapgen.runtime import plots
 
 COLUMNS = (["t"] + [f"q{i}" for i in range(1, 7)] + [f"tau{i}" for i in range(1, 7)]
            + ["x", "y", "z", "xd", "yd", "zd", "e_pos", "e_rot", "vd_x", "vd_y", "vd_z",

@@ -1,5 +1,5 @@
 """Independent peers of the URDF models (``derivations/urdf_model.py``): Pinocchio loading
-the very same URDF file, and the CasADi SX recursions of ``codegen/peers.py`` on the chain.
+the very same URDF file, and the CasADi SX recursions of ``codegen/bench/peers.py`` on the chain.
 
 * :class:`PinocchioURDF` - ``pin.buildModelFromUrdf`` of the model's URDF; the joints that
   ``urdf_robot`` locks (off the root -> tip path) locked at 0 by ``pin.buildReducedModel``;
@@ -18,7 +18,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from . import peers
+from hapgen.codegen.bench import peers
 
 
 def friction_robot(uc, params: dict | None = None):
@@ -164,7 +164,7 @@ class SXChain(peers.SXRobot):
 
     def __init__(self, uc, free=None):
         import casadi as ca
-        from derivations import urdf_model
+        from hapgen.derivations import urdf_model
         if "prismatic" in uc.kinds:
             raise NotImplementedError("the SX peer has revolute joints only")
         values = {p.name: float(p.default) for p in urdf_model.params(uc)}

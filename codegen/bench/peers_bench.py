@@ -1,4 +1,4 @@
-"""Building and timing the peers of the robot dynamics (codegen/peers.py) beside our C.
+"""Building and timing the peers of the robot dynamics (codegen/bench/peers.py) beside our C.
 
 * :func:`build_sx_peer` - the CasADi SX peers (RNEA, C qd, g, CRBA, ABA) of a robot model
   through CasADi's C generator, compiled like the bench (``cc -std=c99 -O3 -DNDEBUG``) into
@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import peers
-from .paths import ROOT
+from hapgen.codegen.bench import peers
+from hapgen.codegen.paths import ROOT
 
 C_FLAGS = ["-std=c99", "-O3", "-DNDEBUG"]          # the CMake Release flags of the bench
 CXX_FLAGS = ["-std=c++17", "-O3", "-DNDEBUG"]
@@ -42,12 +42,12 @@ PEER_MODELS = ("puma560", "puma560_folded")       # the DH-robot models with pee
 
 def struct_names(model: str) -> list[str]:
     """The parameter names of the generated ``<model>_params`` struct, in order."""
-    from . import handle
+    from hapgen.codegen import handle
     return [p.name for p in handle.spec(model).params]
 
 
 def robot_of(model: str):
-    from derivations import puma560
+    from hapgen.derivations import puma560
     if model not in PEER_MODELS:
         raise KeyError(f"model: expected one of {sorted(PEER_MODELS)} (a DH robot), got "
                        f"{model!r}")
@@ -82,7 +82,7 @@ def build_sx_peer(model: str, out_dir: Path) -> tuple[Path, dict]:
 
 
 _HARNESS_HEAD = r"""/* Our C (lib%(lib)s) against the CasADi SX peer (peers_%(model)s.c), same flags, same
- * run, interleaved batch by batch; written by codegen/peers_bench.py.
+ * run, interleaved batch by batch; written by codegen/bench/peers_bench.py.
  *     harness REPS < lines "FUNCTION x_1 ... x_(3n+6)", x = [q; qd; qdd or tau; F_r] */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
@@ -184,7 +184,7 @@ def _harness_source(model: str, n: int) -> str:
 
 def build_harness(model: str, build_dir: Path, out_dir: Path) -> Path:
     """The timing executable of our C against the SX peer (see the module docstring)."""
-    from .paths import GENERATED
+    from hapgen.codegen.paths import GENERATED
     lib, _ = build_sx_peer(model, out_dir)
     out_dir, build_dir = Path(out_dir), Path(build_dir).resolve()
     src = out_dir / f"peers_bench_{model}.c"
@@ -309,11 +309,11 @@ def pinocchio_run(exe: Path, robot, function_points, reps: int, out_dir: Path) -
     return rows
 
 
-# -- rows of the speed-against-error report (codegen/bench_report.py) ----------------------
+# -- rows of the speed-against-error report (codegen/bench/report.py) ----------------------
 
 SX_BACKEND, PIN_BACKEND = "SX peer (C)", "Pinocchio C++"
 TIMING = {
-    SX_BACKEND: "CasADi SX RNEA / CRBA / ABA (codegen/peers.py; its parameter vector the "
+    SX_BACKEND: "CasADi SX RNEA / CRBA / ABA (codegen/bench/peers.py; its parameter vector the "
                 "model's struct, the other parameters folded in) through CasADi's C generator, cc -O3 "
                 "-DNDEBUG; timed by peers_bench_<model> interleaved batch by batch with our C "
                 "(linked as bench_<model> links it) at the first error point: 15 batches of "
@@ -341,7 +341,7 @@ class Peers:
             log(f"{model}: Pinocchio C++ not built: {self.pin_reason}")
 
     def rows(self, f, pts, refs, skipped, reps) -> list[dict]:
-        from .bench_report import _row, _worst, rel_error
+        from hapgen.codegen.bench.report import _row, _worst, rel_error
         nan3 = (float("nan"),) * 3
         n, fname = self.robot.n, f.name
         if not pts:
@@ -425,7 +425,7 @@ def bench_rows(model: str, build_dir: Path, reps: int, seed: int = 0, log=print)
     h = {r["function"]: r for r in harness_run(pe.exe, pts, reps)}
     p = ({r["function"]: r for r in pinocchio_run(pe.pin_exe, pe.robot, pts, reps, pe.out)}
          if pe.pin_exe is not None else {})
-    from . import handle
+    from hapgen.codegen import handle
     ours = handle.load(model, build_dir, rebuild=False)
     rows = []
     for f, ins in peers.FUNCTIONS.items():
@@ -444,7 +444,7 @@ def bench_rows(model: str, build_dir: Path, reps: int, seed: int = 0, log=print)
 def form(model: str, function: str) -> str:
     """The computational form of our generated function, from its spec's documentation
     ("by recursive Newton-Euler", "by the composite-rigid-body algorithm", ...)."""
-    from . import handle
+    from hapgen.codegen import handle
     doc = handle.spec(model).function(function).doc
     m = re.search(r"(?:, | )(by|from) (.+?)\.(?:\s|$)", doc)
     return f"{m.group(1)} {m.group(2)}" if m else "closed form"

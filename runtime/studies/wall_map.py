@@ -43,8 +43,8 @@ Independent references: :func:`passive_k` (Colgate-Schenkel: passive iff
 b > K T / 2 + |B|, so K_passive = 2 (b - |B|) / T, sufficient for stability) and
 :func:`bilateral_k` (spectral radius of the linear bilateral loop).
 
-``python3 -m codegen.wall_map --out DIR`` writes wall_map.{csv,json,md,png}; the cells
-of the grid run through :func:`codegen.sweeps.run_tasks` (``--scheduler`` for Dask).
+``python3 -m hapgen.runtime.studies.wall_map --out DIR`` writes wall_map.{csv,json,md,png}; the cells
+of the grid run through :func:`hapgen.runtime.studies.sweeps.run_tasks` (``--scheduler`` for Dask).
 """
 from __future__ import annotations
 
@@ -58,7 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import sweeps
+from hapgen.runtime.studies import sweeps
 
 RATES_HZ = (250, 500, 1000, 2000, 5000)
 DAMPINGS = (0.0, 5.0, 10.0, 20.0, 50.0)   # N s/m, virtual damping B
@@ -383,7 +383,7 @@ def _floats(text: str) -> list[float]:
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
-    """The options of ``python3 -m codegen.wall_map`` (also ``hapgen wall-map``)."""
+    """The options of ``python3 -m hapgen.runtime.studies.wall_map`` (also ``hapgen wall-map``)."""
     ap.add_argument("--out", default="out/wall_map", help="output directory")
     ap.add_argument("--scheduler", help="Dask scheduler address (default: local processes)")
     ap.add_argument("--workers", type=int, help="local processes (0: serial)")
@@ -415,7 +415,7 @@ def run_args(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python3 -m codegen.wall_map",
+    ap = argparse.ArgumentParser(prog="python3 -m hapgen.runtime.studies.wall_map",
                                  description="largest stable virtual-wall stiffness "
                                              "against sample rate and virtual damping")
     add_arguments(ap)
@@ -423,6 +423,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    # Run the copy imported as codegen.wall_map, so the tasks pickle by that name.
-    from codegen.wall_map import main as _main
+    # Run the copy imported as hapgen.runtime.studies.wall_map, so the tasks pickle by that name.
+    from hapgen.runtime.studies.wall_map import main as _main
     sys.exit(_main())

@@ -2,7 +2,7 @@
 bounds), the defaults of the servo contract, and the validation that turns a parsed scene
 into a flat config with an error naming the field and the form it must have
 (:func:`load_scene`, :func:`scene_from_dict`).  Run-size limits are those of
-runtime/servo/servo.hpp.  Running a scene is :mod:`codegen.scene`.
+runtime/servo/servo.hpp.  Running a scene is :mod:`hapgen.runtime.scene`.
 
 Units: SI throughout (m, s, N, N m, rad, Hz); each field's unit is in :data:`TABLES`.
 """
@@ -15,8 +15,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import models as model_registry
-from .paths import ROOT
+from hapgen.codegen import models as model_registry
+from hapgen.codegen.paths import ROOT
 
 SCENES = ROOT / "runtime" / "scenes"
 DEFAULT_SCENE = SCENES / "torus.toml"
@@ -314,7 +314,7 @@ TABLES: dict[str, dict[str, Field]] = {
         "jitter_at": _num("fault.jitter_at", FAULT_UNIT),
     },
     # the accuracy the scene needs of the PUMA model (issue 7): the generator prunes H, g
-    # and C qd to the scene's workspace (codegen/pruning.py) and the run checks the pruned
+    # and C qd to the scene's workspace (runtime/studies/pruning.py) and the run checks the pruned
     # model against the full one along its own trajectory
     "accuracy": {
         "tolerance": Field(None, "number", "kg m^2 for H, N m for g and C qd", ge=0),

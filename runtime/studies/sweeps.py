@@ -17,7 +17,7 @@ is self-contained, and a task that draws random numbers carries its own ``seed``
 worker ran it or in what order; on the same software stack (Python, numpy) the results
 are bit-identical across backends.
 
-``python3 -m codegen.sweeps [--scheduler ADDR] [--workers N]`` runs seeded
+``python3 -m hapgen.runtime.studies.sweeps [--scheduler ADDR] [--workers N]`` runs seeded
 :func:`selfcheck_task` tasks serially and on the chosen backend and reports whether the
 results agree bit for bit — a quick check of a new cluster.
 """
@@ -162,7 +162,7 @@ def selfcheck_task(task: dict) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python3 -m codegen.sweeps",
+    ap = argparse.ArgumentParser(prog="python3 -m hapgen.runtime.studies.sweeps",
                                  description="check that a backend reproduces serial "
                                              "results bit for bit")
     ap.add_argument("--scheduler", help="Dask scheduler address (default: local processes)")
@@ -185,6 +185,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    # Run the copy imported as codegen.sweeps, so pickled functions name that module.
-    from codegen.sweeps import main as _main
+    # Run the copy imported as hapgen.runtime.studies.sweeps, so pickled functions name that module.
+    from hapgen.runtime.studies.sweeps import main as _main
     sys.exit(_main())

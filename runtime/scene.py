@@ -3,13 +3,13 @@
 A scene (``runtime/scenes/*.toml``) names the display (the torus of 7.2 or the H-pattern
 stick shift of 7.3), the gains, the simulated PUMA 560, its F/T sensor, the simulated
 user, the safety limits and any injected fault.  :func:`load_scene` (the schema and the
-validation are in :mod:`codegen.scene_schema`, re-exported here) validates it, with
+validation are in :mod:`hapgen.runtime.scene_schema`, re-exported here) validates it, with
 an error that names the field and the form it must have, and flattens it into the
 ``key = value`` config of ``build/hapgen_servo`` (the keys of
 ``/tmp/prompts/servo_contract.md``, all written out, so that the run does not depend
 on the executable's defaults).  :func:`run` builds the executable if needed, runs it
 with a progress bar, and writes plots and a summary of the figures of merit
-(:mod:`codegen.plots`).
+(:mod:`hapgen.runtime.plots`).
 
 Units: SI throughout (m, s, N, N m, rad, Hz); each field's unit is in :data:`TABLES`.
 """
@@ -22,10 +22,10 @@ import sys
 import threading
 from pathlib import Path
 
-from . import plots as plotting
-from . import plots_dumbbell
-from .paths import BUILD, GENERATED, ROOT
-from .scene_schema import (  # noqa: F401  (re-exported: the scene API)
+from hapgen.runtime import plots as plotting
+from hapgen.runtime import plots_dumbbell
+from hapgen.codegen.paths import BUILD, GENERATED, ROOT
+from hapgen.runtime.scene_schema import (  # noqa: F401  (re-exported: the scene API)
     SCENES, DEFAULT_SCENE, SERVO_TARGET, SERVO_MODELS, CONFIG_NAME, LOG_NAME, DEFAULTS,
     MAX_RATE, MAX_PLANT_STEPS, MAX_LOG_ROWS, MAX_LOG_EVERY, MAX_SEED, HEAVY_MASS,
     PATTERNS, SceneError, Field, FAULT_UNIT, TABLES, SHIFT_ONLY, PATTERN_KEYS,
@@ -72,7 +72,7 @@ def ensure_models(names) -> list[str]:
     """Regenerate the models among ``names`` that are missing from generated/."""
     missing = missing_models(names)
     if missing:
-        from . import generate
+        from hapgen.codegen import generate
         print(f"regenerating {', '.join(missing)} (missing from generated/)", file=sys.stderr)
         generate.regenerate(names=missing)
     return missing
@@ -80,7 +80,7 @@ def ensure_models(names) -> list[str]:
 
 def build_servo(build_dir: Path = BUILD, build_type: str = "Release",
                 target: str = SERVO_TARGET) -> Path:
-    """Configure the CMake project if needed (as :func:`codegen.handle.build` does) and
+    """Configure the CMake project if needed (as :func:`hapgen.codegen.handle.build` does) and
     build only ``target`` (hapgen_servo, or hapgen_admittance for the dumbbell); return
     the executable."""
     build_dir = Path(build_dir)
@@ -182,7 +182,7 @@ def output_dir(scene: Scene, out=None) -> Path:
 def check_accuracy(scene: Scene, out_dir: Path, stream=sys.stderr) -> dict:
     """[accuracy]: prune the PUMA model to the scene's tolerance and workspace and check it
     along the run's own log; writes accuracy.{json,md}."""
-    from . import pruning
+    from hapgen.runtime.studies import pruning
     if scene.config["display"] == "dumbbell":
         raise SceneError("[accuracy] applies to the PUMA model of the torus and shift displays")
     acc = scene.accuracy

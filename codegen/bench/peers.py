@@ -1,5 +1,5 @@
 """Independent peers of the generated robot dynamics: Pinocchio, and a CasADi SX
-implementation of the recursive algorithms, for any ``derivations.dh_robot.DHRobot``.
+implementation of the recursive algorithms, for any ``hapgen.derivations.dh_robot.DHRobot``.
 
 Neither shares code with the symbolic derivation (``derivations/dh_robot.py``): both take
 the DH table and the link parameters and build the robot as a kinematic tree of
@@ -268,7 +268,7 @@ FOLDED = ("g0", "v_s")      # what the folded models keep in their struct
 
 def param_values(robot) -> dict:
     """{name: value} of every parameter of ``dh_robot.params(robot)`` (SI units)."""
-    from derivations import dh_robot
+    from hapgen.derivations import dh_robot
     return {p.name: float(p.default) for p in dh_robot.params(robot)}
 
 
@@ -515,18 +515,18 @@ class CasadiPeer:
 
 
 def main(argv=None) -> int:
-    """``python3 -m codegen.peers [--out DIR]``: emit the C of both PUMA peers (the
+    """``python3 -m hapgen.codegen.bench.peers [--out DIR]``: emit the C of both PUMA peers (the
     parameters of the puma560 and of the puma560_folded struct) into DIR (default
     build/peers) and print their operation counts."""
     import argparse
 
-    from derivations import puma560
+    from hapgen.derivations import puma560
 
-    from .paths import BUILD
-    ap = argparse.ArgumentParser(prog="codegen.peers", description=main.__doc__)
+    from hapgen.codegen.paths import BUILD
+    ap = argparse.ArgumentParser(prog="hapgen.codegen.bench.peers", description=main.__doc__)
     ap.add_argument("--out", type=Path, default=BUILD / "peers")
     args = ap.parse_args(argv)
-    from . import handle
+    from hapgen.codegen import handle
     for model in ("puma560", "puma560_folded"):
         free = [p.name for p in handle.spec(model).params]
         fns = casadi_functions(puma560.robot(), model, free)

@@ -35,8 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli_args import positive_int
-from .paths import BUILD
+from hapgen.codegen.cli_args import positive_int
+from hapgen.codegen.paths import BUILD
 
 EXE_NAME = "hapgen_admittance"
 AXES = ("translation", "rotation")
@@ -129,7 +129,7 @@ class Boundary:
 def principal_inertia(scale: float) -> float:
     """Smallest principal moment of inertia [kg m^2] about D* of the scaled dumbbell (the
     rotational block of the rigid mode's generated mass matrix at rot = I)."""
-    from . import handle
+    from hapgen.codegen import handle
     ev = handle.load("dumbbell", rebuild=False)
     params = {k: v * scale for k, v in NOMINAL.items()}
     M, = ev.call("rigid_mass_matrix", np.eye(3).ravel(), params=params)
@@ -170,7 +170,7 @@ def study(rates=RATES, integrators=INTEGRATORS, axes=AXES, steps: int = 8,
           build_dir: Path = BUILD, scheduler: str | None = None) -> list[Boundary]:
     """Every (axis, rate, integrator) cell as an independent task (local processes, or a
     Dask cluster at ``scheduler``); the result does not depend on where a cell ran."""
-    from . import sweeps
+    from hapgen.runtime.studies import sweeps
     tasks = [{"axis": a, "rate": r, "integrator": i, "steps": steps,
               "build_dir": str(build_dir)} for a in axes for r in rates for i in integrators]
     return [Boundary(**b) for b in sweeps.run_tasks(_search_task, tasks, scheduler=scheduler)]
@@ -179,7 +179,7 @@ def study(rates=RATES, integrators=INTEGRATORS, axes=AXES, steps: int = 8,
 def observer_check(boundaries: list[Boundary], build_dir: Path = BUILD) -> list[dict]:
     """With the default passivity limit, a run at a third of the boundary's mass factor
     must end in a safety stop (the observer or another monitor), not in NaN."""
-    from .scene import DEFAULTS
+    from hapgen.runtime.scene import DEFAULTS
     limit = DEFAULTS["safety.passivity_limit"]
     rows = []
     for b in boundaries:
@@ -258,7 +258,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
 
 
 def run_args(a: argparse.Namespace) -> int:
-    from . import handle
+    from hapgen.codegen import handle
     handle.build()
     bs = study(a.rate or RATES, a.integrator or INTEGRATORS, a.axis or AXES, a.steps,
                scheduler=a.scheduler)

@@ -1,0 +1,1 @@
+"""The benchmark of generated code against independent peers and references."""

@@ -1,0 +1,1 @@
+"""Studies of the runtime: integrators, the wall map, stability boundaries, model reduction, sweeps."""
