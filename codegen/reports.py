@@ -60,9 +60,17 @@ def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]],
     """A pipe table; ``align`` is one character per column, 'l' or 'r' (default all 'l')."""
     header = [str(h) for h in header]
     align = align or "l" * len(header)
-    rule = ["---:" if a == "r" else "---" for a in align]
-    out = ["| " + " | ".join(header) + " |", "| " + " | ".join(rule) + " |"]
-    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    if len(align) != len(header):
+        raise ValueError(f"align must have one character per column ({len(header)}), "
+                         f"got {align!r}")
+    rule = "|" + "".join("---:|" if a == "r" else "---|" for a in align)
+    out = ["| " + " | ".join(header) + " |", rule]
+    for r in rows:
+        cells = [str(c) for c in r]
+        if len(cells) != len(header):
+            raise ValueError(f"a table row must have {len(header)} cells (the header's), "
+                             f"got {len(cells)}: {cells}")
+        out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out)
 
 
@@ -81,8 +89,12 @@ def pyplot():
 
 
 def save_figure(fig, path: Path, dpi: int = 110) -> Path:
-    """Save ``fig`` as PNG and close it (a study draws many; open figures leak memory)."""
+    """Save ``fig`` as PNG; a pyplot figure is closed too (a study draws many, and pyplot
+    keeps every open one).  pyplot is not imported here: a bare
+    ``matplotlib.figure.Figure`` is saved without a backend switch or global state."""
     path = Path(path)
     fig.savefig(path, dpi=dpi)
-    pyplot().close(fig)
+    plt = sys.modules.get("matplotlib.pyplot")
+    if plt is not None:        # (closing a figure pyplot does not manage is a no-op)
+        plt.close(fig)
     return path
