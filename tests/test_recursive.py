@@ -7,7 +7,7 @@ import pytest
 import sympy as sp
 
 from hapgen.codegen import handle
-from hapgen.codegen.bench.report import Mpmath50, rel_error
+from hapgen.codegen.bench.measure import Mpmath50, rel_error
 from hapgen.derivations import dh_robot, dh_recursive, puma560, recursive_identities as ri
 
 DYNAMICS = ("inverse_dynamics", "forward_dynamics", "inertia", "coriolis_vector", "gravity")

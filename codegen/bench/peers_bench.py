@@ -309,7 +309,7 @@ def pinocchio_run(exe: Path, robot, function_points, reps: int, out_dir: Path) -
     return rows
 
 
-# -- rows of the speed-against-error report (codegen/bench/report.py) ----------------------
+# -- rows of the speed-against-error report (codegen/bench/measure.py) ---------------------
 
 SX_BACKEND, PIN_BACKEND = "SX peer (C)", "Pinocchio C++"
 TIMING = {
@@ -341,7 +341,7 @@ class Peers:
             log(f"{model}: Pinocchio C++ not built: {self.pin_reason}")
 
     def rows(self, f, pts, refs, skipped, reps) -> list[dict]:
-        from hapgen.codegen.bench.report import _row, _worst, rel_error
+        from hapgen.codegen.bench.measure import _row, _worst, rel_error
         nan3 = (float("nan"),) * 3
         n, fname = self.robot.n, f.name
         if not pts:
