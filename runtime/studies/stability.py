@@ -25,7 +25,6 @@ at the boundary.  ``hapgen stability`` writes ``stability.{md,json,csv}`` and a 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import subprocess
@@ -37,6 +36,8 @@ import numpy as np
 
 from hapgen.codegen.cli_args import positive_int
 from hapgen.codegen.paths import BUILD
+from hapgen.codegen.reports import (markdown_table, pyplot, save_figure, write_csv, write_json,
+                                    write_markdown)
 
 EXE_NAME = "hapgen_admittance"
 AXES = ("translation", "rotation")
@@ -192,21 +193,16 @@ def observer_check(boundaries: list[Boundary], build_dir: Path = BUILD) -> list[
 
 
 def table(boundaries: list[Boundary]) -> str:
-    lines = ["| axis | rate (Hz) | integrator | smallest stable mass (kg) | its smallest "
-             "inertia (kg m^2) | largest unstable mass (kg) | trials |",
-             "|---|---|---|---|---|---|---|"]
     total = sum(NOMINAL.values())
-    for b in boundaries:
-        lines.append(f"| {b.axis} | {b.rate} | {b.integrator} | {b.mass_min:.3g} | "
-                     f"{b.inertia_min:.3g} | {b.scale_unstable * total:.3g} | {b.trials} |")
-    return "\n".join(lines) + "\n"
+    return markdown_table(
+        ["axis", "rate (Hz)", "integrator", "smallest stable mass (kg)",
+         "its smallest inertia (kg m^2)", "largest unstable mass (kg)", "trials"],
+        ([b.axis, b.rate, b.integrator, f"{b.mass_min:.3g}", f"{b.inertia_min:.3g}",
+          f"{b.scale_unstable * total:.3g}", b.trials] for b in boundaries)) + "\n"
 
 
 def plot(boundaries: list[Boundary], path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    fig, axes = pyplot().subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     for ax, axis in zip(axes, AXES):
         for integ in INTEGRATORS:
             bs = sorted((b for b in boundaries if b.axis == axis and b.integrator == integ),
@@ -220,19 +216,16 @@ def plot(boundaries: list[Boundary], path: Path) -> None:
         ax.set_title(f"{axis}: stable above the line")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def write(out_dir: Path, boundaries: list[Boundary], observer: list[dict]) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "stability.json").write_text(json.dumps(
-        {"boundaries": [asdict(b) for b in boundaries], "observer": observer}, indent=1) + "\n")
-    with open(out_dir / "stability.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(asdict(boundaries[0])))
-        w.writeheader()
-        w.writerows(asdict(b) for b in boundaries)
+    write_json(out_dir / "stability.json",
+               {"boundaries": [asdict(b) for b in boundaries], "observer": observer})
+    write_csv(out_dir / "stability.csv", [asdict(b) for b in boundaries],
+              list(asdict(boundaries[0])))
     plot(boundaries, out_dir / "stability.png")
     stops = sum(o["exit_code"] == 3 for o in observer)
     md = ("# Smallest stable virtual mass and inertia of the admittance display\n\n"
@@ -244,8 +237,7 @@ def write(out_dir: Path, boundaries: list[Boundary], observer: list[dict]) -> Pa
           "\n".join(f"- {o['axis']}, {o['rate']} Hz, {o['integrator']}: exit {o['exit_code']}"
                     f" at {o['t_end']:.3f} s, {o['reason'] or 'ran to the end'}"
                     for o in observer) + "\n\n![boundaries](stability.png)\n")
-    (out_dir / "stability.md").write_text(md)
-    return out_dir / "stability.md"
+    return write_markdown(out_dir / "stability.md", md)
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:

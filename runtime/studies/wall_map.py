@@ -49,8 +49,6 @@ of the grid run through :func:`hapgen.runtime.studies.sweeps.run_tasks` (``--sch
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import math
 import sys
 import time
@@ -58,6 +56,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hapgen.codegen.reports import (markdown_table, save_figure, write_csv, write_json,
+                                    write_markdown)
 from hapgen.runtime.studies import sweeps
 
 RATES_HZ = (250, 500, 1000, 2000, 5000)
@@ -290,24 +290,20 @@ def markdown(rows: list[dict], params: dict) -> str:
     cell = {(r["B_Ns_per_m"], r["rate_Hz"]): r for r in rows}
     hand = (f"hand k_h = {params['k_h']:g} N/m, b_h = {params['b_h']:g} N s/m"
             if params["k_h"] or params["b_h"] else "free device (no hand)")
+    k_max = markdown_table(["B [N s/m]", *(f"{r:g} Hz" for r in rates)],
+                           ([f"{B:g}", *(_fmt(cell[B, r]["K_max_N_per_m"]) for r in rates)]
+                            for B in dampings))
+    bounds = markdown_table(["B [N s/m]", "rate [Hz]", "K_max", "K_passive", "K_bilateral"],
+                            ([f"{B:g}", f"{r:g}", _fmt(cell[B, r]["K_max_N_per_m"]),
+                              _fmt(cell[B, r]["K_passive_N_per_m"]),
+                              _fmt(cell[B, r]["K_bilateral_N_per_m"])]
+                             for B in dampings for r in rates))
     lines = [f"K_max [N/m] of a {params['wall']} virtual wall, m = {params['mass']:g} kg, "
              f"b = {params['damping']:g} N s/m, {hand}, quantum = {params['quantum']:g} m",
-             "",
-             "| B [N s/m] | " + " | ".join(f"{r:g} Hz" for r in rates) + " |",
-             "|---|" + "---|" * len(rates)]
-    for B in dampings:
-        lines.append(f"| {B:g} | " + " | ".join(
-            _fmt(cell[B, r]["K_max_N_per_m"]) for r in rates) + " |")
-    lines += ["", "K_passive = 2 (b - |B|)/T (Colgate-Schenkel, where B < b) and "
-              "K_bilateral (eigenvalues of the linear bilateral loop) for comparison:", "",
-              "| B [N s/m] | rate [Hz] | K_max | K_passive | K_bilateral |",
-              "|---|---|---|---|---|"]
-    for B in dampings:
-        for r in rates:
-            c = cell[B, r]
-            lines.append(f"| {B:g} | {r:g} | {_fmt(c['K_max_N_per_m'])} | "
-                         f"{_fmt(c['K_passive_N_per_m'])} | "
-                         f"{_fmt(c['K_bilateral_N_per_m'])} |")
+             "", k_max,
+             "", "K_passive = 2 (b - |B|)/T (Colgate-Schenkel, where B < b) and "
+             "K_bilateral (eigenvalues of the linear bilateral loop) for comparison:", "",
+             bounds]
     return "\n".join(lines) + "\n"
 
 
@@ -339,7 +335,7 @@ def _plot(rows: list[dict], params: dict, path: Path) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
 
 
 def write_map(out_dir, rates_hz=RATES_HZ, dampings=DAMPINGS, *, mass: float = MASS,
@@ -359,20 +355,16 @@ def write_map(out_dir, rates_hz=RATES_HZ, dampings=DAMPINGS, *, mass: float = MA
                        **{k: params[k] for k in ("mass", "damping", "wall", "k_h", "b_h",
                                                  "v0", "quantum", "n_phases", "rtol")})
     seconds = time.perf_counter() - t0
-    with (out / FILES[0]).open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: repr(float(r[k])) for k in CSV_COLUMNS})
+    # repr: the shortest text that reads back as the same double (inf and nan included)
+    write_csv(out / FILES[0], ({k: repr(float(r[k])) for k in CSV_COLUMNS} for r in rows),
+              CSV_COLUMNS)
     units = {"mass": "kg", "damping": "N s/m", "k_h": "N/m", "b_h": "N s/m",
              "v0": "m/s", "quantum": "m", "k_range": "N/m"}
     # JSON has no inf/nan: null for "none in range"
-    clean = [{k: (v if math.isfinite(v) else None) for k, v in r.items()} for r in rows]
-    (out / FILES[1]).write_text(json.dumps(
-        {"params": params, "units": units, "criterion": CRITERION,
-         "seconds": seconds, "rows": clean}, indent=2) + "\n")
+    write_json(out / FILES[1], {"params": params, "units": units, "criterion": CRITERION,
+                                "seconds": seconds, "rows": rows}, indent=2)
     md = markdown(rows, params)
-    (out / FILES[2]).write_text(md)
+    write_markdown(out / FILES[2], md)
     _plot(rows, params, out / FILES[3])
     return {"rows": rows, "params": params, "seconds": seconds, "markdown": md,
             "files": [out / f for f in FILES]}
