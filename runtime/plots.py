@@ -13,12 +13,13 @@ imported only by :func:`write_plots`.
 """
 from __future__ import annotations
 
-import json
 import math
 import re
 from pathlib import Path
 
 import numpy as np
+
+from hapgen.codegen.reports import markdown_table, save_figure, write_json, write_markdown
 
 COLUMNS = (["t"] + [f"q{i}" for i in range(1, 7)] + [f"qd{i}" for i in range(1, 7)]
            + [f"tau{i}" for i in range(1, 7)]
@@ -136,38 +137,42 @@ def summary_markdown(s: dict) -> str:
     status = s["status"] or "n/a"
     if s["reason"]:
         status += f" ({s['reason']})"
+    merit = [
+        (f"abs(e_normal) after {e['after_s']:g} s: min / max / rms",
+         f"{_g(e['min'])} / {_g(e['max'])} / {_g(e['rms'])} m (thesis 7.2: "
+         f"{e['thesis'][0]:g}-{e['thesis'][1]:g} m)"),
+        ("max abs(F_theta1)", f"{_g(s['F_theta1_max'])} N"),
+        ("max abs(F_theta2)", f"{_g(s['F_theta2_max'])} N"),
+        ("max abs(F_normal)", f"{_g(s['F_normal_max'])} N"),
+        ("wall active", f"{_g(s['wall_fraction'], '.1%')} of the time"),
+        ("max penetration of the shift pattern",
+         f"{_g(s['penetration_max'])} rad" if s["display"] == "shift" else "n/a (no walls)"),
+        ("controller: median / p99", f"{_g(s['controller_ns_median'], '.0f')} / "
+         f"{_g(s['controller_ns_p99'], '.0f')} ns"),
+        ("plant step: median", f"{_g(s['plant_ns_median'], '.0f')} ns"),
+        ("real-time factor", f"{_g(s['realtime_factor'], '.3g')} "
+         f"({_g(s['wall_s'], '.3g')} s wall, {_g(s['steps'], 'd')} steps)")]
     lines = [f"# Scene {s['scene']}: summary", "",
              f"display: {s['display']}; status: {status}; t_end = {_g(s['t_end'])} s; "
              f"{s['rows']} log rows", "",
-             "| figure of merit | value |", "|---|---|",
-             f"| abs(e_normal) after {e['after_s']:g} s: min / max / rms | {_g(e['min'])} / "
-             f"{_g(e['max'])} / {_g(e['rms'])} m (thesis 7.2: {e['thesis'][0]:g}-"
-             f"{e['thesis'][1]:g} m) |",
-             f"| max abs(F_theta1) | {_g(s['F_theta1_max'])} N |",
-             f"| max abs(F_theta2) | {_g(s['F_theta2_max'])} N |",
-             f"| max abs(F_normal) | {_g(s['F_normal_max'])} N |",
-             f"| wall active | {_g(s['wall_fraction'], '.1%')} of the time |",
-             f"| max penetration of the shift pattern | "
-             + (f"{_g(s['penetration_max'])} rad |" if s["display"] == "shift"
-                else "n/a (no walls) |"),
-             f"| controller: median / p99 | {_g(s['controller_ns_median'], '.0f')} / "
-             f"{_g(s['controller_ns_p99'], '.0f')} ns |",
-             f"| plant step: median | {_g(s['plant_ns_median'], '.0f')} ns |",
-             f"| real-time factor | {_g(s['realtime_factor'], '.3g')} "
-             f"({_g(s['wall_s'], '.3g')} s wall, {_g(s['steps'], 'd')} steps) |",
-             "", "| joint | max abs(tau) | limit | of limit |", "|---|---|---|---|"]
-    for j in s["tau"]:
-        lines.append(f"| {j['joint']} | {_g(j['max'])} N m | {j['limit']:g} N m | "
-                     f"{_g(j['fraction_of_limit'], '.1%')} |")
+             markdown_table(["figure of merit", "value"], merit), "",
+             tau_table(s["tau"])]
     return "\n".join(lines) + "\n"
+
+
+def tau_table(taus: list[dict]) -> str:
+    """The joints' largest torque against their limits (both displays' summaries)."""
+    return markdown_table(["joint", "max abs(tau)", "limit", "of limit"],
+                          ([j["joint"], f"{_g(j['max'])} N m", f"{j['limit']:g} N m",
+                            _g(j["fraction_of_limit"], ".1%")] for j in taus))
 
 
 def write_summary(summary: dict, out_dir) -> str:
     """Write summary.json and summary.md into ``out_dir``; return the markdown."""
     out_dir = Path(out_dir)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    write_json(out_dir / "summary.json", summary)        # a missing figure (NaN) as null
     text = summary_markdown(summary)
-    (out_dir / "summary.md").write_text(text)
+    write_markdown(out_dir / "summary.md", text)
     return text
 
 
@@ -328,6 +333,5 @@ def write_plots(log: dict, config: dict, out_dir, title: str = "", result=None) 
                _time_histories(log, config, title, result)]
     paths = []
     for name, fig in zip(PLOT_FILES, figures):
-        fig.savefig(out_dir / name, dpi=110)
-        paths.append(out_dir / name)
+        paths.append(save_figure(fig, out_dir / name, dpi=110))
     return paths

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hapgen.codegen.reports import markdown_table, save_figure, write_json, write_markdown
 from hapgen.runtime import plots
 
 COLUMNS = (["t"] + [f"q{i}" for i in range(1, 7)] + [f"tau{i}" for i in range(1, 7)]
@@ -86,36 +87,35 @@ def summary_markdown(s: dict) -> str:
     status = (s["status"] or "n/a") + (f" ({s['reason']})" if s["reason"] else "")
     lines = [f"# Scene {s['scene']}: summary", "",
              f"display: dumbbell (admittance); status: {status}; t_end = {g(s['t_end'])} s; "
-             f"{s['rows']} log rows", "", "| figure of merit | value |", "|---|---|",
-             f"| max tracking error abs(x_d - x_r) | {g(s['tracking_max'])} m (thesis 7.1: "
-             f"below {s['thesis_tracking']:g} m) |",
-             f"| max orientation error | {g(s['orientation_error_max'])} rad |",
-             f"| constraint modes visited | {', '.join(s['modes'])} |",
-             f"| mode sequence | {' > '.join(s['mode_sequence'][:12])} |",
-             f"| passivity observer, smallest D (< 0: energy generated) | "
-             f"{g(s['passivity_min'])} J |",
-             f"| largest rotation from the start / wheel spin | {g(s['angle_max'])} rad / "
-             f"{g(s['spin_max'])} rad/s |",
-             f"| dumbbell energy change / work of the user's force | {g(s['energy_change'])} "
-             f"/ {g(s['work_of_user'])} J |",
-             f"| smallest singular value of J_r | {g(s['sigma_min'])} |",
-             f"| controller: median / p99 | {g(s['controller_ns_median'], '.0f')} / "
-             f"{g(s['controller_ns_p99'], '.0f')} ns |",
-             f"| plant step: median | {g(s['plant_ns_median'], '.0f')} ns |",
-             f"| real-time factor | {g(s['realtime_factor'], '.3g')} |",
-             "", "| joint | max abs(tau) | limit | of limit |", "|---|---|---|---|"]
-    for j in s["tau"]:
-        lines.append(f"| {j['joint']} | {g(j['max'])} N m | {j['limit']:g} N m | "
-                     f"{g(j['fraction_of_limit'], '.1%')} |")
+             f"{s['rows']} log rows", "",
+             markdown_table(["figure of merit", "value"], [
+                 ("max tracking error abs(x_d - x_r)", f"{g(s['tracking_max'])} m (thesis "
+                  f"7.1: below {s['thesis_tracking']:g} m)"),
+                 ("max orientation error", f"{g(s['orientation_error_max'])} rad"),
+                 ("constraint modes visited", ", ".join(s["modes"])),
+                 ("mode sequence", " > ".join(s["mode_sequence"][:12])),
+                 ("passivity observer, smallest D (< 0: energy generated)",
+                  f"{g(s['passivity_min'])} J"),
+                 ("largest rotation from the start / wheel spin",
+                  f"{g(s['angle_max'])} rad / {g(s['spin_max'])} rad/s"),
+                 ("dumbbell energy change / work of the user's force",
+                  f"{g(s['energy_change'])} / {g(s['work_of_user'])} J"),
+                 ("smallest singular value of J_r", g(s["sigma_min"])),
+                 ("controller: median / p99", f"{g(s['controller_ns_median'], '.0f')} / "
+                  f"{g(s['controller_ns_p99'], '.0f')} ns"),
+                 ("plant step: median", f"{g(s['plant_ns_median'], '.0f')} ns"),
+                 ("real-time factor", g(s["realtime_factor"], ".3g"))]),
+             "", plots.tau_table(s["tau"])]
     return "\n".join(lines) + "\n"
 
 
 def write_summary(summary: dict, out_dir) -> str:
-    import json
+    """Write summary.json (a missing figure, NaN, as null) and summary.md into ``out_dir``;
+    return the markdown."""
     out_dir = Path(out_dir)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    write_json(out_dir / "summary.json", summary)
     text = summary_markdown(summary)
-    (out_dir / "summary.md").write_text(text)
+    write_markdown(out_dir / "summary.md", text)
     return text
 
 
@@ -142,7 +142,7 @@ def write_plots(log: dict, config: dict, out_dir, title: str = "", result=None) 
         ax.set_xlabel("t [s]")
     fig.suptitle(f"{title}: Cartesian motion (cf. Figures 7.1-7.3, 7.13-7.15, 7.20-7.22)")
     p1 = out_dir / PLOT_FILES[0]
-    fig.savefig(p1, dpi=110)
+    save_figure(fig, p1, dpi=110)
 
     fig = Figure(figsize=(11, 6), constrained_layout=True)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
@@ -160,7 +160,7 @@ def write_plots(log: dict, config: dict, out_dir, title: str = "", result=None) 
     ax2.set_xlabel("t [s]")
     fig.suptitle(f"{title}: handle against dumbbell, and the dumbbell's constraint mode")
     p2 = out_dir / PLOT_FILES[1]
-    fig.savefig(p2, dpi=110)
+    save_figure(fig, p2, dpi=110)
 
     fig = Figure(figsize=(13, 9), constrained_layout=True)
     axes = fig.subplots(3, 3, sharex=True)
@@ -180,7 +180,7 @@ def write_plots(log: dict, config: dict, out_dir, title: str = "", result=None) 
         ax.set_xlabel("t [s]")
     fig.suptitle(f"{title}: angular motion (cf. Figures 7.4-7.6, 7.10-7.12, 7.19, 7.23)")
     p3 = out_dir / PLOT_FILES[2]
-    fig.savefig(p3, dpi=110)
+    save_figure(fig, p3, dpi=110)
 
     fig = Figure(figsize=(12, 5), constrained_layout=True)
     ax1, ax2 = fig.subplots(1, 2)
@@ -199,5 +199,5 @@ def write_plots(log: dict, config: dict, out_dir, title: str = "", result=None) 
     ax2.set_title("wheel spins (kept in free flight)")
     fig.suptitle(f"{title}: rolling, steering and lift-off (cf. Figures 7.13-7.23)")
     p4 = out_dir / PLOT_FILES[3]
-    fig.savefig(p4, dpi=110)
+    save_figure(fig, p4, dpi=110)
     return [p1, p2, p3, p4]

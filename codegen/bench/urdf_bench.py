@@ -21,6 +21,7 @@ import numpy as np
 
 from hapgen.codegen.bench import peers, peers_bench, urdf_peers
 from hapgen.codegen.paths import GENERATED
+from hapgen.codegen.reports import markdown_table, write_json
 
 # function: (spec inputs after the parameters, output sizes in units of n)
 CASES = {
@@ -259,16 +260,14 @@ def ours_ops(spec, fname) -> int:
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| model | function | ours ns | SX peer ns | Pinocchio C++ ns | ours / SX | "
-             "Pinocchio / ours | ours ops | SX ops | ours err | SX err | Pinocchio err |",
-             "|" + "---|" * 12]
-    for r in rows:
-        lines.append(
-            f"| {r['model']} | {r['function']} | {r['ours_ns']:.0f} | {r['peer_ns']:.0f} | "
-            f"{r['pin_ns']:.0f} | {r['ours_ns'] / r['peer_ns']:.2f} | "
-            f"{r['pin_ns'] / r['ours_ns']:.1f} | {r['ours_ops']} | {r['peer_ops']} | "
-            f"{r['ours_err']:.1e} | {r['peer_err']:.1e} | {r['pin_err']:.1e} |")
-    return "\n".join(lines) + "\n"
+    head = ["model", "function", "ours ns", "SX peer ns", "Pinocchio C++ ns", "ours / SX",
+            "Pinocchio / ours", "ours ops", "SX ops", "ours err", "SX err", "Pinocchio err"]
+    return markdown_table(head, (
+        [r["model"], r["function"], f"{r['ours_ns']:.0f}", f"{r['peer_ns']:.0f}",
+         f"{r['pin_ns']:.0f}", f"{r['ours_ns'] / r['peer_ns']:.2f}",
+         f"{r['pin_ns'] / r['ours_ns']:.1f}", r["ours_ops"], r["peer_ops"],
+         f"{r['ours_err']:.1e}", f"{r['peer_err']:.1e}", f"{r['pin_err']:.1e}"]
+        for r in rows)) + "\n"
 
 
 def main(argv=None) -> int:
@@ -284,7 +283,7 @@ def main(argv=None) -> int:
     handle.build(targets=[f"hapgen_{m}" for m in args.model])
     rows = [r for m in args.model for r in bench_rows(m, BUILD, args.reps)]
     (BUILD / "bench").mkdir(parents=True, exist_ok=True)
-    (BUILD / "bench" / "urdf_peers.json").write_text(json.dumps(rows, indent=1) + "\n")
+    write_json(BUILD / "bench" / "urdf_peers.json", rows)     # no Pinocchio: null
     print(table(rows))
     return 0
 
