@@ -18,8 +18,8 @@ from hapgen.codegen.reports import (json_safe, machine, markdown_table, pyplot, 
 
 from .build import build
 from .results import ORDER_WINDOW, collect
-from .settings import (COLOURS, FULL, PLANT, PLANT_FUNCTIONS, PLANT_Q0, PLANT_QD0, QUICK,
-                       RESULT_FIELDS, SYSTEMS, TIMING_FIELDS, TOLERANCES, FIELDS, Settings,
+from .settings import (COLOURS, FIELDS, FULL, PLANT, PLANT_FUNCTIONS, PLANT_Q0, PLANT_QD0,
+                       QUICK, RESULT_FIELDS, SYSTEMS, TIMING_FIELDS, TOLERANCES, Settings,
                        integrators_of)
 
 
