@@ -1,58 +1,20 @@
-"""The ``hapgen`` command."""
+"""The ``hapgen`` command: :func:`main` assembles the code-generation commands registered
+here (``regenerate``, ``check``, ``add-model``, ``build``, ``verify``, ``bench``,
+``errata``) and the runtime's (``run``, ``drift`` and the studies: :mod:`hapgen.runtime.cli`),
+with the options every command takes: ``-q/--quiet`` and ``-v/--verbose``
+(:mod:`hapgen.codegen.progress`), before or after the command's name."""
 from __future__ import annotations
 
 import argparse
 import sys
 import time
 
-from hapgen.codegen import __version__, generate, models
-from hapgen.codegen.cli_args import positive_float, positive_int
+from hapgen.codegen import __version__, generate, models, progress
+from hapgen.codegen.cli_args import CliError, positive_int
+# check_generated, stale_gate: re-exported (tests and scripts use cli.check_generated)
+from hapgen.codegen.gate import check_generated, stale_gate  # noqa: F401
 
 BACKENDS = ("generated C", "sympy->numpy", "CasADi Function.load", "CasADi generated C")
-
-
-class CliError(Exception):
-    """A command that cannot go on; main() prints the message as one line (exit 2)."""
-
-
-def check_generated() -> list:
-    """``generate.check()``, with an unreadable generated/MANIFEST.json (corrupt, truncated,
-    edited) reported as the one problem instead of a traceback.  (The check lives here and
-    not in codegen/generate.py: that file is a source of every model, editing it makes
-    generated/ stale.)"""
-    import json
-    path = generate.GENERATED / generate.MANIFEST
-    if path.exists():
-        why = None
-        try:
-            manifest = json.loads(path.read_text())
-        except (ValueError, UnicodeDecodeError) as err:
-            why = f"not valid JSON ({err})"
-        else:
-            ms = manifest.get("models") if isinstance(manifest, dict) else None
-            if not (isinstance(ms, dict) and isinstance(manifest.get("files", {}), dict)
-                    and all(isinstance(m, dict) and isinstance(m.get("sources"), dict)
-                            and isinstance(m.get("files"), dict) for m in ms.values())):
-                why = 'not a manifest (it needs "models", each with "sources" and "files")'
-        if why:
-            return [generate.Problem("generated/" + generate.MANIFEST,
-                                     f"{why}: run `hapgen regenerate`")]
-    return generate.check()
-
-
-def stale_gate(allow_stale: bool, what: str) -> None:
-    """``hapgen build`` and ``hapgen run`` refuse a stale or hand-edited generated/ (the
-    fast check of ``hapgen check``), naming the files; --allow-stale makes it a warning."""
-    problems = check_generated()
-    if not problems:
-        return
-    listing = "; ".join(map(str, problems[:5])) + (
-        f"; and {len(problems) - 5} more" if len(problems) > 5 else "")
-    if not allow_stale:
-        raise CliError(f"generated/ is stale, {what} refused: {listing} (run `hapgen "
-                       "regenerate`, or pass --allow-stale to use it as it is)")
-    print(f"warning: generated/ is stale, {what} uses it as it is (--allow-stale): {listing}",
-          file=sys.stderr)
 
 
 def cmd_regenerate(args) -> int:
@@ -76,6 +38,14 @@ def cmd_check(args) -> int:
             print(f"  {p}", file=sys.stderr)
         print("run `hapgen regenerate`", file=sys.stderr)
         return 1
+    if progress.level() >= progress.VERBOSE:
+        import json
+        manifest = json.loads((generate.GENERATED / generate.MANIFEST).read_text())
+        files = set(manifest["files"]).union(*(m["files"] for m in manifest["models"].values()))
+        sources = set().union(*(m["sources"] for m in manifest["models"].values()))
+        progress.detail(f"hapgen: checked {len(sources)} source files of "
+                        f"{len(manifest['models'])} models and {len(files)} generated files "
+                        f"against generated/{generate.MANIFEST}")
     print("generated/ is up to date" + (" (byte-identical to a fresh regeneration)"
                                         if args.deep else ""))
     return 0
@@ -108,7 +78,7 @@ def cmd_build(args) -> int:
     from hapgen.codegen import handle
     stale_gate(args.allow_stale, "hapgen build")
     t0 = time.perf_counter()
-    d = handle.build(quiet=not args.verbose)
+    d = handle.build()      # CMake's own output with -v
     print(f"built {d} in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -134,19 +104,29 @@ def cmd_verify(args) -> int:
     results = []
     if not args.no_symbolic:
         from hapgen.derivations import recursive_identities, robot_identities
-        results += (identities.torus_symbolic() + robot_identities.symbolic()
-                    + recursive_identities.results())
+        with progress.step("verify: symbolic proofs") as st:
+            results += (identities.torus_symbolic() + robot_identities.symbolic()
+                        + recursive_identities.results())
+            st.note = f"{len(results)} proofs"
     for model in args.model or sorted(identities.CHECKS):     # URDF models included
-        for ev in handle.evaluators(model, rebuild=False):
-            if args.backend and ev.name not in args.backend:
-                continue
-            points = args.points
-            if model != "torus":
-                points = min(points, SLOW_BACKENDS.get(ev.name, points),
-                             MODEL_POINTS.get(model, points))
-            for r in identities.check_model(model, ev.spec, evaluator=ev, n_points=points):
-                r.where = f"{model}: {r.where}"
-                results.append(r)
+        with progress.step(f"verify {model}") as st:
+            n_before = len(results)
+            for ev in handle.evaluators(model, rebuild=False):
+                if args.backend and ev.name not in args.backend:
+                    continue
+                points = args.points
+                if model != "torus":
+                    points = min(points, SLOW_BACKENDS.get(ev.name, points),
+                                 MODEL_POINTS.get(model, points))
+                with progress.step(f"verify {model} on {ev.name}", sub=True) as group:
+                    checked = identities.check_model(model, ev.spec, evaluator=ev,
+                                                     n_points=points)
+                    group.note = (f"{len(checked)} identities at {points} points, "
+                                  f"{sum(not r.passed for r in checked)} failed")
+                for r in checked:
+                    r.where = f"{model}: {r.where}"
+                    results.append(r)
+            st.note = f"{len(results) - n_before} checks"
     if not results:
         # nothing checked is not a pass
         raise CliError("no identity checks ran (check --backend, --model and --no-symbolic)")
@@ -154,22 +134,6 @@ def cmd_verify(args) -> int:
     failed = [r for r in results if not r.passed]
     print(f"\n{len(results) - len(failed)} identity checks hold, {len(failed)} do not")
     return 1 if failed else 0
-
-
-def cmd_drift(args) -> int:
-    """Energy, momentum and constraint drift of every dumbbell mode, run as a model of its
-    own (contacts bilateral) by the hybrid C module with RK4."""
-    from hapgen.runtime import dumbbell_hybrid
-    from hapgen.codegen import handle
-
-    handle.build()
-    rows = [dumbbell_hybrid.drift(mode, args.duration, h, correct)
-            for mode in args.mode or dumbbell_hybrid.MODE_NAMES
-            for h in args.step for correct in (True, False)]
-    print(f"No applied load, {args.duration:g} s per run; free flight without gravity, "
-          "contact modes with gravity (E = T + V).\n")
-    print(dumbbell_hybrid.drift_table(rows))
-    return 0
 
 
 def cmd_bench(args) -> int:
@@ -288,16 +252,15 @@ def cmd_errata(args) -> int:
     return 0
 
 
-def cmd_run(args) -> int:
-    """Run a scene on the servo loop (build/hapgen_servo): validate, build, run with a
-    progress bar, then write plots and summary.{json,md}; exit 3 on a safety stop."""
-    from hapgen.runtime import scene
-    try:
-        return scene.run(args.scene, out=args.out, plots=not args.no_plots,
-                         gate=lambda: stale_gate(args.allow_stale, "hapgen run"))
-    except (scene.SceneError, scene.RunError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+def add_verbosity_options(parser) -> None:
+    """-q and -v on ``parser``.  They are given to the top-level parser and to every
+    command's, so that both ``hapgen -q build`` and ``hapgen build -q`` work; SUPPRESS
+    keeps a command's parser from resetting what was given before the command's name."""
+    parser.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                        help="only errors, warnings and the result (no progress)")
+    parser.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                        help="also the sub-steps: CMake's and the compiler's output, each "
+                             "group of identities")
 
 
 def main(argv=None) -> int:
@@ -329,7 +292,6 @@ def main(argv=None) -> int:
                     help="without the derivatives of the dynamics")
     am.set_defaults(fn=cmd_add_model)
     b = sub.add_parser("build", help="build the generated C with CMake into build/")
-    b.add_argument("--verbose", action="store_true")
     b.add_argument("--allow-stale", action="store_true",
                    help="build a stale or hand-edited generated/ anyway (with a warning)")
     b.set_defaults(fn=cmd_build)
@@ -362,64 +324,28 @@ def main(argv=None) -> int:
                     help="without the PUMA peers (CasADi SX RNEA/CRBA/ABA, Pinocchio C++)")
     bn.set_defaults(fn=cmd_bench)
 
-    d = sub.add_parser("drift", help="energy, momentum and constraint drift of every "
-                       "dumbbell mode (hybrid C module, RK4)")
-    from hapgen.runtime.dumbbell_hybrid import MODE_NAMES
-    d.add_argument("--duration", type=positive_float, default=2.0,
-                   help="seconds per run (default 2)")
-    d.add_argument("--step", type=positive_float, action="append",
-                   help="RK4 step in s (repeatable; default 1e-3 and 1e-4)")
-    d.add_argument("--mode", action="append", choices=MODE_NAMES,
-                   help="only this mode (repeatable)")
-    d.set_defaults(fn=cmd_drift)
-
     e = sub.add_parser("errata", help="residuals of the printed formulas against the "
                        "derivation (the numbers in derivations/ERRATA.md)")
     e.set_defaults(fn=cmd_errata)
 
-    rn = sub.add_parser("run", help="run a scene (runtime/scenes/*.toml) on the servo loop "
-                        "build/hapgen_servo; write plots and a summary")
-    rn.add_argument("scene", nargs="?", help="scene TOML file (default: "
-                    "runtime/scenes/torus.toml)")
-    rn.add_argument("--out", help="output directory (default: [outputs].dir of the scene, "
-                    "else out/<scene name>/)")
-    rn.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    rn.add_argument("--allow-stale", action="store_true",
-                    help="run on a stale or hand-edited generated/ anyway (with a warning)")
-    rn.set_defaults(fn=cmd_run)
-
-    from hapgen.runtime.studies import stability, wall_map
-    st = sub.add_parser("stability", help="smallest stable virtual mass and inertia of the "
-                        "admittance display against sample rate and integrator (7.1)")
-    stability.add_arguments(st)
-    st.set_defaults(fn=stability.run_args)
-
-    wm = sub.add_parser("wall-map", help="largest stable virtual-wall stiffness against "
-                        "sample rate and virtual damping; writes wall_map.{csv,json,md,png}")
-    wall_map.add_arguments(wm)
-    wm.set_defaults(fn=wall_map.run_args)
-
-    from hapgen.runtime.studies import integrators as integrators_report
-    ig = sub.add_parser("integrators", help="integrators (Euler, semi-implicit Euler, "
-                        "midpoint, RK4, implicit midpoint) for every dumbbell mode and the "
-                        "PUMA plant: cost per simulated second against error, energy and "
-                        "constraint drift, largest stable step; writes integrators.{md,csv,json}")
-    integrators_report.add_arguments(ig)
-    ig.set_defaults(fn=integrators_report.run_args)
-
-    from hapgen.runtime.studies import pruning
-    pr = sub.add_parser("prune", help="prune the PUMA 560's H, g and C qd to a scene's "
-                        "workspace by accuracy; writes prune.{md,csv,json,png}")
-    pruning.add_arguments(pr)
-    pr.set_defaults(fn=pruning.run_args)
+    from hapgen.runtime import cli as runtime_cli
+    runtime_cli.add_commands(sub)
+    for parser in (p, *sub.choices.values()):
+        add_verbosity_options(parser)
 
     args = p.parse_args(argv)
-    if getattr(args, "command", None) == "drift" and not args.step:
-        args.step = [1e-3, 1e-4]
-    if getattr(args, "command", None) == "drift" and any(
-            h > args.duration for h in args.step):
-        p.error(f"argument --step: every step must be at most --duration "
-                f"({args.duration:g} s), got {max(args.step):g}")
+    quiet, verbose = getattr(args, "quiet", False), getattr(args, "verbose", False)
+    if quiet and verbose:
+        p.error("argument -q/--quiet: not allowed with argument -v/--verbose")
+    validate = getattr(args, "validate", None)   # checks across options (e.g. drift)
+    if validate is not None and (message := validate(args)):
+        p.error(message)
+    with progress.level_set(progress.QUIET if quiet else
+                            progress.VERBOSE if verbose else progress.NORMAL):
+        return _run_in_checkout(args)
+
+
+def _run_in_checkout(args) -> int:
     from .paths import PACKAGE_SOURCE, NotACheckout, require_checkout
     try:
         root = require_checkout()
@@ -428,7 +354,7 @@ def main(argv=None) -> int:
         return 2
     # which tree this run reads and writes (and, if it differs, where the code comes from)
     code = "" if root == PACKAGE_SOURCE else f" (hapgen code from {PACKAGE_SOURCE})"
-    print(f"hapgen: checkout {root}{code}", file=sys.stderr)
+    progress.info(f"hapgen: checkout {root}{code}")
     from hapgen.runtime.scene import RunError, SceneError
     try:
         return args.fn(args)

@@ -45,3 +45,8 @@ def nonnegative_float(text: str) -> float:
     if not value >= 0:
         raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text}")
     return value
+
+
+class CliError(Exception):
+    """A command that cannot go on; ``hapgen``'s main() prints the message as one line
+    (exit 2)."""

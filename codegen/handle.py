@@ -10,30 +10,69 @@ library, which refuses a library built from a different spec than the one in
 """
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
+
+from hapgen.codegen import progress
 
 from hapgen.codegen.evaluate import CasadiEvaluator, CEvaluator, SympyEvaluator
 from hapgen.codegen.generate import load_spec
 from hapgen.codegen.paths import BUILD, GENERATED, ROOT
 
 
-def build(build_dir: Path = BUILD, build_type: str = "Release", quiet: bool = True,
+def build(build_dir: Path = BUILD, build_type: str = "Release", quiet: bool | None = None,
           targets: list[str] | None = None) -> Path:
     """Configure and build the CMake project (incremental; only ``targets`` if given, e.g.
-    ["hapgen_ur5", "hapgen_ur5_casadi"]); return the build directory."""
+    ["hapgen_ur5", "hapgen_ur5_casadi"]); return the build directory.  CMake's output goes
+    to stderr with ``hapgen -v`` (or ``quiet=False``); otherwise one line per step that
+    takes a while (:mod:`hapgen.codegen.progress`), and the tail of the output if it fails
+    (:class:`subprocess.CalledProcessError`)."""
     build_dir = Path(build_dir)
     generator = ["-G", "Ninja"] if shutil.which("ninja") else []
     if not shutil.which("cmake"):
         raise SystemExit("cmake is not on PATH: install CMake >= 3.16 to build the generated C")
-    out = subprocess.DEVNULL if quiet else None
+    show = progress.level() >= progress.VERBOSE if quiet is None else not quiet
     if not (build_dir / "CMakeCache.txt").exists():
-        subprocess.run(["cmake", "-S", str(ROOT), "-B", str(build_dir), *generator,
-                        f"-DCMAKE_BUILD_TYPE={build_type}"], check=True, stdout=out)
+        with progress.step(f"cmake configure {build_dir}"):
+            _cmake(["cmake", "-S", str(ROOT), "-B", str(build_dir), *generator,
+                    f"-DCMAKE_BUILD_TYPE={build_type}"], show)
     only = ["--target", *targets] if targets else []
-    subprocess.run(["cmake", "--build", str(build_dir), *only], check=True, stdout=out)
+    what = f"{len(targets)} target(s)" if targets else "all targets"
+    with progress.step(f"cmake build {what}") as st:
+        lines = _cmake(["cmake", "--build", str(build_dir), *only], show)
+        done = compile_steps(lines)
+        st.note = f"{done} build steps" if done else "up to date"
     return build_dir
+
+
+_NINJA_STEP = re.compile(r"^\[(\d+)/(\d+)\] ")                  # [12/80] Building C ...
+_MAKE_STEP = re.compile(r"^\[\s*\d+%\] (Building|Linking) ")     # [ 45%] Building C ...
+
+
+def compile_steps(lines: list[str]) -> int:
+    """How many compile and link steps a ``cmake --build`` output shows (Ninja or Make)."""
+    return sum(1 for line in lines if _NINJA_STEP.match(line) or _MAKE_STEP.match(line))
+
+
+def _cmake(cmd: list[str], show: bool) -> list[str]:
+    """Run a CMake command, its output (stdout and stderr) echoed to stderr if ``show``;
+    return the output lines.  On failure print the last 40 lines (unless shown already)
+    and raise CalledProcessError."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    for line in proc.stdout:
+        lines.append(line.rstrip("\n"))
+        if show:
+            sys.stderr.write(line)
+            sys.stderr.flush()
+    if proc.wait():
+        if not show:
+            sys.stderr.write("\n".join(lines[-40:]) + "\n")
+        raise subprocess.CalledProcessError(proc.returncode, cmd)
+    return lines
 
 
 def library(model: str, variant: str = "", build_dir: Path = BUILD) -> Path:

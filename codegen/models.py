@@ -33,7 +33,9 @@ class ModelEntry:
     args: tuple = ()
 
     def derive(self):
-        return getattr(importlib.import_module(self.module), self.function)(*self.args)
+        from hapgen.codegen import progress
+        with progress.step(f"derive {self.name}"):   # in a worker of `hapgen regenerate`
+            return getattr(importlib.import_module(self.module), self.function)(*self.args)
 
     def all_sources(self) -> list[str]:
         return list(self.sources) + COMMON_SOURCES

@@ -24,6 +24,8 @@ from pathlib import Path
 
 from hapgen.runtime import plots as plotting
 from hapgen.runtime import plots_dumbbell
+from hapgen.codegen import progress
+from hapgen.codegen.handle import compile_steps
 from hapgen.codegen.paths import BUILD, GENERATED, ROOT
 from hapgen.runtime.scene_schema import (  # noqa: F401  (re-exported: the scene API)
     SCENES, DEFAULT_SCENE, SERVO_TARGET, SERVO_MODELS, CONFIG_NAME, LOG_NAME, DEFAULTS,
@@ -73,7 +75,7 @@ def ensure_models(names) -> list[str]:
     missing = missing_models(names)
     if missing:
         from hapgen.codegen import generate
-        print(f"regenerating {', '.join(missing)} (missing from generated/)", file=sys.stderr)
+        progress.info(f"regenerating {', '.join(missing)} (missing from generated/)")
         generate.regenerate(names=missing)
     return missing
 
@@ -92,11 +94,14 @@ def build_servo(build_dir: Path = BUILD, build_type: str = "Release",
         steps.append(["cmake", "-S", str(ROOT), "-B", str(build_dir), *generator,
                       f"-DCMAKE_BUILD_TYPE={build_type}"])
     steps.append(["cmake", "--build", str(build_dir), "--target", target])
-    for cmd in steps:
-        r = subprocess.run(cmd, capture_output=True, text=True)
-        if r.returncode:
-            tail = "\n".join((r.stdout + r.stderr).strip().splitlines()[-25:])
-            raise RunError(f"`{' '.join(cmd)}` failed (exit {r.returncode}):\n{tail}")
+    with progress.step(f"build {target}") as st:
+        for cmd in steps:
+            r = subprocess.run(cmd, capture_output=True, text=True)
+            progress.detail(r.stdout + r.stderr)        # CMake's output with -v
+            if r.returncode:
+                tail = "\n".join((r.stdout + r.stderr).strip().splitlines()[-25:])
+                raise RunError(f"`{' '.join(cmd)}` failed (exit {r.returncode}):\n{tail}")
+        st.note = f"{compile_steps(r.stdout.splitlines())} build steps"
     exe = build_dir / target
     if not exe.exists():
         raise RunError(f"the build succeeded but {exe} does not exist")
@@ -116,6 +121,8 @@ class ProgressBar:
         return f"[{'#' * filled}{'.' * (self.width - filled)}] {self.percent:3d}%"
 
     def update(self, fraction: float):
+        if progress.level() < progress.NORMAL:      # hapgen -q: no bar
+            return
         percent = max(0, min(100, int(fraction * 100 + 1e-9)))
         if percent // self.step != self.percent // self.step or self.percent < 0:
             self.percent, self.shown = percent, True
@@ -198,7 +205,7 @@ def check_accuracy(scene: Scene, out_dir: Path, stream=sys.stderr) -> dict:
           f"({', '.join(f'{k} {v[0]}/{v[1]} terms' for k, v in res.get('terms', {}).items())})",
           file=stream)
     (out_dir / "accuracy.md").write_text(pruning.trajectory_markdown(res) + "\n")
-    print(f"wrote {out_dir / 'accuracy.md'}", file=stream)
+    progress.info(f"wrote {out_dir / 'accuracy.md'}", stream)
     return res
 
 
@@ -225,8 +232,8 @@ def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr, gate=N
                   *plots_dumbbell.PLOT_FILES):
         (out_dir / stale).unlink(missing_ok=True)
     config = write_config(scene, out_dir)
-    print(f"scene {scene.name}: {scene.config['duration']:g} s on {exe.name}, "
-          f"output in {out_dir}", file=stream)
+    progress.info(f"scene {scene.name}: {scene.config['duration']:g} s on {exe.name}, "
+                  f"output in {out_dir}", stream)
     for w in scene.warnings or []:
         print(f"warning: {w}", file=stream)
     code, result = run_servo(exe, config.resolve(), out_dir, stream)
@@ -245,7 +252,7 @@ def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr, gate=N
     if plots and scene.plots:
         for p in plot_module.write_plots(log, scene.config, out_dir, title=scene.name,
                                          result=result):
-            print(f"wrote {p}", file=stream)
+            progress.info(f"wrote {p}", stream)
     text = plot_module.write_summary(summary, out_dir)
     print(text)
     if code == 3 or result.get("status") == "stopped":

@@ -17,6 +17,8 @@ from pathlib import Path
 
 from hapgen.codegen import models as model_registry
 from hapgen.codegen.paths import ROOT
+from hapgen.runtime.scene_meanings import (  # noqa: F401  (TABLE_MEANINGS, Derived: the schema's)
+    MEANINGS, RUNNER_DEFAULTS, TABLE_MEANINGS, Derived)
 
 SCENES = ROOT / "runtime" / "scenes"
 DEFAULT_SCENE = SCENES / "torus.toml"
@@ -151,6 +153,8 @@ class Field:
     size: int = 0                   # vector length, or row length for rows
     choices: tuple = ()
     row: str = ""                   # what a row holds, e.g. "[theta1, theta2, t]"
+    doc: str = ""                   # what the key means (filled in from MEANINGS)
+    default: object = None          # keys without a contract key: what the runner uses
 
     def expected(self) -> str:
         bound = f" > {self.gt:g}" if self.gt is not None else (
@@ -326,6 +330,16 @@ TABLES: dict[str, dict[str, Field]] = {
         "plots": Field(None, "bool"),
     },
 }
+
+def _documented(tables: dict) -> dict:
+    """TABLES with each Field's meaning and runner default filled in."""
+    from dataclasses import replace
+    return {t: {k: replace(f, doc=MEANINGS.get(t, {}).get(k, f.doc),
+                           default=RUNNER_DEFAULTS.get((t, k), f.default))
+                for k, f in keys.items()} for t, keys in tables.items()}
+
+
+TABLES = _documented(TABLES)
 
 SHIFT_ONLY = ("pattern", "n", "gate", "channel", "travel", "k_wall", "d_wall", "detent",
               "detent_at", "push", "push_threshold")
