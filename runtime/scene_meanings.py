@@ -107,8 +107,8 @@ MEANINGS = {
         "mode": "the simulated user: \"none\", \"script\" (the scripted force only), "
                 "\"hand\" (a spring-damper to a target moving on the torus) or \"grip\" "
                 "(springs to the handle's start pose moved by grip_path; dumbbell)",
-        "grip_path": "grip mode: the grip's displacement from the start pose at times t, "
-                     "interpolated linearly",
+        "grip_path": "grip mode: the grip's displacement from the start pose at times t "
+                     "(linear in between, held outside)",
         "hand_k_rot": "grip mode: rotational stiffness of the grip",
         "hand_d_rot": "grip mode: rotational damping of the grip",
         "hand_k": "stiffness of the hand's spring (hand and grip modes)",
@@ -120,12 +120,13 @@ MEANINGS = {
         "circle_center": "circle path: its centre in (theta1, theta2)",
         "circle_radius": "circle path: its radii in theta1 and theta2",
         "circle_period": "circle path: time of one turn",
-        "waypoints": "waypoints path: the target's torus angles at times t, interpolated "
-                     "linearly; needed for path = \"waypoints\"",
-        "script": "the scripted force on the handle at times t (base frame), interpolated "
-                  "linearly, on top of the hand; needed for mode = \"script\"",
-        "script_moment": "the scripted moment on the handle at times t (base frame), "
-                         "interpolated linearly",
+        "waypoints": "waypoints path: the target's torus angles at times t (linear in "
+                     "between, held outside); needed for path = \"waypoints\"",
+        "script": "the scripted force on the handle at times t (base frame; linear in "
+                  "between, held outside): the user's force in mode \"script\" (needed "
+                  "there), added to the grip's in mode \"grip\"",
+        "script_moment": "the scripted moment on the handle at times t (base frame; linear "
+                         "in between, held outside), in modes \"script\" and \"grip\"",
     },
     "dumbbell": {
         "m_D": "mass of the axle (warned about above 1e4 kg)",
