@@ -2,6 +2,7 @@
 one line naming it and a failing exit, never a traceback or a false pass; ``build`` and
 ``run`` refuse a stale generated/ unless --allow-stale."""
 import json
+import os
 import subprocess
 import sys
 
@@ -12,10 +13,12 @@ from hapgen.runtime import scene
 from hapgen.codegen.paths import ROOT
 
 
-def hapgen(*argv, timeout=120):
-    """The CLI in a fresh interpreter (as a user runs it)."""
-    return subprocess.run([sys.executable, "-m", "hapgen.codegen.cli", *argv], cwd=ROOT,
-                          capture_output=True, text=True, timeout=timeout)
+def hapgen(*argv, timeout=120, cwd=ROOT):
+    """The CLI in a fresh interpreter (as a user runs it), at the default verbosity unless
+    -q/-v is given."""
+    env = {k: v for k, v in os.environ.items() if k not in ("HAPGEN_VERBOSITY", "HAPGEN_ROOT")}
+    return subprocess.run([sys.executable, "-m", "hapgen.codegen.cli", *argv], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout, env=env)
 
 
 def assert_one_line_error(p, *words):
@@ -138,3 +141,88 @@ def test_verify_with_nothing_to_check_is_not_a_pass(monkeypatch, capsys):
     monkeypatch.setattr(hapgen.codegen.handle, "evaluators", lambda model, rebuild=False: [])
     assert cli.main(["verify", "--no-symbolic", "--model", "torus"]) == 2
     assert "no identity checks ran" in capsys.readouterr().err
+
+
+# -- verbosity and the checkout -----------------------------------------------------------
+
+def test_quiet_default_verbose_on_a_quick_command():
+    """-q: nothing on stderr; default: the checkout line; -v: more than that; the same
+    stdout (the result) at every level, with the option before or after the command."""
+    quiet, quiet_after = hapgen("-q", "check"), hapgen("check", "--quiet")
+    default, verbose = hapgen("check"), hapgen("check", "-v")
+    for p in (quiet, quiet_after, default, verbose):
+        assert p.returncode == 0, p.stderr[-500:]
+    assert quiet.stderr == "" and quiet_after.stderr == ""
+    assert default.stderr.splitlines()[0].startswith(f"hapgen: checkout {ROOT}")
+    assert len(verbose.stderr.splitlines()) > len(default.stderr.splitlines())
+    assert default.stderr.splitlines()[0] in verbose.stderr
+    assert quiet.stdout == quiet_after.stdout == default.stdout == verbose.stdout != ""
+
+
+def test_quiet_and_verbose_together_is_an_error():
+    p = hapgen("-q", "check", "-v")
+    assert p.returncode == 2
+    assert_one_line_error(p, "-q/--quiet", "-v/--verbose")
+
+
+def test_outside_a_checkout_exits_2_naming_the_directory(tmp_path):
+    p = hapgen("check", cwd=tmp_path)
+    assert p.returncode == 2
+    assert_one_line_error(p, str(tmp_path), "not inside a hapgen checkout")
+    assert p.stdout == ""
+
+
+def test_from_a_subdirectory_it_finds_the_checkout():
+    p = hapgen("check", cwd=ROOT / "runtime" / "scenes")
+    assert p.returncode == 0, p.stderr[-500:]
+    assert f"hapgen: checkout {ROOT}" in p.stderr
+
+
+def test_progress_levels_of_a_step(capsys, monkeypatch):
+    """A step's line: with -v always (start and end), by default only when it was slow,
+    never with -q; a sub-step only with -v."""
+    from hapgen.codegen import progress
+    monkeypatch.setattr(progress, "SLOW", 0.0)      # every step counts as slow
+    seen = {}
+    for name, lvl in (("quiet", progress.QUIET), ("normal", progress.NORMAL),
+                      ("verbose", progress.VERBOSE)):
+        with progress.level_set(lvl):
+            with progress.step("outer") as st:
+                st.note = "3 things"
+                with progress.step("inner", sub=True):
+                    pass
+        seen[name] = capsys.readouterr().err.splitlines()
+    assert seen["quiet"] == []
+    assert len(seen["normal"]) == 1 and seen["normal"][0].startswith("hapgen: outer (3 things): ")
+    assert [ln for ln in seen["verbose"] if ln.endswith("...")] == ["hapgen: outer ...",
+                                                                    "hapgen: inner ..."]
+    assert any(ln.startswith("hapgen: inner: ") for ln in seen["verbose"])
+    monkeypatch.setattr(progress, "SLOW", 1e9)      # nothing is slow: no line by default
+    with progress.level_set(progress.NORMAL), progress.step("fast"):
+        pass
+    assert capsys.readouterr().err == ""
+
+
+def test_build_output_counts_compile_steps():
+    """Ninja's and Make's progress lines, as CMake prints them."""
+    from hapgen.codegen.handle import compile_steps
+    ninja = ["[1/3] Building C object CMakeFiles/a.dir/a.c.o", "warning: x",
+             "[2/3] Building C object CMakeFiles/b.dir/b.c.o", "[3/3] Linking C shared library liba.so"]
+    make = ["[ 50%] Building C object CMakeFiles/a.dir/a.c.o", "[100%] Linking C shared library liba.so",
+            "[100%] Built target a"]
+    assert compile_steps(ninja) == 3 and compile_steps(make) == 2
+    assert compile_steps(["ninja: no work to do."]) == 0
+
+
+def test_runtime_commands_are_registered_by_the_runtime():
+    """codegen/cli.py assembles runtime/cli.py's commands; each keeps its options."""
+    import argparse
+
+    from hapgen.runtime import cli as runtime_cli
+    p = argparse.ArgumentParser()
+    sub = p.add_subparsers(dest="command")
+    runtime_cli.add_commands(sub)
+    assert {"run", "drift", "stability", "wall-map", "integrators", "prune"} <= set(sub.choices)
+    args = p.parse_args(["drift", "--duration", "0.5", "--mode", "free"])
+    assert args.fn is runtime_cli.cmd_drift and args.validate(args) is None
+    assert args.step == list(runtime_cli.DRIFT_STEPS)
