@@ -5,9 +5,9 @@ stick shift of 7.3), the gains, the simulated PUMA 560, its F/T sensor, the simu
 user, the safety limits and any injected fault.  :func:`load_scene` (the schema and the
 validation are in :mod:`hapgen.runtime.scene_schema`, re-exported here) validates it, with
 an error that names the field and the form it must have, and flattens it into the
-``key = value`` config of ``build/hapgen_servo`` (the keys of
-``/tmp/prompts/servo_contract.md``, all written out, so that the run does not depend
-on the executable's defaults).  :func:`run` builds the executable if needed, runs it
+``key = value`` config of ``build/hapgen_servo`` (the keys of the DEFAULTS table of
+runtime/servo/servo.cpp, all written out, so that the run does not depend on the
+executable's defaults; every scene key is in runtime/scenes/REFERENCE.md).  :func:`run` builds the executable if needed, runs it
 with a progress bar, and writes plots and a summary of the figures of merit
 (:mod:`hapgen.runtime.plots`).
 

@@ -226,3 +226,16 @@ def test_runtime_commands_are_registered_by_the_runtime():
     args = p.parse_args(["drift", "--duration", "0.5", "--mode", "free"])
     assert args.fn is runtime_cli.cmd_drift and args.validate(args) is None
     assert args.step == list(runtime_cli.DRIFT_STEPS)
+
+
+def test_ci_runs_the_readme_commands():
+    """.ci/run runs the README's two commands (the main job and the tests) verbatim."""
+    import re
+    readme = (ROOT / "README.md").read_text()
+    section = readme[readme.index("## The two commands"):]
+    blocks = re.findall(r"```sh\n(.*?)\n```", section, re.S)[:2]
+    assert len(blocks) == 2 and all("python3 -m venv .venv" in b for b in blocks)
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    for block in blocks:
+        assert block.strip() in ci, block
+    assert "python3 -m pytest" in blocks[1] and blocks[0].endswith("hapgen run")

@@ -18,7 +18,7 @@ from hapgen.codegen.paths import ROOT
 
 SCENES = ["torus", "shift_wide", "shift_narrow"]
 
-# The keys of the servo contract (/tmp/prompts/servo_contract.md), written out here
+# The keys of the servo contract (the DEFAULTS table of runtime/servo/servo.cpp), written out here
 # independently of hapgen.runtime.scene.DEFAULTS.
 CONTRACT_KEYS = """duration controller_rate plant_rate log log_every seed display torus.L1
 torus.L2 torus.theta_start gains.kp gains.kd gains.kp_orient gains.kd_orient robot.q0
