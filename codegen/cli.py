@@ -160,8 +160,9 @@ def cmd_bench(args) -> int:
              "|---|---|---|---|---|---|---|---|"]
     ours_ops = {}
     for model in args.model or sorted(models.MODELS):
-        run = subprocess.run([str(BUILD / f"bench_{model}"), str(args.reps)], check=True,
-                             capture_output=True, text=True)
+        with progress.step(f"bench {model}"):
+            run = subprocess.run([str(BUILD / f"bench_{model}"), str(args.reps)], check=True,
+                                 capture_output=True, text=True)
         rows = [json.loads(line) for line in run.stdout.splitlines() if line.strip()]
         ours_ops.update({(model, r["function"]): r["ours_ops"] for r in rows})
         for r in rows:
@@ -215,11 +216,14 @@ def bench_full_report(args) -> int:
     argv = ["--out", str(out), "--reps", str(args.reps), "--points", str(args.points)]
     for m in args.model or []:
         argv += ["--model", m]
-    code = bench_report.main(argv)
+    with progress.step("bench report: functions"):
+        code = bench_report.main(argv)
     if code or args.functions_only:
         return code
-    ig = integrators_report.write_report(out / "integrators", quick=args.quick)
-    wm = wall_map.write_map(out / "wall_map")
+    with progress.step("bench report: integrators"):
+        ig = integrators_report.write_report(out / "integrators", quick=args.quick)
+    with progress.step("bench report: wall map"):
+        wm = wall_map.write_map(out / "wall_map")
     with open(out / "report.md", "a") as f:
         f.write("\n## Integrators\n\nCost per simulated second against error, energy and "
                 "constraint drift, largest stable step, for every dumbbell mode and the PUMA "
