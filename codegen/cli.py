@@ -143,6 +143,7 @@ def cmd_bench(args) -> int:
     if args.report:
         return bench_full_report(args)
     import json
+    from hapgen.codegen.reports import write_json
     import subprocess
 
     import casadi as ca
@@ -176,13 +177,13 @@ def cmd_bench(args) -> int:
                          f"{r['ours_ns_max']:.0f}) | {r['casadi_ns']:.0f} ({r['casadi_ns_min']:.0f}-"
                          f"{r['casadi_ns_max']:.0f}) | {r['ours_ops']} | {r['casadi_instructions']} | "
                          f"{r['max_abs_diff']:.1e} | {r['max_abs_output']:.1e} |")
-        (out_dir / f"{model}.json").write_text(json.dumps(rows, indent=1) + "\n")
+        write_json(out_dir / f"{model}.json", rows)
     report = "\n".join(lines) + "\n"
     peer_models = [m for m in args.model or sorted(models.MODELS) if m in PEER_MODELS]
     if peer_models and not args.no_peers:
         from hapgen.codegen.bench.peers_bench import bench_rows, bench_table
         rows = [r for m in peer_models for r in bench_rows(m, BUILD, args.reps)]
-        (out_dir / "peers.json").write_text(json.dumps(rows, indent=1) + "\n")
+        write_json(out_dir / "peers.json", rows)
         report += ("\nPeers (codegen/bench/peers.py): our C and the CasADi SX RNEA / CRBA / ABA "
                    "in one harness, interleaved; Pinocchio C++; ns per call (median of 15 "
                    "batches), one seeded domain point; ratio > 1: the peer is faster.\n\n"
@@ -192,7 +193,7 @@ def cmd_bench(args) -> int:
         from hapgen.codegen.bench.urdf_bench import bench_rows as urdf_rows
         from hapgen.codegen.bench.urdf_bench import table as urdf_table
         rows = [r for m in urdf for r in urdf_rows(m, BUILD, args.reps)]
-        (out_dir / "urdf_peers.json").write_text(json.dumps(rows, indent=1) + "\n")
+        write_json(out_dir / "urdf_peers.json", rows)
         report += ("\nURDF models against their peers (codegen/bench/urdf_bench.py): our C and the "
                    "CasADi SX recursion (RNEA / CRBA / ABA, derivatives by CasADi's AD) in one "
                    "harness, interleaved; Pinocchio C++ (rnea, crba, aba, computeRNEADerivatives, "
