@@ -182,11 +182,11 @@ def output_dir(scene: Scene, out=None) -> Path:
 def check_accuracy(scene: Scene, out_dir: Path, stream=sys.stderr) -> dict:
     """[accuracy]: prune the PUMA model to the scene's tolerance and workspace and check it
     along the run's own log; writes accuracy.{json,md}."""
-    from hapgen.runtime.studies import pruning
+    from hapgen.runtime.studies import pruning_check
     if scene.config["display"] == "dumbbell":
         raise SceneError("[accuracy] applies to the PUMA model of the torus and shift displays")
     acc = scene.accuracy
-    res = pruning.check_scene_log(
+    res = pruning_check.check_scene_log(
         out_dir / LOG_NAME, tol=acc.get("tolerance", 1e-3), scene=scene.config,
         relative=acc.get("relative", False),
         workspace="trajectory" if acc.get("workspace") == "trajectory" else None)
@@ -197,7 +197,7 @@ def check_accuracy(scene: Scene, out_dir: Path, stream=sys.stderr) -> dict:
           f"{'met' if met else 'NOT met'} along the run by the pruned PUMA model "
           f"({', '.join(f'{k} {v[0]}/{v[1]} terms' for k, v in res.get('terms', {}).items())})",
           file=stream)
-    (out_dir / "accuracy.md").write_text(pruning.trajectory_markdown(res) + "\n")
+    (out_dir / "accuracy.md").write_text(pruning_check.trajectory_markdown(res) + "\n")
     print(f"wrote {out_dir / 'accuracy.md'}", file=stream)
     return res
 

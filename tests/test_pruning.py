@@ -1,6 +1,7 @@
-"""hapgen.runtime.studies.pruning: the interval bounds of sin and cos are correct, the exact expansion is
-the spec's function, pruning keeps |pruned - full| <= tol over the workspace box (and fewer
-terms for a larger tol), the pruned spec goes through the generator and the C compiler,
+"""Model reduction (hapgen.derivations.reduction, and the study
+hapgen.runtime.studies.pruning*): the interval bounds of sin and cos are correct, the exact
+expansion is the spec's function, pruning keeps |pruned - full| <= tol over the workspace
+box (and fewer terms for a larger tol), the pruned spec goes through the generator and the C compiler,
 and check_trajectory reports the error along a trajectory.
 
 Outside the box the bound is not claimed: check_trajectory counts such samples and reports
@@ -14,11 +15,12 @@ import numpy as np
 import pytest
 
 from hapgen.codegen import handle
-from hapgen.runtime.studies import pruning
+from hapgen.derivations import joint_workspace, reduction, trig_bounds, trig_polynomials
+from hapgen.runtime.studies import pruning, pruning_build, pruning_check
 from hapgen.codegen.evaluate import SympyEvaluator
 from hapgen.derivations.spec import ModelSpec
 
-FUNCTIONS = pruning.FUNCTIONS
+FUNCTIONS = reduction.FUNCTIONS
 TOLS = (1e-2, 1e-4)
 
 
@@ -37,15 +39,15 @@ def test_sin_cos_interval_ranges_against_dense_sampling():
     rng = np.random.default_rng(3)
     for lo, hi in _intervals(rng, 300):
         t = np.linspace(lo, hi, 20001)
-        for fn, rng_fn in ((np.sin, pruning.sin_range), (np.cos, pruning.cos_range)):
+        for fn, rng_fn in ((np.sin, trig_bounds.sin_range), (np.cos, trig_bounds.cos_range)):
             mn, mx = rng_fn(lo, hi)
             v = fn(t)
             assert mn <= v.min() + 1e-15 and v.max() <= mx + 1e-15, (fn, lo, hi)
             # tight: within the sampling resolution of the true extremes
             h = (hi - lo) / 20000
             assert mx - v.max() <= h * h + 2e-15 and v.min() - mn <= h * h + 2e-15
-        assert pruning.sin_abs_max(lo, hi) >= np.abs(np.sin(t)).max()
-        assert pruning.cos_abs_max(lo, hi) >= np.abs(np.cos(t)).max()
+        assert trig_bounds.sin_abs_max(lo, hi) >= np.abs(np.sin(t)).max()
+        assert trig_bounds.cos_abs_max(lo, hi) >= np.abs(np.cos(t)).max()
 
 
 def test_trig_monomial_max_against_dense_sampling():
@@ -56,13 +58,13 @@ def test_trig_monomial_max_against_dense_sampling():
         h = (hi - lo) / 20000
         for a in range(5):
             for b in range(5):
-                bound = pruning.trig_monomial_max(a, b, lo, hi)
+                bound = trig_bounds.trig_monomial_max(a, b, lo, hi)
                 v = (s ** a * c ** b).max()
                 assert v <= bound * (1 + 1e-14), (a, b, lo, hi)
                 assert bound - v <= 4 * (a + b) * h * h + 2e-12, (a, b, lo, hi, bound, v)
                 # never looser than the product of the separate bounds
-                assert bound <= pruning.sin_abs_max(lo, hi) ** a * \
-                    pruning.cos_abs_max(lo, hi) ** b * (1 + 1e-11)
+                assert bound <= trig_bounds.sin_abs_max(lo, hi) ** a * \
+                    trig_bounds.cos_abs_max(lo, hi) ** b * (1 + 1e-11)
 
 
 # -- the model --------------------------------------------------------------------------
@@ -82,17 +84,17 @@ def full(spec):
 
 @pytest.fixture(scope="module")
 def workspace():
-    return pruning.Workspace.from_scene()          # torus scene: q0 +- 0.6 rad, |qd| <= 1
+    return pruning.scene_workspace()               # torus scene: q0 +- 0.6 rad, |qd| <= 1
 
 
 @pytest.fixture(scope="module")
 def basis(workspace):
-    return pruning.Basis.make("angles", workspace)
+    return trig_polynomials.Basis.make("angles", workspace)
 
 
 @pytest.fixture(scope="module")
 def expanded(spec, basis):
-    return pruning.expand_model(spec, FUNCTIONS, basis)
+    return reduction.expand_model(spec, FUNCTIONS, basis)
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +127,7 @@ def test_workspace_from_scene_is_clipped_to_joint_limits():
     cfg = {"robot.q0": [0.0, 0.5, 0.45, 0.0, 1.5, 0.0],
            "robot.joint_lower": [-2.79, -3.93, -0.79, -1.92, -1.75, -4.64],
            "robot.joint_upper": [2.79, 0.79, 3.93, 2.97, 1.75, 4.64]}
-    ws = pruning.Workspace.from_scene(cfg, half_width=0.6, qd_max=2.0)
+    ws = joint_workspace.Workspace.from_scene(cfg, half_width=0.6, qd_max=2.0)
     assert ws.hi[1] == pytest.approx(0.79) and ws.lo[1] == pytest.approx(-0.1)
     assert ws.hi[4] == pytest.approx(1.75) and ws.lo[4] == pytest.approx(0.9)
     assert ws.qd_max == (2.0,) * 6
@@ -134,15 +136,15 @@ def test_workspace_from_scene_is_clipped_to_joint_limits():
 def test_christoffel_of_the_expanded_H_is_the_spec_coriolis_vector(expanded, basis):
     """Two routes to C qd, exactly (rational coefficients): the spec's own graph, and the
     Christoffel symbols of the expanded H."""
-    assert pruning.christoffel_vector(expanded["inertia"][0], basis) == \
+    assert reduction.christoffel_vector(expanded["inertia"][0], basis) == \
         expanded["coriolis_vector"][0]
 
 
 def test_exact_expansion_is_the_full_model(expanded, basis, points, full_values):
     q, qd = points
     for fn in FUNCTIONS:
-        polys = [pruning._float_poly(p) for p in expanded[fn][0]]
-        y = pruning.eval_polys(polys, basis, q, qd)
+        polys = [trig_polynomials.float_poly(p) for p in expanded[fn][0]]
+        y = trig_polynomials.eval_polys(polys, basis, q, qd)
         ref = full_values[fn]
         assert np.abs(y - ref).max() <= 1e-12 * max(np.abs(ref).max(), 1.0), fn
 
@@ -151,16 +153,17 @@ def test_raw_and_centred_bases_expand_to_the_same_function(spec, workspace, poin
                                                            full_values):
     q, qd = points
     for kind in ("raw", "centred"):
-        b = pruning.Basis.make(kind, workspace)
-        polys = [pruning._float_poly(p) for p in pruning.expand_function(spec, "gravity", b)]
+        b = trig_polynomials.Basis.make(kind, workspace)
+        polys = [trig_polynomials.float_poly(p)
+                 for p in reduction.expand_function(spec, "gravity", b)]
         ref = full_values["gravity"]
-        assert np.abs(pruning.eval_polys(polys, b, q) - ref).max() <= 1e-12 * \
+        assert np.abs(trig_polynomials.eval_polys(polys, b, q) - ref).max() <= 1e-12 * \
             np.abs(ref).max(), kind
 
 
 @pytest.fixture(scope="module")
 def pruned(spec, workspace, basis, expanded):
-    return {tol: pruning.prune(spec, workspace, tol, FUNCTIONS, basis, expanded=expanded)
+    return {tol: reduction.prune(spec, workspace, tol, FUNCTIONS, basis, expanded=expanded)
             for tol in (0.0, 1e-6) + TOLS + (1e-1,)}
 
 
@@ -168,9 +171,9 @@ def test_tol_zero_in_C_reproduces_the_full_model(pruned, build_dir, points, full
     pm = pruned[0.0]
     for fn in FUNCTIONS:
         assert pm.functions[fn].n_kept == pm.functions[fn].n_terms
-    ev, ops, _, _ = pruning.build_pruned(pm, build_dir)
+    ev, ops, _, _ = pruning_build.build_pruned(pm, build_dir)
     assert set(ops) == set(FUNCTIONS) and all(n > 0 for n in ops.values())
-    runner = pruning.Runner(build_dir)
+    runner = pruning_build.Runner(build_dir)
     q, qd = points
     for fn in FUNCTIONS:
         y = runner.evaluate(ev, fn, q, qd if fn == "coriolis_vector" else None)
@@ -183,7 +186,7 @@ def test_tol_zero_in_C_reproduces_the_full_model(pruned, build_dir, points, full
 
 def test_pruned_spec_keeps_names_and_io(spec, pruned):
     ps = pruned[1e-2].spec()
-    assert ps.name == pruning.PRUNED_NAME
+    assert ps.name == reduction.PRUNED_NAME
     for fn in FUNCTIONS:
         a, b = ps.function(fn), spec.function(fn)
         assert [(x.name, x.shape, x.unit) for x in a.inputs] == \
@@ -204,8 +207,8 @@ def test_measured_error_within_tol_over_the_box(tol, pruned, basis, points, full
         err = np.abs(pm.evaluate(fn, q, qd) - full_values[fn]).max()
         assert err <= pf.bound + 1e-12, (fn, err, pf.bound)
     # the emitted C, through the generator, holds it too
-    ev, _, _, _ = pruning.build_pruned(pm, build_dir)
-    runner = pruning.Runner(build_dir)
+    ev, _, _, _ = pruning_build.build_pruned(pm, build_dir)
+    runner = pruning_build.Runner(build_dir)
     for fn in FUNCTIONS:
         y = runner.evaluate(ev, fn, q, qd if fn == "coriolis_vector" else None)
         assert np.abs(y - full_values[fn]).max() <= tol, fn
@@ -221,7 +224,7 @@ def test_terms_kept_decrease_with_tol(pruned):
 
 
 def test_relative_tolerance_uses_the_sampled_output_max(spec, workspace, basis, expanded):
-    pm = pruning.prune(spec, workspace, 1e-3, ["inertia"], basis, relative=True,
+    pm = reduction.prune(spec, workspace, 1e-3, ["inertia"], basis, relative=True,
                        expanded=expanded)
     scale = pm.scales["inertia"]
     assert 1.0 < scale < 10.0                  # H's largest entry over the box, kg m^2
@@ -243,22 +246,22 @@ def _synthetic(workspace, n=120, inside=True):
 def test_check_trajectory_on_a_synthetic_run(pruned, full, workspace, build_dir):
     q, qd = _synthetic(workspace)
     pm = pruned[1e-2]
-    res = pruning.check_trajectory(pm, full, q, qd, 1e-2)
+    res = pruning_check.check_trajectory(pm, full, q, qd, 1e-2)
     assert res["n_points"] == len(q) and res["n_outside"] == 0 and res["ok"]
     for fn in FUNCTIONS:
         r = res["functions"][fn]
         assert 0 <= r["max_abs_error"] <= 1e-2 and r["ok"]
     # the compiled pruned model against the full one, per function tolerance from the model
-    ev, _, _, _ = pruning.build_pruned(pm, build_dir)
-    res_c = pruning.check_trajectory(ev, pm, q[:20], qd[:20], 1e-12)
+    ev, _, _, _ = pruning_build.build_pruned(pm, build_dir)
+    res_c = pruning_check.check_trajectory(ev, pm, q[:20], qd[:20], 1e-12)
     assert res_c["ok"]                          # the C is the PrunedModel to round-off
-    assert pruning.check_trajectory(pm, full, q, qd)["ok"]          # tol from the model
+    assert pruning_check.check_trajectory(pm, full, q, qd)["ok"]          # tol from the model
 
 
 def test_outside_the_box_is_reported_not_judged(pruned, full, workspace):
     q, qd = _synthetic(workspace, inside=False)
     pm = pruned[1e-1]
-    res = pruning.check_trajectory(pm, full, q, qd)
+    res = pruning_check.check_trajectory(pm, full, q, qd)
     n_out = int((~workspace.contains(q, qd)).sum())
     assert 0 < n_out < len(q) and res["n_outside"] == n_out
     for fn in FUNCTIONS:
@@ -275,11 +278,11 @@ def test_load_log_reads_servo_columns(tmp_path, workspace):
     path = tmp_path / "servo.csv"
     path.write_text(",".join(head) + "\n" + "\n".join(",".join(f"{v:.17g}" for v in r)
                                                       for r in rows) + "\n")
-    t, q2, qd2 = pruning.load_log(path)
+    t, q2, qd2 = pruning_check.load_log(path)
     assert np.array_equal(q2, q) and np.array_equal(qd2, qd) and len(t) == 5
     path.write_text("t[s],q1[rad]\n0,0\n")
     with pytest.raises(ValueError, match="qd1"):
-        pruning.load_log(path)
+        pruning_check.load_log(path)
 
 
 def test_command_line_workspace_and_markdown(pruned, full, workspace):
@@ -293,5 +296,6 @@ def test_command_line_workspace_and_markdown(pruned, full, workspace):
     assert ws.qd_max == (0.5,) * 6 and args.tol == [1e-3, 0.0]
     assert pruning.workspace_from_args(ap.parse_args([])) == workspace
     q, qd = _synthetic(workspace, n=10)
-    text = pruning.trajectory_markdown(pruning.check_trajectory(pruned[1e-1], full, q, qd))
+    text = pruning_check.trajectory_markdown(
+        pruning_check.check_trajectory(pruned[1e-1], full, q, qd))
     assert "| inertia |" in text and "| coriolis_vector |" in text
