@@ -43,7 +43,7 @@ MODELS = {
     "dumbbell": ModelEntry("dumbbell", "hapgen.derivations.dumbbell",
                            ("derivations/dumbbell.py", "derivations/kane.py",
                             "derivations/graph.py", "derivations/dumbbell_identities.py",
-                            "derivations/identities.py")),
+                            "derivations/identities.py", "derivations/identity_core.py")),
     "torus": ModelEntry("torus", "hapgen.derivations.torus", ("derivations/torus.py",)),
     "puma560": ModelEntry("puma560", "hapgen.derivations.puma560", _ROBOT_SOURCES),
     "puma560_folded": ModelEntry("puma560_folded", "hapgen.derivations.puma560", _ROBOT_SOURCES,

@@ -67,7 +67,7 @@ _NEEDED = ("rotation_euler", "euler_rates", "euler_from_rotation", "rigid_rhs", 
 @functools.lru_cache(maxsize=1)
 def _evaluator():
     """The committed spec (its hash checked), only the functions used here, with numpy."""
-    from hapgen.codegen.evaluate import SympyEvaluator
+    from hapgen.derivations.spec_evaluator import SympyEvaluator
     from hapgen.codegen.paths import GENERATED
 
     from hapgen.derivations.spec import ModelSpec, canonical_json, sha256_text

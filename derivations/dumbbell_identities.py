@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hapgen.derivations.dumbbell import MODES
-from hapgen.derivations.identities import NumericIdentity
+from hapgen.derivations.identity_core import NumericIdentity
 
 FD = 1e-6      # tolerance of checks against central differences (relative)
 H = 1e-5       # central-difference step (s)

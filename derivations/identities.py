@@ -11,36 +11,16 @@ code path, so a wrong model fails them (see tests/test_identities.py).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import sympy as sp
 
-TOL = 1e-12
+# the pieces every identity module shares, re-exported here (the checks' public API)
+from hapgen.derivations.identity_core import (TOL, NumericIdentity, Result,  # noqa: F401
+                                              run_numeric, symbolic_zero)
+
 GATE_POINTS = {"torus": 200}   # points per identity in the gate of `hapgen regenerate`
 GATE_POINTS_DEFAULT = 20
-
-
-@dataclass
-class Result:
-    identity: str
-    equation: str
-    where: str
-    points: int
-    residual: float
-    tolerance: float
-
-    @property
-    def passed(self) -> bool:
-        return bool(np.isfinite(self.residual) and self.residual <= self.tolerance)
-
-
-@dataclass
-class NumericIdentity:
-    name: str
-    equation: str
-    residual: Callable  # (evaluator, sample) -> float
-    tolerance: float = TOL
 
 
 # -- sampling -----------------------------------------------------------------
@@ -224,30 +204,7 @@ TORUS_IDENTITIES = [
 ]
 
 
-def run_numeric(identities, evaluator, samples, where=None) -> list[Result]:
-    results = []
-    for ident in identities:
-        worst = 0.0
-        for s in samples:
-            try:
-                r = float(ident.residual(evaluator, s))
-            except Exception:  # a crash or domain error is a failure, not a pass
-                r = float("inf")
-            worst = r if not np.isfinite(r) else max(worst, r)
-            if not np.isfinite(worst):
-                break
-        results.append(Result(ident.name, ident.equation, where or evaluator.name,
-                              len(samples), worst, ident.tolerance))
-    return results
-
-
 # -- symbolic proofs ----------------------------------------------------------
-
-def symbolic_zero(m) -> float:
-    """0 if sympy simplifies every entry to zero, inf otherwise (not proved)."""
-    m = sp.Matrix(m).applyfunc(lambda e: sp.simplify(sp.expand_trig(e)))
-    return 0.0 if m.is_zero_matrix else float("inf")
-
 
 def torus_symbolic(null_space_filter=None) -> list[Result]:
     """Proofs by sympy on the derivation itself (residual 0 means proved).
@@ -308,7 +265,7 @@ def check_model(name: str, spec, backend: str = "sympy", evaluator=None,
     if name not in CHECKS:
         raise KeyError(f"no identity checks registered for model {name!r}")
     if evaluator is None:
-        from hapgen.codegen.evaluate import SympyEvaluator
+        from hapgen.derivations.spec_evaluator import SympyEvaluator
         if backend != "sympy":
             raise ValueError("pass an evaluator for backends other than 'sympy'")
         evaluator = SympyEvaluator(spec)

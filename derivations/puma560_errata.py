@@ -223,7 +223,7 @@ def explicit_vs_full(n_points: int = 300, seed: int = 0) -> list[tuple[str, floa
     """The printed explicit model against the full Lagrange model of akb_robot():
     (quantity, worst and median absolute error, worst and median error relative to the
     largest entry of the full model's value) over random q in [-pi, pi], qd in [-2, 2]."""
-    from hapgen.codegen.evaluate import SympyEvaluator
+    from hapgen.derivations.spec_evaluator import SympyEvaluator
 
     spec = dh_robot.robot_spec(akb_robot(), "puma560_akb", "", "", folded=True)
     ev = SympyEvaluator(spec)

@@ -154,7 +154,7 @@ def results(points: int = 2):
     """``identities.Result`` rows for ``hapgen verify``."""
     from hapgen.derivations import puma560
     from hapgen.derivations.dh_robot import robot_spec
-    from hapgen.derivations.identities import Result
+    from hapgen.derivations.identity_core import Result
     robot = puma560.robot()
     rec = robot_spec(robot, "puma560", "", "", form="recursive", forward=puma560.FORWARD)
     lag = robot_spec(robot, "puma560", "", "", form="lagrange")

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hapgen.derivations.identities import NumericIdentity
+from hapgen.derivations.identity_core import NumericIdentity
 
 FD = 1e-6     # tolerance of the checks against central differences
 
@@ -155,7 +155,7 @@ def symbolic(christoffel=None) -> list:
     import sympy as sp
 
     from hapgen.derivations import dh_robot
-    from hapgen.derivations.identities import Result, symbolic_zero
+    from hapgen.derivations.identity_core import Result, symbolic_zero
 
     christoffel = christoffel or dh_robot.christoffel
 
