@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hapgen.derivations.identity_core import NumericIdentity
+from hapgen.derivations.identities import NumericIdentity
 from hapgen.derivations.robot_identities import FD, IDENTITIES, _call, _rel, samples  # noqa: F401
 
 H_STEP = 1e-6
