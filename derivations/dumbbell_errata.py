@@ -29,7 +29,6 @@ W2 along i_W, j_W, k_W of (3.77) (one frame for both wheels, as (3.91) writes it
 from __future__ import annotations
 
 import functools
-import json
 
 import numpy as np
 
@@ -67,18 +66,15 @@ _NEEDED = ("rotation_euler", "euler_rates", "euler_from_rotation", "rigid_rhs", 
 @functools.lru_cache(maxsize=1)
 def _evaluator():
     """The committed spec (its hash checked), only the functions used here, with numpy."""
+    from hapgen.derivations import committed
+    from hapgen.derivations.spec import ModelSpec
     from hapgen.derivations.spec_evaluator import SympyEvaluator
-    from hapgen.codegen.paths import GENERATED
 
-    from hapgen.derivations.spec import ModelSpec, canonical_json, sha256_text
-
-    doc = json.loads((GENERATED / "dumbbell" / "dumbbell.spec.json").read_text())
-    if sha256_text(canonical_json(doc["spec"])) != doc["spec_sha256"]:
-        raise ValueError("dumbbell.spec.json: spec_sha256 does not match the spec it holds")
+    doc = committed.spec_document("dumbbell")
     # the derivation's expressions without the guards: these are the runtime's safety net,
     # and they refuse the limits the comparisons take (massless wheels, a zero-length axle)
-    d = dict(doc["spec"], functions=[dict(f, guards=[]) for f in doc["spec"]["functions"]
-                                     if f["name"] in _NEEDED])
+    d = dict(doc, functions=[dict(f, guards=[]) for f in doc["functions"]
+                             if f["name"] in _NEEDED])
     return SympyEvaluator(ModelSpec.from_dict(d))
 
 

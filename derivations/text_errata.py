@@ -123,10 +123,10 @@ def compare() -> list[Comparison]:
 def _coriolis_norm(n: int = 200, seed: int = 15) -> Comparison:
     """5.2: '||C(q, qd)|| = alpha_1 ||qd||' for the derived PUMA (spectral norm): the spread
     of the ratio over random states; an equality would make it 0."""
+    from hapgen.derivations import committed
     from hapgen.derivations.spec_evaluator import SympyEvaluator
-    from hapgen.codegen.handle import spec
 
-    ev = SympyEvaluator(spec("puma560"))
+    ev = SympyEvaluator(committed.spec("puma560"))
     rng = np.random.default_rng(seed)
     ratios = []
     for _ in range(n):

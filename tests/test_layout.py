@@ -18,6 +18,15 @@ import pytest
 
 SUBPACKAGES = ("derivations", "codegen", "runtime")
 
+# Cycles known and not yet broken, each with why; the test fails on any other cycle, and
+# on an entry here that no longer exists (remove it then).
+KNOWN_CYCLES = {
+    # peers_bench.Peers.rows imports _row, _worst and rel_error from report, which imports
+    # peers_bench: to break by moving those three into a module below both, when
+    # codegen/bench/report.py (being rewritten in parallel, issue 15) settles
+    frozenset({"hapgen.codegen.bench.peers_bench", "hapgen.codegen.bench.report"}),
+}
+
 
 def package_modules() -> dict[str, Path]:
     """{dotted module name: file} for every .py file of the three subpackages, found where
@@ -183,8 +192,12 @@ def _describe(scc: set[str], graph) -> str:
 
 def test_no_import_cycles(graph):
     found = components(graph)
-    assert not found, "import cycles (module -> module it imports -> ...):\n" + "\n".join(
-        _describe(scc, graph) for scc in found)
+    new = [scc for scc in found if frozenset(scc) not in KNOWN_CYCLES]
+    assert not new, "import cycles (module -> module it imports -> ...):\n" + "\n".join(
+        _describe(scc, graph) for scc in new)
+    gone = KNOWN_CYCLES - {frozenset(scc) for scc in found}
+    assert not gone, ("KNOWN_CYCLES lists cycles that are gone, remove them: "
+                      + "; ".join(", ".join(sorted(map(_short, c))) for c in gone))
 
 
 def _violations(graph, layer: str, forbidden: tuple[str, ...], allowed=lambda m: False):
