@@ -102,7 +102,7 @@ def pruned_spec(pm) -> ModelSpec:
            f"within the box |pruned - full| <= tol ({kind}) for every output element; "
            f"outside it nothing is claimed. Basis: {pm.basis.describe()}.")
     source = (f"{pm.full_spec.name} spec {pm.full_spec.hash()[:12]} pruned by "
-              "runtime/studies/pruning.py")
+              "derivations/reduction.py")
     params = [Param("tol", "output units" if not pm.relative else "1",
                     "tolerance this model was pruned to (informational: the functions do "
                     "not read it)", float(tol))]
