@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from hapgen.codegen import reports
+from hapgen.codegen import handle, reports
 from hapgen.derivations.joint_workspace import Workspace
 from hapgen.derivations.reduction import (DEFAULT_TOLERANCES, FUNCTIONS, PRUNED_NAME,
                                           christoffel_vector, expand_function, expand_model,
@@ -96,7 +96,6 @@ def measure(tolerances=DEFAULT_TOLERANCES, workspace: Workspace | None = None,
                          "hapgen.runtime.studies.pruning.scene_workspace)")
     t_start = time.perf_counter()
     build_dir = Path(build_dir or default_build_dir())
-    from hapgen.codegen import handle
     ws = workspace
     t0 = time.perf_counter()
     spec = handle.spec("puma560")
