@@ -19,8 +19,8 @@ COMMON_SOURCES = [
 ]
 
 
-_ROBOT_SOURCES = ("derivations/dh_robot.py", "derivations/dh_recursive.py", "derivations/graph.py",
-                  "derivations/puma560.py",
+_ROBOT_SOURCES = ("derivations/dh_robot.py", "derivations/dh_recursive.py",
+                  "derivations/dh_links.py", "derivations/graph.py", "derivations/puma560.py",
                   "derivations/puma560_params.py", "derivations/puma560_params.toml")
 
 
@@ -53,7 +53,7 @@ MODELS = {
 
 _URDF_SOURCES = ("derivations/urdf_robot.py", "derivations/urdf_model.py",
                  "derivations/dynamics_derivatives.py", "derivations/dh_robot.py",
-                 "derivations/dh_recursive.py", "derivations/graph.py")
+                 "derivations/dh_recursive.py", "derivations/dh_links.py", "derivations/graph.py")
 
 
 def urdf_models() -> dict:

@@ -52,7 +52,7 @@ def structural_zeros(robot) -> dict:
     """{parameter symbol: 0} for the lengths, masses, centres of mass and inertias that are
     exactly zero in ``robot``: they are part of the robot's structure, not parameters (a
     robot with another value there is another DHRobot, derived anew)."""
-    from hapgen.derivations.dh_robot import AXES, INERTIA
+    from hapgen.derivations.dh_links import AXES, INERTIA
     zeros = {}
     for i in range(robot.n):
         j = i + 1
@@ -95,18 +95,18 @@ def _offset(jt: Joint, qi):
 
 
 def _rx(angle):
-    from hapgen.derivations.dh_robot import _exact_trig, _rot_x
-    return _rot_x(*_exact_trig(angle))
+    from hapgen.derivations.dh_links import exact_trig, rot_x
+    return rot_x(*exact_trig(angle))
 
 
 def _rz(angle):
-    from hapgen.derivations.dh_robot import _exact_trig, _rot_z
-    return _rot_z(*_exact_trig(angle))
+    from hapgen.derivations.dh_links import exact_trig, rot_z
+    return rot_z(*exact_trig(angle))
 
 
 def chain(robot, zeros: dict | None = None) -> Chain:
     """``robot`` in joint frames, with its parameters as symbols (``zeros`` substituted)."""
-    from hapgen.derivations.dh_robot import link_inertial
+    from hapgen.derivations.dh_links import link_inertial
     zeros = structural_zeros(robot) if zeros is None else zeros
     joints = []
     post_rot, post_pos = sp.eye(3), sp.zeros(3, 1)      # DH frame i-1 <- previous joint frame

@@ -32,8 +32,9 @@ import sympy as sp
 from hapgen.derivations.graph import Graph  # noqa: F401  (re-exported: robot_spec uses it)
 from hapgen.derivations.spec import Guard, Param
 
-AXES = "xyz"
-INERTIA = ("xx", "yy", "zz", "xy", "yz", "xz")
+# the pieces the recursive form (dh_recursive) shares; AXES, INERTIA re-exported
+from hapgen.derivations.dh_links import (AXES, INERTIA, exact_trig, link_inertial,  # noqa: F401
+                                         rot_x, rot_z)
 
 
 @dataclass(frozen=True)
@@ -117,37 +118,20 @@ def _sym(name):
 
 # -- kinematics ------------------------------------------------------------------
 
-def _exact_trig(angle: float):
-    """cos and sin of a structural angle, exact for multiples of pi/2."""
-    k = angle / (sp.pi.evalf() / 2)
-    if abs(k - round(float(k))) < 1e-12:
-        r = sp.pi / 2 * int(round(float(k)))
-        return sp.cos(r), sp.sin(r)
-    return sp.cos(sp.Float(angle, 17)), sp.sin(sp.Float(angle, 17))
-
-
-def _rot_z(c, s):
-    return sp.Matrix([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-
-
-def _rot_x(c, s):
-    return sp.Matrix([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-
 def link_transforms(robot: DHRobot, q):
     """[(R_{i-1,i}, p_{i-1,i})] for i = 1..n."""
     out = []
     for i in range(robot.n):
-        ca, sa = _exact_trig(robot.alpha[i])
+        ca, sa = exact_trig(robot.alpha[i])
         th = q[i] + robot.offset[i] if robot.offset[i] else q[i]
         ct, st = sp.cos(th), sp.sin(th)
         a, d = _sym(f"a_{i + 1}"), _sym(f"d_{i + 1}")
         if robot.convention == "standard":     # Rz(th) Tz(d) Tx(a) Rx(alpha)
-            r = _rot_z(ct, st) * _rot_x(ca, sa)
+            r = rot_z(ct, st) * rot_x(ca, sa)
             p = sp.Matrix([a * ct, a * st, d])
         else:                                  # Rx(alpha) Tx(a) Rz(th) Tz(d)
-            r = _rot_x(ca, sa) * _rot_z(ct, st)
-            p = sp.Matrix([a, 0, 0]) + _rot_x(ca, sa) * sp.Matrix([0, 0, d])
+            r = rot_x(ca, sa) * rot_z(ct, st)
+            p = sp.Matrix([a, 0, 0]) + rot_x(ca, sa) * sp.Matrix([0, 0, d])
         out.append((r, p))
     return out
 
@@ -206,15 +190,6 @@ def jacobian_dot_qd(j: sp.Matrix, q, qd) -> sp.Matrix:
 
 
 # -- dynamics --------------------------------------------------------------------
-
-def link_inertial(robot: DHRobot, i: int):
-    j = i + 1
-    m = _sym(f"m_{j}")
-    r = sp.Matrix([_sym(f"r_{j}_{ax}") for ax in AXES])
-    xx, yy, zz, xy, yz, xz = (_sym(f"I_{j}_{c}") for c in INERTIA)
-    inertia = sp.Matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
-    return m, r, inertia
-
 
 def link_frame_index(robot: DHRobot, i: int) -> int:
     """Index into frames() of the frame link i (0-based) is attached to."""
