@@ -176,6 +176,27 @@ def test_the_graph_sees_every_kind_of_import(graph):
     assert all(any(m.startswith(f"hapgen.{s}.") for m in graph) for s in SUBPACKAGES)
 
 
+def test_imports_of_resolves_relative_and_nested_imports(tmp_path):
+    files = {"hapgen.x.a": tmp_path / "a.py", "hapgen.x.b": tmp_path / "b.py",
+             "hapgen.x.sub": tmp_path / "sub" / "__init__.py",
+             "hapgen.x.sub.c": tmp_path / "sub" / "c.py", "hapgen.y": tmp_path / "y.py"}
+    files["hapgen.x.sub.c"].parent.mkdir()
+    for path in files.values():
+        path.write_text("")
+    files["hapgen.x.sub.c"].write_text(
+        "import numpy\n"
+        "from .. import b\n"                      # hapgen.x.b
+        "class K:\n"
+        "    def f(self):\n"
+        "        if True:\n"
+        "            from ...y import name\n"     # hapgen.y, deep inside
+        "from . import c\n")                      # itself: not an edge
+    files["hapgen.x.sub"].write_text("from .c import thing\n")  # a package's own module
+    assert imports_of("hapgen.x.sub.c", files["hapgen.x.sub.c"], files) == \
+        {"hapgen.x.b", "hapgen.y"}
+    assert imports_of("hapgen.x.sub", files["hapgen.x.sub"], files) == {"hapgen.x.sub.c"}
+
+
 def test_cycle_finder_on_a_known_graph():
     g = {"a": {"b"}, "b": {"c"}, "c": {"a", "d"}, "d": set(), "e": {"f"}, "f": {"e"}}
     found = sorted(cycles(g))
