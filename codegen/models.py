@@ -19,8 +19,8 @@ COMMON_SOURCES = [
 ]
 
 
-_ROBOT_SOURCES = ("derivations/dh_robot.py", "derivations/dh_recursive.py", "derivations/graph.py",
-                  "derivations/puma560.py",
+_ROBOT_SOURCES = ("derivations/dh_robot.py", "derivations/dh_recursive.py",
+                  "derivations/dh_links.py", "derivations/graph.py", "derivations/puma560.py",
                   "derivations/puma560_params.py", "derivations/puma560_params.toml")
 
 
@@ -45,7 +45,7 @@ MODELS = {
     "dumbbell": ModelEntry("dumbbell", "hapgen.derivations.dumbbell",
                            ("derivations/dumbbell.py", "derivations/kane.py",
                             "derivations/graph.py", "derivations/dumbbell_identities.py",
-                            "derivations/identities.py")),
+                            "derivations/identities.py", "derivations/identity_core.py")),
     "torus": ModelEntry("torus", "hapgen.derivations.torus", ("derivations/torus.py",)),
     "puma560": ModelEntry("puma560", "hapgen.derivations.puma560", _ROBOT_SOURCES),
     "puma560_folded": ModelEntry("puma560_folded", "hapgen.derivations.puma560", _ROBOT_SOURCES,
@@ -55,7 +55,7 @@ MODELS = {
 
 _URDF_SOURCES = ("derivations/urdf_robot.py", "derivations/urdf_model.py",
                  "derivations/dynamics_derivatives.py", "derivations/dh_robot.py",
-                 "derivations/dh_recursive.py", "derivations/graph.py")
+                 "derivations/dh_recursive.py", "derivations/dh_links.py", "derivations/graph.py")
 
 
 def urdf_models() -> dict:

@@ -27,6 +27,7 @@ from hapgen.runtime import plots_dumbbell
 from hapgen.codegen import progress
 from hapgen.codegen.handle import compile_steps
 from hapgen.codegen.paths import BUILD, GENERATED, ROOT
+from hapgen.codegen.reports import write_json, write_markdown
 from hapgen.runtime.scene_schema import (  # noqa: F401  (re-exported: the scene API)
     SCENES, DEFAULT_SCENE, SERVO_TARGET, SERVO_MODELS, CONFIG_NAME, LOG_NAME, DEFAULTS,
     MAX_RATE, MAX_PLANT_STEPS, MAX_LOG_ROWS, MAX_LOG_EVERY, MAX_SEED, HEAVY_MASS,
@@ -189,22 +190,22 @@ def output_dir(scene: Scene, out=None) -> Path:
 def check_accuracy(scene: Scene, out_dir: Path, stream=sys.stderr) -> dict:
     """[accuracy]: prune the PUMA model to the scene's tolerance and workspace and check it
     along the run's own log; writes accuracy.{json,md}."""
-    from hapgen.runtime.studies import pruning
+    from hapgen.runtime.studies import pruning_check
     if scene.config["display"] == "dumbbell":
         raise SceneError("[accuracy] applies to the PUMA model of the torus and shift displays")
     acc = scene.accuracy
-    res = pruning.check_scene_log(
+    res = pruning_check.check_scene_log(
         out_dir / LOG_NAME, tol=acc.get("tolerance", 1e-3), scene=scene.config,
         relative=acc.get("relative", False),
         workspace="trajectory" if acc.get("workspace") == "trajectory" else None)
     res = json.loads(json.dumps(res, default=lambda o: o.item() if hasattr(o, "item") else str(o)))
-    (out_dir / "accuracy.json").write_text(json.dumps(res, indent=1) + "\n")
+    write_json(out_dir / "accuracy.json", res)
     met = all(r["ok"] for r in res["functions"].values())
     print(f"[accuracy] tolerance {acc.get('tolerance', 1e-3):g}: "
           f"{'met' if met else 'NOT met'} along the run by the pruned PUMA model "
           f"({', '.join(f'{k} {v[0]}/{v[1]} terms' for k, v in res.get('terms', {}).items())})",
           file=stream)
-    (out_dir / "accuracy.md").write_text(pruning.trajectory_markdown(res) + "\n")
+    write_markdown(out_dir / "accuracy.md", pruning_check.trajectory_markdown(res))
     progress.info(f"wrote {out_dir / 'accuracy.md'}", stream)
     return res
 

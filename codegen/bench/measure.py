@@ -49,6 +49,7 @@ import numpy as np
 from hapgen.codegen.evaluate import CasadiEvaluator, CEvaluator, DomainError, SympyEvaluator, _Base
 from hapgen.codegen.paths import GENERATED, ROOT
 from hapgen.codegen.bench.peers_bench import TIMING as PEER_TIMING
+from hapgen.codegen.bench.rows import rel_error, row as _row, worst_error as _worst  # noqa: F401
 
 BACKENDS = ("our C", "CasADi C", "CasADi VM", "numpy", "RNEA (C)", "SX peer (C)",
             "Pinocchio C++")
@@ -57,7 +58,6 @@ ROBOT_MODELS = ("puma560", "puma560_folded")
 RNEA_FUNCTIONS = {"inverse_dynamics": 0, "inertia": 1, "gravity": 2, "coriolis_vector": 3,
                   "forward_dynamics": 4}
 C_FLAGS = ["-std=c99", "-O3", "-DNDEBUG"]     # the CMake Release flags of the bench
-TINY = 1e-300
 
 TIMING = {
     "our C": "bench_<model> REPS: 15 batches of REPS calls at one fixed pseudo-random input "
@@ -240,15 +240,6 @@ class Mpmath50(_Base):
         return out
 
 
-def rel_error(got, expected) -> float:
-    """Worst over the outputs of max|y - y_ref| / max(max|y_ref|, 1e-300)."""
-    worst = 0.0
-    for g, e in zip(got, expected):
-        g, e = np.asarray(g, float), np.asarray(e, float)
-        worst = max(worst, float(np.abs(g - e).max() / max(float(np.abs(e).max()), TINY)))
-    return worst
-
-
 # -- sampling the domain -----------------------------------------------------------------
 
 _ROBOT_RANGES = {"q": np.pi, "qd": 2.0, "qdd": 5.0, "tau": 20.0, "F_r": 20.0}
@@ -353,25 +344,6 @@ def _bench_executable(build_dir: Path, model: str, reps: int) -> dict:
                          capture_output=True, text=True)
     rows = [json.loads(line) for line in run.stdout.splitlines() if line.strip()]
     return {r["function"]: r for r in rows}
-
-
-def _worst(call, function, pts, refs) -> tuple[float, int]:
-    """(worst relative error, points refused by the backend's guards)."""
-    worst, refused = 0.0, 0
-    for x, y in zip(pts, refs):
-        try:
-            worst = max(worst, rel_error(call(function, *x), y))
-        except DomainError:
-            refused += 1
-    return (worst if len(pts) > refused else math.nan), refused
-
-
-def _row(model, function, backend, ns=(math.nan,) * 3, err=math.nan, ops=None, n_err=0,
-         skipped=0, refused=0, n_timed=0, note=""):
-    return {"model": model, "function": function, "backend": backend,
-            "ns_median": ns[0], "ns_min": ns[1], "ns_max": ns[2], "n_timed": n_timed,
-            "worst_rel_err": err, "err_points": n_err, "skipped_points": skipped,
-            "refused_points": refused, "ops": ops, "note": note}
 
 
 def measure_model(model: str, build_dir: Path, reps: int, points: int, batch: int,

@@ -341,7 +341,7 @@ class Peers:
             log(f"{model}: Pinocchio C++ not built: {self.pin_reason}")
 
     def rows(self, f, pts, refs, skipped, reps) -> list[dict]:
-        from hapgen.codegen.bench.measure import _row, _worst, rel_error
+        from hapgen.codegen.bench.rows import rel_error, row as _row, worst_error as _worst
         nan3 = (float("nan"),) * 3
         n, fname = self.robot.n, f.name
         if not pts:
