@@ -89,6 +89,24 @@ if(Eigen3_FOUND AND "puma560" IN_LIST HAPGEN_MODELS AND "torus" IN_LIST HAPGEN_M
     target_compile_options(hapgen_admittance PRIVATE
       $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
   endif()
+  # --realtime: the robot process, the wall-clock loop and the allocation counter
+  # (runtime/servo/realtime*.{hpp,cpp}, robot_link.*, alloc_count.cpp)
+  find_package(Threads REQUIRED)
+  set(HAPGEN_REALTIME_SOURCES runtime/servo/realtime.cpp runtime/servo/robot_link.cpp
+    runtime/servo/alloc_count.cpp)
+  foreach(exe IN ITEMS hapgen_servo hapgen_admittance)
+    if(TARGET ${exe})
+      target_sources(${exe} PRIVATE ${HAPGEN_REALTIME_SOURCES})
+      target_link_libraries(${exe} PRIVATE Threads::Threads)
+      add_dependencies(${exe} hapgen_robot_sim)
+    endif()
+  endforeach()
+  add_executable(hapgen_robot_sim runtime/servo/robot_sim_main.cpp runtime/servo/servo.cpp
+    ${HAPGEN_REALTIME_SOURCES})
+  target_link_libraries(hapgen_robot_sim PRIVATE hapgen::puma560 hapgen::torus Eigen3::Eigen
+    Threads::Threads)
+  set_target_properties(hapgen_robot_sim PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+  target_compile_options(hapgen_robot_sim PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
 elseif(NOT Eigen3_FOUND)
   message(STATUS "Eigen3 not found: the servo loop (runtime/servo) is not built")
 endif()

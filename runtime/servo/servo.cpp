@@ -46,6 +46,12 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"admittance.min_mass_1kHz", "0.0076"}, {"admittance.min_inertia_1kHz", "7.6e-5"},
     {"fault.nan_sensor_at", "-1"}, {"fault.stall_at", "-1"}, {"fault.ft_overrange_at", "-1"},
     {"fault.jitter_at", "-1"},
+    // --realtime (realtime_loop.hpp, robot_link.hpp, hapgen_robot_sim)
+    {"realtime.sample_timeout", "0.005"}, {"realtime.max_lost", "2"},
+    {"realtime.peer_timeout", "0.5"}, {"realtime.phase", "0.25"},
+    {"realtime.timing_log", "timing.csv"},
+    {"fault.drop_samples_at", "-1"}, {"fault.drop_samples", "1"},
+    {"fault.delay_samples_at", "-1"}, {"fault.delay_samples_by", "0"},
     // the admittance display of the dumbbell (hapgen_admittance, 4.1 and 7.1)
     {"dumbbell.m_D", "8"}, {"dumbbell.m_w1", "1"}, {"dumbbell.m_w2", "1"},
     {"dumbbell.r", "0.02"}, {"dumbbell.R", "0.06"}, {"dumbbell.L", "0.3"},

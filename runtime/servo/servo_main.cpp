@@ -5,7 +5,12 @@
 // its torques; the plant and the user are integrated at plant_rate.  Writes the CSV log
 // named by the config, "progress <fraction>" lines on stderr, and one JSON summary line on
 // stdout.  Exit codes: 0 ran to the end, 2 bad configuration, 3 a safety stop.
+//
+// --realtime: the same controller on the wall clock against the robot process
+// hapgen_robot_sim (started here, or --robot PORT: one already listening on
+// 127.0.0.1:PORT); see realtime_loop.hpp.
 #include "servo.hpp"
+#include "realtime_loop.hpp"
 #ifdef HAPGEN_ADMITTANCE
 #include "admittance.hpp"
 #endif
@@ -66,8 +71,10 @@ void torus_header(FILE *f)
                     "ft_x[N],ft_y[N],ft_z[N],V[J],wall[1]\n");
 }
 
-// Signed distance of the true handle position from the torus (outward +), m.
-double true_normal_error(const SimulatedPuma &robot, const torus_params &tp)
+// Signed distance of the true handle position from the torus (outward +), m.  Robot: the
+// SimulatedPuma, or the truth a robot process sends (link::PlantTruth).
+template <class Robot>
+double true_normal_error(const Robot &robot, const torus_params &tp)
 {
     double T[16], theta[2], xvd[3], Rv[9], S[36], Je[36];
     puma560_fkine(&robot.params(), robot.q().data(), T);
@@ -79,7 +86,8 @@ double true_normal_error(const SimulatedPuma &robot, const torus_params &tp)
 }
 
 
-void torus_row(FILE *log, const SimulatedPuma &robot, const ControlOutput &out, double V)
+template <class Robot>
+void torus_row(FILE *log, const Robot &robot, const ControlOutput &out, double V)
 {
     const Vec3 &fu = robot.hand_force();
     Row r(log);
@@ -102,7 +110,8 @@ void dumbbell_header(FILE *f)
                     "rd_z[rad],rr_x[rad],rr_y[rad],rr_z[rad],spin1[rad/s],spin2[rad/s]\n");
 }
 
-void dumbbell_row(FILE *log, const SimulatedPuma &robot, const AdmittanceOutput &out, double)
+template <class Robot>
+void dumbbell_row(FILE *log, const Robot &robot, const AdmittanceOutput &out, double)
 {
     Row r(log);
     r.time(robot.time()).all(robot.q(), 6).all(out.tau, 6).all(out.x_r, 3).all(out.x_d, 3)
@@ -200,8 +209,20 @@ int run_loop(const Timing &tm, Ctrl &controller, SimulatedPuma &robot, FILE *log
 
 int main(int argc, char **argv)
 {
-    if (argc != 2) {
-        std::fprintf(stderr, "usage: %s CONFIG\n", argv[0]);
+    bool realtime = false;
+    int robot_port = -1;                  // -1: start hapgen_robot_sim
+    for (int i = 2; i < argc; ++i) {
+        if (std::string(argv[i]) == "--realtime") {
+            realtime = true;
+        } else if (std::string(argv[i]) == "--robot" && i + 1 < argc) {
+            robot_port = static_cast<int>(std::strtol(argv[++i], nullptr, 10));
+            if (robot_port <= 0 || robot_port > 65535) argc = 0;
+        } else {
+            argc = 0;
+        }
+    }
+    if (argc < 2) {
+        std::fprintf(stderr, "usage: %s CONFIG [--realtime [--robot PORT]]\n", argv[0]);
         return 2;
     }
     Config cfg;
@@ -270,8 +291,13 @@ int main(int argc, char **argv)
             SimulatedPuma robot(cfg, user, q0);
             open_log();
             dumbbell_header(log);
-            return run_loop<AdmittanceController, AdmittanceOutput>(tm, controller, robot, log,
-                                                                    dumbbell_row, 0.0, nullptr);
+            if (realtime)
+                return rt::run_realtime<AdmittanceController, AdmittanceOutput>(
+                    cfg, argv[1], robot_port, tm.duration, tm.dt_c, tm.log_every, controller,
+                    log, dumbbell_row<link::PlantTruth>,
+                    [](const link::PlantTruth &) { return 0.0; });
+            return run_loop<AdmittanceController, AdmittanceOutput>(
+                tm, controller, robot, log, dumbbell_row<SimulatedPuma>, 0.0, nullptr);
 #else
             throw std::runtime_error("display = dumbbell needs hapgen_admittance (this is "
                                      "hapgen_servo, built without the dumbbell)");
@@ -282,7 +308,18 @@ int main(int argc, char **argv)
         SimulatedPuma robot(cfg, user, q0);
         open_log();
         torus_header(log);
-        return run_loop<Controller, ControlOutput>(tm, controller, robot, log, torus_row,
+        if (realtime) {
+            const double kp = cfg.num("gains.kp");
+            const torus_params tp = controller.torus();
+            return rt::run_realtime<Controller, ControlOutput>(
+                cfg, argv[1], robot_port, tm.duration, tm.dt_c, tm.log_every, controller, log,
+                torus_row<link::PlantTruth>, [kp, tp](const link::PlantTruth &truth) {
+                    const double e = true_normal_error(truth, tp);
+                    return truth.kinetic_energy() + 0.5 * kp * e * e;
+                });
+        }
+        return run_loop<Controller, ControlOutput>(tm, controller, robot, log,
+                                                   torus_row<SimulatedPuma>,
                                                    cfg.num("gains.kp"), &controller.torus());
     } catch (const std::exception &e) {
         std::fprintf(stderr, "%s\n", e.what());
