@@ -294,7 +294,8 @@ def cmd_run(args) -> int:
     from hapgen.runtime import scene
     try:
         return scene.run(args.scene, out=args.out, plots=not args.no_plots,
-                         gate=lambda: stale_gate(args.allow_stale, "hapgen run"))
+                         gate=lambda: stale_gate(args.allow_stale, "hapgen run"),
+                         realtime=args.realtime)
     except (scene.SceneError, scene.RunError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -386,6 +387,10 @@ def main(argv=None) -> int:
     rn.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     rn.add_argument("--allow-stale", action="store_true",
                     help="run on a stale or hand-edited generated/ anyway (with a warning)")
+    rn.add_argument("--realtime", action="store_true",
+                    help="run on the wall clock: the controller in a real-time thread "
+                    "against the robot process hapgen_robot_sim (UDP on loopback); adds the "
+                    "jitter, latency and CPU figures and realtime.png")
     rn.set_defaults(fn=cmd_run)
 
     from hapgen.runtime.studies import stability, wall_map

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from hapgen.runtime import plots as plotting
 from hapgen.runtime import plots_dumbbell
+from hapgen.runtime import plots_realtime
 from hapgen.codegen.paths import BUILD, GENERATED, ROOT
 from hapgen.runtime.scene_schema import (  # noqa: F401  (re-exported: the scene API)
     SCENES, DEFAULT_SCENE, SERVO_TARGET, SERVO_MODELS, CONFIG_NAME, LOG_NAME, DEFAULTS,
@@ -138,11 +139,13 @@ class ProgressBar:
         self.shown = False
 
 
-def run_servo(exe: Path, config: Path, cwd: Path, stream=sys.stderr) -> tuple[int, dict | None]:
-    """Run the executable on ``config`` in ``cwd``; draw its ``progress`` lines as a bar,
-    pass its other stderr lines through; return (exit code, the stdout JSON or None)."""
+def run_servo(exe: Path, config: Path, cwd: Path, stream=sys.stderr,
+              args=()) -> tuple[int, dict | None]:
+    """Run the executable on ``config`` in ``cwd`` (with ``args``, e.g. ``--realtime``);
+    draw its ``progress`` lines as a bar, pass its other stderr lines through; return
+    (exit code, the stdout JSON or None)."""
     name = Path(exe).name
-    proc = subprocess.Popen([str(exe), str(config)], cwd=cwd, stdout=subprocess.PIPE,
+    proc = subprocess.Popen([str(exe), str(config), *args], cwd=cwd, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     out: list[str] = []
     reader = threading.Thread(target=lambda: out.append(proc.stdout.read()))
@@ -202,10 +205,12 @@ def check_accuracy(scene: Scene, out_dir: Path, stream=sys.stderr) -> dict:
     return res
 
 
-def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr, gate=None) -> int:
+def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr, gate=None,
+        realtime: bool = False) -> int:
     """``hapgen run``: validate, regenerate missing models, ``gate()`` (the CLI's staleness
-    check), build hapgen_servo, run it, plot and summarise.  Returns the executable's exit
-    code (3: safety stop)."""
+    check), build hapgen_servo, run it, plot and summarise.  ``realtime``: on the wall
+    clock against the robot process (``--realtime``), with the real-time figures in the
+    summary and realtime.png.  Returns the executable's exit code (3: safety stop)."""
     scene = load_scene(scene_path or DEFAULT_SCENE)
     out_dir = output_dir(scene, out)
     try:
@@ -222,14 +227,16 @@ def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr, gate=N
     plot_module = plots_dumbbell if dumbbell else plotting
     exe = build_servo(target=ADMITTANCE_TARGET if dumbbell else SERVO_TARGET)
     for stale in (LOG_NAME, "summary.json", "summary.md", *plotting.PLOT_FILES,
-                  *plots_dumbbell.PLOT_FILES):
+                  *plots_dumbbell.PLOT_FILES, plots_realtime.PLOT_FILE,
+                  plots_realtime.TIMING_FILE):
         (out_dir / stale).unlink(missing_ok=True)
     config = write_config(scene, out_dir)
-    print(f"scene {scene.name}: {scene.config['duration']:g} s on {exe.name}, "
-          f"output in {out_dir}", file=stream)
+    print(f"scene {scene.name}: {scene.config['duration']:g} s on {exe.name}"
+          f"{' in real time' if realtime else ''}, output in {out_dir}", file=stream)
     for w in scene.warnings or []:
         print(f"warning: {w}", file=stream)
-    code, result = run_servo(exe, config.resolve(), out_dir, stream)
+    code, result = run_servo(exe, config.resolve(), out_dir, stream,
+                             args=("--realtime",) if realtime else ())
     if code == 2:
         print(f"{exe.name} rejected the config {config} (exit 2): see the message above",
               file=stream)
@@ -246,7 +253,16 @@ def run(scene_path=None, out=None, plots: bool = True, stream=sys.stderr, gate=N
         for p in plot_module.write_plots(log, scene.config, out_dir, title=scene.name,
                                          result=result):
             print(f"wrote {p}", file=stream)
+    timing = out_dir / plots_realtime.TIMING_FILE
+    if realtime and timing.exists():
+        summary["realtime"] = plots_realtime.summarize(timing, result)
+        if plots and scene.plots:
+            print(f"wrote {plots_realtime.write_plot(timing, summary['realtime'], out_dir, scene.name)}",
+                  file=stream)
     text = plot_module.write_summary(summary, out_dir)
+    if "realtime" in summary:
+        text += "\n" + plots_realtime.markdown(summary["realtime"])
+        (out_dir / "summary.md").write_text(text)
     print(text)
     if code == 3 or result.get("status") == "stopped":
         print(f"SAFETY STOP at t = {result.get('t_end', float('nan')):.4f} s: "
