@@ -227,12 +227,13 @@ int run_realtime(const Config &cfg, const std::string &config_path, int robot_po
                 if (stop) ctrl_reason = out.reason;    // after the count: the loop ends
             } else {
                 robot.write(zero);
+                out.tau.setZero();        // the log's stop row shows the safe stop's torques
             }
             const int64_t sent = now_ns();
             if (tick_count < static_cast<long>(timing.size()))
                 timing[tick_count] = {(wake - prev_wake) * 1e-9, (wake - deadline) * 1e-9, (sent - wake) * 1e-9,
                                       (thread_cpu_ns() - cpu0) * 1e-9,
-                                      (wake - robot.newest().t_send_ns) * 1e-9};
+                                      (wake - robot.newest().t_sample_ns) * 1e-9};
             prev_wake = wake;
             ++tick_count;
             progress.store(k, std::memory_order_relaxed);

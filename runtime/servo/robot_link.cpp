@@ -149,7 +149,7 @@ bool RemoteRobot::poll(int64_t now_ns, char *why, size_t why_size)
     }
     if (!got && !fresh_) ++missed_;
     fresh_ = false;
-    const int64_t age = now_ns - last_.t_send_ns;
+    const int64_t age = now_ns - last_.t_sample_ns;
     if (age > timeout_ns_) {
         std::snprintf(why, why_size, "late sample: the newest (seq %llu) is %.2f ms old, more "
                       "than realtime.sample_timeout = %.2f ms",

@@ -6,7 +6,7 @@
 // in runtime/README.md):
 //   controller -> robot  Command {magic, version, kind, seq, sample_seq, t_send_ns, tau[6]}
 //     kind HELLO starts the robot's clock, TORQUE sets the held torques [N m], BYE ends it;
-//   robot -> controller  Sample  {magic, version, kind = SAMPLE, seq, t_send_ns, t_plant,
+//   robot -> controller  Sample  {magic, version, kind = SAMPLE, seq, t_sample_ns, t0_ns, t_plant,
 //     q_encoder[6], ft[6], powered, and the simulation's truth (q, qd, hand wrench, kinetic
 //     energy) that a real robot leaves at NaN, and the robot's stop reason}.
 // Samples come at the controller rate, seq 0, 1, 2, ... sent at t0 + seq / rate
@@ -39,7 +39,7 @@ struct Sample {
     uint16_t version = VERSION;
     uint16_t kind = SAMPLE;
     uint64_t seq = 0;           // 0, 1, 2, ... one per controller period
-    int64_t t_send_ns = 0;      // CLOCK_MONOTONIC at sending
+    int64_t t_sample_ns = 0;    // CLOCK_MONOTONIC when the sample was taken
     int64_t t0_ns = 0;          // CLOCK_MONOTONIC of seq 0's schedule: sample k is due at
                                 // t0 + k / rate
     double t_plant = 0.0;       // [s] the robot's time of the reading

@@ -16,6 +16,7 @@
 #include "servo.hpp"
 
 #include <cerrno>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -112,6 +113,8 @@ int serve(const Config &cfg, uint16_t port)
     int64_t last_cmd = t0, next = t0;
     s.t0_ns = t0;
     bool bye = false;
+    double cmd_tau[6] = {};
+    const int64_t watchdog_ns = std::llround(cfg.num("safety.watchdog") * 1e9);
     const char *end = "duration + 1 s reached";
     for (long k = 0;; ++k) {
         rt::sleep_until(next);
@@ -127,9 +130,15 @@ int serve(const Config &cfg, uint16_t port)
             if (cmd.kind == TORQUE && cmd.seq >= last_cmd_seq) {
                 last_cmd_seq = cmd.seq;
                 robot.write(Eigen::Map<const Vec6>(cmd.tau));
+                std::copy(cmd.tau, cmd.tau + 6, cmd_tau);
                 last_cmd = now;
             }
         }
+        // the watchdog on the wall clock: a plant that fell behind catches up in a burst of
+        // steps, in which no command can arrive; while the last one is younger than
+        // safety.watchdog of wall time it stays held (the plant-time watchdog sees it fresh)
+        if (now - next > dt_p_ns && now - last_cmd <= watchdog_ns)
+            robot.write(Eigen::Map<const Vec6>(cmd_tau));
         if (bye) { end = "BYE"; break; }
         if (now - last_cmd > static_cast<int64_t>(peer_timeout * 1e9)) {
             end = "no command for realtime.peer_timeout";
@@ -140,6 +149,7 @@ int serve(const Config &cfg, uint16_t port)
             robot.read(reading);
             fill_sample(s, robot, reading);
             s.seq = seq++;
+            s.t_sample_ns = rt::now_ns();     // taken now; a delayed send keeps this stamp
             const double t = robot.time();
             const bool drop = drop_at >= 0 && t >= drop_at - 1e-12 &&
                               (n_drop < 0 || t < drop_at + (n_drop - 0.5) / rc);
@@ -149,14 +159,12 @@ int serve(const Config &cfg, uint16_t port)
                 queue[q_head % queue.size()] = {s, now + static_cast<int64_t>(delay_by * 1e9)};
                 if (q_head - q_tail < queue.size()) ++q_head;
             } else {
-                s.t_send_ns = rt::now_ns();
                 send(fd, &s, sizeof s, 0);
             }
         }
         while (q_tail < q_head && queue[q_tail % queue.size()].send_at <= now) {
-            Sample &d = queue[q_tail++ % queue.size()].s;
-            d.t_send_ns = rt::now_ns();     // sent late: its age at the controller shows it
-            send(fd, &d, sizeof d, 0);
+            const Sample &d = queue[q_tail++ % queue.size()].s;
+            send(fd, &d, sizeof d, 0);      // late: its age at the controller shows it
         }
         robot.step(1.0 / rp);
         next += dt_p_ns;

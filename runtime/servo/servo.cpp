@@ -50,6 +50,7 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"realtime.sample_timeout", "0.005"}, {"realtime.max_lost", "2"},
     {"realtime.peer_timeout", "0.5"}, {"realtime.phase", "0.25"},
     {"realtime.timing_log", "timing.csv"},
+    {"plant.command_delay", "0"},
     {"fault.drop_samples_at", "-1"}, {"fault.drop_samples", "1"},
     {"fault.delay_samples_at", "-1"}, {"fault.delay_samples_by", "0"},
     // the admittance display of the dumbbell (hapgen_admittance, 4.1 and 7.1)

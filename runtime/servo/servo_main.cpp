@@ -127,6 +127,7 @@ void dumbbell_row(FILE *log, const Robot &robot, const AdmittanceOutput &out, do
 struct Timing {
     double duration, dt_c, dt_p, stall_at, jitter_at;
     int substeps, log_every;
+    int command_delay = 0;     // plant steps between a torque command and the plant
 };
 
 // The fixed-rate loop: controller every dt_c with zero-order hold, plant every dt_p.
@@ -144,6 +145,8 @@ int run_loop(const Timing &tm, Ctrl &controller, SimulatedPuma &robot, FILE *log
     Out out;
     std::string reason;
     double last_control = -tm.dt_c;
+    Vec6 command = Vec6::Zero();
+    bool pending = false;
     bool jittered = false;
     const long progress_every = std::max(1L, ticks / 100);
     const auto wall0 = std::chrono::steady_clock::now();
@@ -161,16 +164,17 @@ int run_loop(const Timing &tm, Ctrl &controller, SimulatedPuma &robot, FILE *log
             if (ctrl_ns.size() < ctrl_ns.capacity())
                 ctrl_ns.push_back(std::chrono::duration<double, std::nano>(c1 - c0).count());
             last_control = t;
-            if (out.stop) {
-                robot.write(Vec6::Zero());
-                reason = out.reason;
-            } else {
-                robot.write(out.tau);
-            }
+            if (out.stop) reason = out.reason;
+            command = out.stop ? Vec6::Zero() : out.tau;
+            pending = true;
         }
         const int n = late ? tm.substeps + static_cast<int>(std::lround(0.002 / tm.dt_p))
                            : tm.substeps;
         for (int k = 0; k < n; ++k) {
+            if (pending && k == tm.command_delay) {   // the torques reach the plant
+                robot.write(command);
+                pending = false;
+            }
             const auto p0 = std::chrono::steady_clock::now();
             robot.step(tm.dt_p);
             const auto p1 = std::chrono::steady_clock::now();
@@ -265,6 +269,13 @@ int main(int argc, char **argv)
         tm.dt_c = 1.0 / rc;
         tm.dt_p = 1.0 / rp;
         tm.log_every = static_cast<int>(le);
+        // plant.command_delay: the transport delay of the torques in simulated time (what
+        // the wall-clock loop has: realtime.phase of a period plus the latency), < 1 period
+        const double delay = cfg.num("plant.command_delay");
+        if (!(delay >= 0 && delay < tm.dt_c))
+            throw std::runtime_error("plant.command_delay must be >= 0 s and less than one "
+                                     "controller period, got " + cfg.str("plant.command_delay"));
+        tm.command_delay = static_cast<int>(std::lround(delay / tm.dt_p));
         tm.stall_at = cfg.num("fault.stall_at");
         tm.jitter_at = cfg.num("fault.jitter_at");
     } catch (const std::exception &e) {

@@ -1,0 +1,185 @@
+"""The servo loop on the wall clock (hapgen_servo --realtime) against the robot process
+(hapgen_robot_sim): behaviour, not timings.  The control thread allocates nothing after
+start-up (counted by the executable's malloc hooks); lost, late and missing samples and a
+killed robot process end in the safe stop with the reason; the real-time run of a scene
+agrees with the simulated-time run within what the clock explains.
+
+The runs are short (2-3 s).  The machine running the tests may be loaded, so the jitter
+limit and the sample timeout are loosened where a test is not about them: a 2 ms hiccup
+of a shared core is not what these tests check."""
+import json
+import os
+import re
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from hapgen.runtime import scene
+
+LOOSE = {"safety.jitter_limit": 0.05, "realtime.sample_timeout": 0.05, "safety.watchdog": 0.05}
+
+
+@pytest.fixture(scope="module")
+def servo():
+    # builds hapgen_robot_sim too (a dependency of hapgen_servo)
+    return scene.build_servo(target=scene.SERVO_TARGET)
+
+
+def run(servo, tmp_path, realtime=True, **keys):
+    cfg = {"duration": 2, "log": str(tmp_path / "log.csv"),
+           "realtime.timing_log": str(tmp_path / "timing.csv"), **keys}
+    path = tmp_path / "servo.cfg"
+    path.write_text("".join(f"{k} = {v}\n" for k, v in cfg.items()))
+    args = [str(servo), str(path)] + (["--realtime"] if realtime else [])
+    p = subprocess.run(args, capture_output=True, text=True, timeout=60)
+    lines = p.stdout.strip().splitlines()
+    summary = json.loads(lines[-1]) if lines else None
+    data = np.genfromtxt(cfg["log"], delimiter=",", names=True)
+    return p, summary, data
+
+
+def test_control_thread_does_not_allocate_after_start_up(servo, tmp_path):
+    p, s, _ = run(servo, tmp_path, **LOOSE)
+    assert s is not None, p.stderr
+    rt = s["realtime"]
+    assert rt["ticks"] > 1000
+    # the counter is live in that thread: start-up (the grants' text) allocated there
+    assert rt["allocations_startup"] > 0
+    assert rt["allocations"] == 0, s
+
+
+def test_a_few_lost_samples_are_tolerated(servo, tmp_path):
+    p, s, _ = run(servo, tmp_path, **LOOSE, **{"fault.drop_samples_at": 1.0,
+                                               "fault.drop_samples": 2, "realtime.max_lost": 2})
+    assert p.returncode == 0 and s["status"] == "ok", (p.stderr, s)
+    assert s["realtime"]["lost_samples"] == 2
+
+
+def test_dropped_samples_stop_the_robot_at_the_next_sample(servo, tmp_path):
+    """5 samples dropped from t = 1 s, realtime.max_lost = 2: the stop comes with the first
+    sample after the gap (t = 1.005 s of the robot's clock), naming the gap."""
+    p, s, d = run(servo, tmp_path, **LOOSE, **{"fault.drop_samples_at": 1.0,
+                                               "fault.drop_samples": 5, "realtime.max_lost": 2})
+    assert p.returncode == 3, (p.stderr, s)
+    assert re.search(r"lost samples: 5 in a row \(seq 1000 to 1004\)", s["reason"]), s["reason"]
+    assert s["t_end"] == pytest.approx(1.005, abs=1e-9)
+    taus = np.stack([d[f"tau{i}N_m"] for i in range(1, 7)], axis=1)
+    assert (taus[-1] == 0).all()            # the safe stop's zero torque was commanded
+
+
+@pytest.mark.parametrize("fault", [{"fault.drop_samples_at": 1.0, "fault.drop_samples": -1},
+                                   {"fault.delay_samples_at": 1.0, "fault.delay_samples_by": 0.1}],
+                         ids=["silent", "delayed"])
+def test_missing_or_late_samples_stop_within_the_timeout(servo, tmp_path, fault):
+    """No sample after t = 1 s, or every sample from then on 100 ms late: the stop is a
+    late sample, detected at the first tick past realtime.sample_timeout (20 ms), i.e.
+    within the timeout plus the longest period the loop actually had."""
+    p, s, d = run(servo, tmp_path, **{"safety.jitter_limit": 0.05,
+                                      "realtime.sample_timeout": 0.02, **fault})
+    assert p.returncode == 3, (p.stderr, s)
+    m = re.search(r"late sample: the newest \(seq (\d+)\) is ([\d.]+) ms old", s["reason"])
+    assert m, s["reason"]
+    assert int(m.group(1)) == 999                     # the last sample before the fault
+    age = float(m.group(2)) * 1e-3
+    assert 0.02 < age <= 0.02 + s["realtime"]["period_s_max"] + 1e-5
+    assert d["ts"][-1] == pytest.approx(0.999, abs=1e-9)
+
+
+def test_link_delay_shorter_than_the_phase_runs_on(servo, tmp_path):
+    """Every sample from t = 0.5 s sent 0.1 ms late: it still arrives before the controller
+    wakes (realtime.phase = 0.25 of the period after the sample's schedule), so the run
+    goes on and nearly every tick has its new sample.  (A delay past the phase makes every
+    sample a period late, 1.25 ms of loop delay in all: the wrist's orientation loop then
+    chatters and the torque monitor stops the display - a stop with a reason too.)"""
+    p, s, _ = run(servo, tmp_path, **LOOSE, **{"fault.delay_samples_at": 0.5,
+                                               "fault.delay_samples_by": 0.0001})
+    assert p.returncode == 0 and s["status"] == "ok", (p.stderr, s)
+    assert s["realtime"]["lost_samples"] == 0
+    assert s["realtime"]["missed_samples"] <= 0.01 * s["realtime"]["ticks"]
+
+
+def test_killed_robot_process_is_detected(servo, tmp_path):
+    cfg = tmp_path / "servo.cfg"
+    cfg.write_text(f"duration = 6\nlog = {tmp_path / 'log.csv'}\n"
+                   f"realtime.timing_log = {tmp_path / 'timing.csv'}\n"
+                   "safety.jitter_limit = 0.05\nrealtime.sample_timeout = 0.05\n")
+    proc = subprocess.Popen([str(servo), str(cfg), "--realtime"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    pid = None
+    for line in proc.stderr:
+        m = re.search(r"robot process .* pid (\d+)", line)
+        if m:
+            pid = int(m.group(1))
+            break
+    assert pid, "the servo loop did not report its robot process"
+    time.sleep(1.0)
+    os.kill(pid, signal.SIGKILL)
+    out, err = proc.communicate(timeout=30)
+    s = json.loads(out.strip().splitlines()[-1])
+    assert proc.returncode == 3, (err, s)
+    assert re.search(r"robot process \d+ died: killed by signal 9|robot peer gone", s["reason"]), s
+    assert s["t_end"] < 3.0                 # stopped near the kill, not at the end
+
+
+def test_robot_process_cuts_power_when_the_controller_dies(servo, tmp_path):
+    """--robot PORT: the robot process started alone; the controller killed: the robot's
+    watchdog (safety.watchdog) cuts the power and it ends itself after realtime.peer_timeout."""
+    cfg = tmp_path / "servo.cfg"
+    cfg.write_text(f"duration = 6\nlog = {tmp_path / 'log.csv'}\nsafety.jitter_limit = 0.05\n"
+                   f"realtime.timing_log = {tmp_path / 'timing.csv'}\n"
+                   "realtime.sample_timeout = 0.05\nrealtime.peer_timeout = 0.3\n")
+    robot = subprocess.Popen([str(servo.parent / "hapgen_robot_sim"), str(cfg)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    port = int(re.search(r":(\d+)", robot.stdout.readline()).group(1))
+    ctrl = subprocess.Popen([str(servo), str(cfg), "--realtime", "--robot", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    time.sleep(1.0)
+    ctrl.kill()
+    ctrl.communicate()
+    _, err = robot.communicate(timeout=10)
+    assert robot.returncode == 0, err
+    assert "no command for realtime.peer_timeout" in err
+    m = re.search(r"ended \(.*\) at t = ([\d.]+) s", err)
+    assert m and float(m.group(1)) < 3.0, err
+
+
+def test_realtime_and_simulated_time_runs_agree(servo, tmp_path):
+    """The same scene (the torus display, the hand pulling round it) in simulated and in
+    real time.  What the clock changes: the torques reach the plant later (realtime.phase
+    = 0.25 of a period, plus the read-to-write latency, rounded up to a plant step: 0.3 ms
+    here, more on a late wake-up), and the controller differentiates over the measured
+    periods.  The scene is sensitive to that (stick-slip of the joints' Coulomb friction:
+    a 0.3 ms delay alone moves the handle by up to ~5 mm after 2 s), so the bound is the
+    spread of simulated-time runs whose only difference is a transport delay in the range
+    the clock produces (plant.command_delay 0, 0.2 and 0.4 ms): at every instant the
+    real-time run is no farther from the nearest of them than they are from each other at
+    their farthest.  The normal error, which the controller holds, agrees to 10 % rms."""
+    keys = {"duration": 3, **LOOSE}
+    runs = []
+    for delay in (0.0, 0.0002, 0.0004):
+        (tmp_path / f"sim{delay}").mkdir()
+        p, _, d = run(servo, tmp_path / f"sim{delay}", realtime=False,
+                      **{**keys, "plant.command_delay": delay})
+        assert p.returncode == 0, p.stderr
+        runs.append(d)
+    (tmp_path / "rt").mkdir()
+    p1, s1, d1 = run(servo, tmp_path / "rt", **keys)
+    assert p1.returncode == 0, (p1.stderr, s1)
+    t = d1["ts"]
+    t = t[(t > 0.1) & (t < runs[0]["ts"][-1])]
+
+    def path(d, c=("xm", "ym", "zm")):
+        return np.stack([np.interp(t, d["ts"], d[k]) for k in c], axis=1)
+
+    sims = [path(d) for d in runs]
+    x_rt = path(d1)
+    spread = max(np.linalg.norm(a - b, axis=1).max() for a in sims for b in sims)
+    nearest = np.min([np.linalg.norm(x_rt - x, axis=1) for x in sims], axis=0)
+    assert nearest.max() <= spread, (nearest.max(), spread)
+    assert np.ptp(sims[0][:, 0]) > 20 * spread            # the comparison is not vacuous
+    late = t > 0.5
+    rms = [np.sqrt(np.mean(path(d, ("e_normalm",))[late] ** 2)) for d in (runs[0], d1)]
+    assert rms[1] == pytest.approx(rms[0], rel=0.1)
