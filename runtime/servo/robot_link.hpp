@@ -15,6 +15,7 @@
 
 #include "servo.hpp"
 
+#include <cstddef>
 #include <cstdint>
 #include <netinet/in.h>
 
@@ -51,6 +52,14 @@ struct Sample {
     double q[6] = {}, qd[6] = {}, f_hand[3] = {}, m_hand[3] = {}, kinetic_energy = 0.0;
     char reason[160] = {};      // why the power was cut, NUL-terminated
 };
+
+// The layout documented in runtime/README.md (a driver in another language relies on it).
+static_assert(sizeof(Command) == 80 && offsetof(Command, tau) == 32, "Command layout");
+static_assert(sizeof(Sample) == 456 && offsetof(Sample, t_plant) == 32 &&
+              offsetof(Sample, q_encoder) == 40 && offsetof(Sample, ft) == 88 &&
+              offsetof(Sample, powered) == 136 && offsetof(Sample, q) == 144 &&
+              offsetof(Sample, kinetic_energy) == 288 && offsetof(Sample, reason) == 296,
+              "Sample layout");
 
 // The true state of the plant at a sample, with the accessors the log rows read (as the
 // SimulatedPuma has them).
