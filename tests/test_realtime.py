@@ -183,3 +183,18 @@ def test_realtime_and_simulated_time_runs_agree(servo, tmp_path):
     late = t > 0.5
     rms = [np.sqrt(np.mean(path(d, ("e_normalm",))[late] ** 2)) for d in (runs[0], d1)]
     assert rms[1] == pytest.approx(rms[0], rel=0.1)
+
+
+@pytest.mark.parametrize("fault, words", [
+    ({"fault.jitter_at": 0.5, "safety.jitter_limit": 0.0015}, "sample-period jitter"),
+    ({"fault.stall_at": 0.5}, "the robot cut its power: watchdog"),
+], ids=["jitter", "stall"])
+def test_injected_faults_stop_on_the_real_clock(servo, tmp_path, fault, words):
+    """The simulated-time loop's faults in real time: one tick 2 ms late is seen by the
+    jitter monitor on the measured period (limit 1.5 ms here, above this machine's usual
+    hiccups); torques that stop coming trip the robot process's watchdog (0.05 s), and its
+    samples say so."""
+    p, s, _ = run(servo, tmp_path, **{**LOOSE, "duration": 1.5, **fault})
+    assert p.returncode == 3, (p.stderr, s)
+    assert words in s["reason"], s["reason"]
+    assert 0.5 <= s["t_end"] < 0.7
