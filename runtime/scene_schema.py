@@ -307,14 +307,6 @@ TABLES: dict[str, dict[str, Field]] = {
         "chatter_window": _num("safety.chatter_window", "s", gt=0, le=10),
         "chatter_rate": _num("safety.chatter_rate", "reversals per second", gt=0, le=1e6),
     },
-    # `hapgen run --realtime` only (written to the config when given; the executable's
-    # defaults otherwise): the link to the robot process, see runtime/README.md
-    "realtime": {
-        "sample_timeout": _num("realtime.sample_timeout", "s", gt=0, le=10),
-        "max_lost": _int("realtime.max_lost", "samples in a row", ge=0, le=1000),
-        "peer_timeout": _num("realtime.peer_timeout", "s", gt=0, le=60),
-        "phase": _num("realtime.phase", "of a period after the sample", ge=0, le=0.95),
-    },
     "fault": {
         "nan_sensor_at": _num("fault.nan_sensor_at", FAULT_UNIT),
         "stall_at": _num("fault.stall_at", FAULT_UNIT),
@@ -332,6 +324,14 @@ TABLES: dict[str, dict[str, Field]] = {
     "outputs": {
         "dir": Field(None, "text", "relative to the repository root"),
         "plots": Field(None, "bool"),
+    },
+    # `hapgen run --realtime` only (written to the config when given; the executable's
+    # defaults otherwise): the link to the robot process, see runtime/README.md
+    "realtime": {
+        "sample_timeout": _num("realtime.sample_timeout", "s", gt=0, le=10),
+        "max_lost": _int("realtime.max_lost", "samples in a row", ge=0, le=1000),
+        "peer_timeout": _num("realtime.peer_timeout", "s", gt=0, le=60),
+        "phase": _num("realtime.phase", "of a period after the sample", ge=0, le=0.95),
     },
 }
 
