@@ -68,6 +68,7 @@ def summarize(timing_path, result: dict) -> dict:
         "sched": rt.get("sched"),
         "load_average": load_average(),
         **reports.machine(),
+        "executable": rt,           # the executable's own figures (nth_element percentiles)
     }
 
 

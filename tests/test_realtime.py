@@ -198,3 +198,28 @@ def test_injected_faults_stop_on_the_real_clock(servo, tmp_path, fault, words):
     assert p.returncode == 3, (p.stderr, s)
     assert words in s["reason"], s["reason"]
     assert 0.5 <= s["t_end"] < 0.7
+
+
+def test_hapgen_run_realtime_writes_the_figures(servo, tmp_path):
+    """`hapgen run SCENE --realtime`: the summary's real-time section (numpy's percentiles
+    of timing.csv) agrees with the executable's own (nth_element) at the maximum, which
+    both take from the same samples, and realtime.png is written."""
+    text = (scene.DEFAULT_SCENE.read_text()
+            .replace("duration = 10.0", "duration = 1.0")
+            .replace("jitter_limit = 0.0005", "jitter_limit = 0.05")
+            .replace("watchdog = 0.005 ", "watchdog = 0.05 "))
+    text = re.sub(r"\[accuracy\][^\[]*", "", text) + "\n[realtime]\nsample_timeout = 0.05\n"
+    path = tmp_path / "rt_scene.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert scene.run(path, out=out, realtime=True) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    rt = summary["realtime"]
+    assert (out / "realtime.png").stat().st_size > 10_000
+    assert "## Real time: 1000 Hz" in (out / "summary.md").read_text()
+    assert "realtime.sample_timeout = 0.05" in (out / "servo.cfg").read_text()
+    assert rt["allocations_after_startup"] == 0 and rt["ticks"] >= 990
+    exe = rt["executable"]
+    for key in ("jitter", "latency", "cpu"):          # %.9g in both the CSV and the JSON
+        assert rt[f"{key}_s"]["max"] == pytest.approx(exe[f"{key}_s_max"], rel=1e-8, abs=1e-12)
+    assert rt["cpu_s"]["p50"] <= rt["cpu_s"]["p99"] <= rt["cpu_s"]["max"]
