@@ -2,6 +2,8 @@
 // executable, forwarding to glibc's __libc_* entry points, so that every heap allocation
 // of the process (operator new included: libstdc++ calls malloc) passes here.  A
 // thread-local flag and counter: one increment per call, only in a thread that asked.
+// Not counted: posix_memalign, aligned_alloc and memalign (over-aligned operator new);
+// nothing in the servo loop uses them (Eigen's fixed-size types live on the stack).
 #include "realtime.hpp"
 
 #include <cstddef>

@@ -225,7 +225,7 @@ int main(int argc, char **argv)
             argc = 0;
         }
     }
-    if (argc < 2) {
+    if (argc < 2 || (robot_port > 0 && !realtime)) {    // --robot only means something in real time
         std::fprintf(stderr, "usage: %s CONFIG [--realtime [--robot PORT]]\n", argv[0]);
         return 2;
     }
