@@ -37,6 +37,8 @@ TABLE_MEANINGS = {
     "accuracy": "the accuracy the scene needs of the PUMA model: H, g and C qd pruned to "
                 "the workspace and checked along the run's log",
     "outputs": "where the log, plots and summary go",
+    "realtime": "`hapgen run --realtime` only: the link between the real-time control thread "
+                "and the robot process (protocol: runtime/README.md)",
 }
 
 MEANINGS = {
@@ -189,6 +191,15 @@ MEANINGS = {
     "outputs": {
         "dir": "the output directory (`hapgen run --out` overrides it)",
         "plots": "write the PNG plots",
+    },
+    "realtime": {
+        "sample_timeout": "a sample older than this at its deadline (or none) stops the run "
+                          "safely",
+        "max_lost": "lost samples in a row tolerated; one more stops the run safely",
+        "peer_timeout": "the robot process cuts power and exits after this long without a "
+                        "command",
+        "phase": "when in the period the controller writes its torques, after reading the "
+                 "sample",
     },
 }
 

@@ -113,6 +113,11 @@ DEFAULTS = {
     "safety.chatter_window": 0.5,       # s
     "safety.chatter_rate": 10.0,        # 1/s, reversals of a saturated torque between limits
     "robot.friction_comp_mode": "speed",  # speed | resolution (servo.hpp, FrictionCompensator)
+    # the link to the robot process, read only with --realtime (servo/robot_link.cpp)
+    "realtime.sample_timeout": 0.005,   # s
+    "realtime.max_lost": 2,             # samples in a row
+    "realtime.peer_timeout": 0.5,       # s
+    "realtime.phase": 0.25,             # of a period, after the sample
 }
 
 # Size limits of a run (runtime/servo/servo.hpp checks the same): beyond them the run
@@ -328,6 +333,13 @@ TABLES: dict[str, dict[str, Field]] = {
     "outputs": {
         "dir": Field(None, "text", "relative to the repository root"),
         "plots": Field(None, "bool"),
+    },
+    # read only by `hapgen run --realtime` (the link to the robot process, runtime/README.md)
+    "realtime": {
+        "sample_timeout": _num("realtime.sample_timeout", "s", gt=0, le=10),
+        "max_lost": _int("realtime.max_lost", "samples in a row", ge=0, le=1000),
+        "peer_timeout": _num("realtime.peer_timeout", "s", gt=0, le=60),
+        "phase": _num("realtime.phase", "of a period after the sample", ge=0, le=0.95),
     },
 }
 
