@@ -72,22 +72,61 @@ endif()
 # The servo loop (runtime/servo): controller, simulated PUMA and user; C++17 with Eigen.
 # `hapgen run SCENE` builds only this target, so only the models it links.
 find_package(Eigen3 3.3 QUIET NO_MODULE)
+# The loop's model backends (runtime/servo/backends.hpp): our C, CasADi's generated C
+# (always built) and the saved .casadi Functions through CasADi's C++ library, which the
+# casadi wheel ships (libcasadi.so, include/, cmake/casadi-config.cmake): found from the
+# installed Python package unless casadi_DIR is given.  Without it the servo still builds,
+# and a scene asking for backend "casadi" fails naming what is missing.
+option(HAPGEN_WITH_CASADI "Link CasADi's C++ library into the servo loop if found" ON)
+if(HAPGEN_WITH_CASADI AND NOT casadi_DIR)
+  find_package(Python3 COMPONENTS Interpreter QUIET)
+  if(Python3_Interpreter_FOUND)
+    execute_process(COMMAND ${Python3_EXECUTABLE} -c
+      "import casadi, os; print(os.path.join(os.path.dirname(casadi.__file__), 'cmake'))"
+      OUTPUT_VARIABLE _hapgen_casadi_dir RESULT_VARIABLE _hapgen_casadi_rc
+      OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+    if(_hapgen_casadi_rc EQUAL 0 AND EXISTS "${_hapgen_casadi_dir}/casadi-config.cmake")
+      set(casadi_DIR "${_hapgen_casadi_dir}" CACHE PATH "CasADi's CMake config (casadi wheel)")
+    endif()
+  endif()
+endif()
+if(HAPGEN_WITH_CASADI)
+  find_package(casadi CONFIG QUIET)
+endif()
+if(casadi_FOUND)
+  message(STATUS "CasADi C++ library: ${casadi_DIR} (servo backend \"casadi\" available)")
+else()
+  message(STATUS "CasADi C++ library not found: the servo loop's \"casadi\" backend is off")
+endif()
+
+# One servo executable: the loop, the model seam with its three backends, the models.
+function(hapgen_servo_executable target)
+  add_executable(${target} runtime/servo/servo.cpp runtime/servo/servo_main.cpp
+    runtime/servo/backends.cpp ${ARGN})
+  target_link_libraries(${target} PRIVATE hapgen::puma560 hapgen::torus
+    hapgen::puma560_casadi hapgen::torus_casadi Eigen3::Eigen)
+  target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/servo_generated)
+  target_compile_definitions(${target} PRIVATE
+    HAPGEN_GENERATED_DIR="${CMAKE_CURRENT_SOURCE_DIR}/generated")
+  if(casadi_FOUND)
+    target_sources(${target} PRIVATE runtime/servo/backends_casadi.cpp)
+    target_link_libraries(${target} PRIVATE casadi::casadi)
+    target_compile_definitions(${target} PRIVATE HAPGEN_WITH_CASADI)
+  endif()
+  set_target_properties(${target} PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+  target_compile_options(${target} PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+endfunction()
+
 if(Eigen3_FOUND AND "puma560" IN_LIST HAPGEN_MODELS AND "torus" IN_LIST HAPGEN_MODELS)
-  add_executable(hapgen_servo runtime/servo/servo.cpp runtime/servo/servo_main.cpp)
-  target_link_libraries(hapgen_servo PRIVATE hapgen::puma560 hapgen::torus Eigen3::Eigen)
-  set_target_properties(hapgen_servo PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
-  target_compile_options(hapgen_servo PRIVATE
-    $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/runtime/servo/guard_codes.cmake)
+  hapgen_write_guard_codes(${CMAKE_CURRENT_BINARY_DIR}/servo_generated/hapgen_guard_codes.h
+    puma560 torus)
+  hapgen_servo_executable(hapgen_servo)
   # the admittance display of the dumbbell (4.1): the same loop, linking the dumbbell too
   if("dumbbell" IN_LIST HAPGEN_MODELS)
-    add_executable(hapgen_admittance runtime/servo/servo.cpp runtime/servo/servo_main.cpp
-      runtime/servo/admittance.cpp)
+    hapgen_servo_executable(hapgen_admittance runtime/servo/admittance.cpp)
     target_compile_definitions(hapgen_admittance PRIVATE HAPGEN_ADMITTANCE)
-    target_link_libraries(hapgen_admittance PRIVATE hapgen::puma560 hapgen::torus
-      hapgen::dumbbell_hybrid Eigen3::Eigen)
-    set_target_properties(hapgen_admittance PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
-    target_compile_options(hapgen_admittance PRIVATE
-      $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+    target_link_libraries(hapgen_admittance PRIVATE hapgen::dumbbell_hybrid)
   endif()
 elseif(NOT Eigen3_FOUND)
   message(STATUS "Eigen3 not found: the servo loop (runtime/servo) is not built")

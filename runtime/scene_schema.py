@@ -111,7 +111,15 @@ DEFAULTS = {
     "safety.chatter_window": 0.5,       # s
     "safety.chatter_rate": 10.0,        # 1/s, reversals of a saturated torque between limits
     "robot.friction_comp_mode": "speed",  # speed | resolution (servo.hpp, FrictionCompensator)
+    # the model-call seam (runtime/servo/backends.hpp): which implementation of each model
+    # the loop calls; "" = this build's generated/<model>/casadi for the .casadi files
+    "backend.puma560": "c",             # c | casadi_c | casadi
+    "backend.torus": "c",
+    "backend.casadi_dir": "",
+    "log_digits": 9,                    # significant digits of the CSV log (17: exact)
 }
+
+BACKENDS = ("c", "casadi_c", "casadi")  # ours, CasADi's generated C, casadi::Function::load
 
 # Size limits of a run (runtime/servo/servo.hpp checks the same): beyond them the run
 # would exhaust memory or take hours.
@@ -324,6 +332,15 @@ TABLES: dict[str, dict[str, Field]] = {
     "outputs": {
         "dir": Field(None, "text", "relative to the repository root"),
         "plots": Field(None, "bool"),
+        "log_digits": _int("log_digits", "significant digits of the CSV log", ge=9, le=17),
+    },
+    # which implementation of each model the servo loop calls (runtime/servo/backends.hpp)
+    "backends": {
+        "puma560": _choice("backend.puma560", *BACKENDS),
+        "torus": _choice("backend.torus", *BACKENDS),
+        "casadi_dir": Field("backend.casadi_dir", "text",
+                            "directory of the <model>_<function>_ca.casadi files, relative "
+                            "to the repository root"),
     },
 }
 
@@ -537,6 +554,8 @@ def scene_from_dict(doc: dict, label: str = "scene", path: Path | None = None) -
         fail("[user].path = \"waypoints\" needs [user].waypoints, "
              f"{TABLES['user']['waypoints'].expected()}")
 
+    if cfg["backend.casadi_dir"]:
+        cfg["backend.casadi_dir"] = str((ROOT / cfg["backend.casadi_dir"]).resolve())
     default_name = path.stem if path is not None else None
     name = get("scene", "name", default_name)
     if name is None:

@@ -20,7 +20,7 @@ static Vec3 log_so3(const Mat3 &R)
 }
 
 AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
-    : pp_(PUMA560_PARAMS_DEFAULT), kp_(cfg.num("admittance.kp")), kv_(cfg.num("admittance.kv")),
+    : puma_(make_puma_model(cfg)), pp_(PUMA560_PARAMS_DEFAULT), kp_(cfg.num("admittance.kp")), kv_(cfg.num("admittance.kv")),
       kc_(cfg.num("admittance.kc")), eps_(cfg.num("admittance.dls_eps")),
       lambda_(cfg.num("admittance.dls_lambda")), period_(1.0 / cfg.num("controller_rate")),
       jitter_limit_(cfg.num("safety.jitter_limit")), box_(cfg.num("dumbbell.box")),
@@ -82,7 +82,7 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
                 "min_inertia_1kHz); raise the masses or sizes, or controller_rate");
     }
     // the dumbbell starts at the handle: axle centre at the flange origin, D = flange axes
-    const Pose ps = pose(pp_, q0);
+    const Pose ps = pose(*puma_, pp_, q0);
     const Eigen::Quaterniond q(ps.R);
     for (int i = 0; i < 3; ++i) ds_.pos[i] = ps.x[i];
     ds_.quat[0] = q.w(); ds_.quat[1] = q.x(); ds_.quat[2] = q.y(); ds_.quat[3] = q.z();
@@ -165,7 +165,7 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     q_prev_ = q;
     ft_f_ += (first_ ? 1.0 : a_ft_) * (in.ft - ft_f_);
     first_ = false;
-    const Pose ps = pose(pp_, q);
+    const Pose ps = pose(*puma_, pp_, q);
     // passivity observer (Hannaford & Ryu): the work the user's measured wrench does on the
     // handle, against what the virtual dumbbell and box store
     port_work_ += ft_f_.dot(ps.J * qd_est_) * dt;
@@ -200,7 +200,7 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     // -- desired flange motion = the dumbbell's (4.2)-(4.5), drift corrected --
     const Vec3 x_d(ds_.pos[0], ds_.pos[1], ds_.pos[2]);
     const Mat3 R_d = quat_rot(dcfg_, ds_);
-    const Pose pd = pose(pp_, q_d_);
+    const Pose pd = pose(*puma_, pp_, q_d_);
     Vec6 twist;                                          // flange frame of q_d
     twist.head<3>() = pd.R.transpose() * Vec3(ds_.u[3], ds_.u[4], ds_.u[5]);
     twist.tail<3>() = pd.R.transpose() * (R_d * Vec3(ds_.u[0], ds_.u[1], ds_.u[2]));
@@ -217,10 +217,10 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
 
     // -- computed torque with PD (4.7), cancelling the user's wrench (F_r = -ft) --
     double H[36], cq[6], g[6];
-    check(puma560_inertia(&pp_, q.data(), H), "puma560_inertia", puma560_status_message);
-    check(puma560_coriolis_vector(&pp_, q.data(), qd_est_.data(), cq), "puma560_coriolis_vector",
+    check(puma_->inertia(&pp_, q.data(), H), "puma560_inertia", puma560_status_message);
+    check(puma_->coriolis_vector(&pp_, q.data(), qd_est_.data(), cq), "puma560_coriolis_vector",
           puma560_status_message);
-    check(puma560_gravity(&pp_, q.data(), g), "puma560_gravity", puma560_status_message);
+    check(puma_->gravity(&pp_, q.data(), g), "puma560_gravity", puma560_status_message);
     const Vec6 a = qdd_d + kp_ * (q_d_ - q) + kv_ * (qd_d_ - qd_est_);
     const Vec6 tau_pd = Eigen::Map<const RowMat6>(H) * a;     // the direction it pushes
     Vec6 tau = tau_pd + Eigen::Map<const Vec6>(cq) + friction_.torque(qd_est_, tau_pd) +

@@ -41,6 +41,7 @@ public:
 private:
     Vec6 pinv_times(const RowMat6 &J, const Vec6 &x, double &sigma_min);
     Vec6 u_min_ = Vec6::Zero();               // last sample's left singular vector of sigma_min
+    std::unique_ptr<PumaModel> puma_;         // backend.puma560
     puma560_params pp_;
     dbh_config dcfg_;
     dbh_state ds_;

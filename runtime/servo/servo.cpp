@@ -54,6 +54,10 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"dumbbell.box", "0.15"}, {"dumbbell.k_box", "2000"}, {"dumbbell.d_box", "300"},
     {"admittance.kp", "400"}, {"admittance.kv", "40"}, {"admittance.kc", "50"},
     {"admittance.dls_eps", "0.05"}, {"admittance.dls_lambda", "0.05"},
+    // the model-call seam (backends.hpp): c | casadi_c | casadi per model; where the
+    // .casadi Functions are (empty: this build's generated/<model>/casadi)
+    {"backend.puma560", "c"}, {"backend.torus", "c"}, {"backend.casadi_dir", ""},
+    {"log_digits", "9"},     // significant digits of the CSV log (9..17)
 };
 
 Config::Config() : values_(DEFAULTS) {}
@@ -141,7 +145,7 @@ static constexpr double CMD_CUTOFF = 20.0, CMD_SCALE = 1.0, SPEED_CUTOFF = 10.0,
                         CMD_DEADBAND = 0.5;
 
 FrictionCompensator::FrictionCompensator(const Config &cfg, bool force_speed)
-    : p_(PUMA560_PARAMS_DEFAULT),
+    : puma_(make_puma_model(cfg)), p_(PUMA560_PARAMS_DEFAULT),
       deadband_(cfg.num("robot.encoder_resolution") * cfg.num("controller_rate")),
       a_cmd_(1.0 - std::exp(-2.0 * M_PI * CMD_CUTOFF / cfg.num("controller_rate"))),
       a_speed_(1.0 - std::exp(-2.0 * M_PI * SPEED_CUTOFF / cfg.num("controller_rate"))),
@@ -158,7 +162,7 @@ Vec6 FrictionCompensator::torque(const Vec6 &qd_est, const Vec6 &tau_cmd)
 {
     if (speed_only_) {
         Vec6 f;
-        check(puma560_friction(&p_, qd_est.data(), f.data()), "puma560_friction",
+        check(puma_->friction(&p_, qd_est.data(), f.data()), "puma560_friction",
               puma560_status_message);
         return f;
     }
@@ -172,7 +176,7 @@ Vec6 FrictionCompensator::torque(const Vec6 &qd_est, const Vec6 &tau_cmd)
         inside[i] = std::max(0.0, 1.0 - speed_f_[i] / deadband_);
     }
     double f[6];
-    check(puma560_friction(&p_, v.data(), f), "puma560_friction", puma560_status_message);
+    check(puma_->friction(&p_, v.data(), f), "puma560_friction", puma560_status_message);
     const double tc_pos[6] = {p_.Tc_pos_1, p_.Tc_pos_2, p_.Tc_pos_3, p_.Tc_pos_4, p_.Tc_pos_5,
                               p_.Tc_pos_6};
     const double tc_neg[6] = {p_.Tc_neg_1, p_.Tc_neg_2, p_.Tc_neg_3, p_.Tc_neg_4, p_.Tc_neg_5,
@@ -252,11 +256,13 @@ bool TorqueMonitor::update(const Vec6 &tau, std::string &reason)
     return true;
 }
 
-Pose pose(const puma560_params &p, const Vec6 &q)
+Pose pose(const puma560_params &p, const Vec6 &q) { return pose(our_puma(), p, q); }
+
+Pose pose(PumaModel &model, const puma560_params &p, const Vec6 &q)
 {
     double T[16], J[36];
     Pose out;
-    check(puma560_pose(&p, q.data(), T, J), "puma560_pose", puma560_status_message);
+    check(model.pose(&p, q.data(), T, J), "puma560_pose", puma560_status_message);
     for (int i = 0; i < 3; ++i) {
         out.x[i] = T[4 * i + 3];
         for (int j = 0; j < 3; ++j) out.R(i, j) = T[4 * i + j];
@@ -282,22 +288,23 @@ static Eigen::Vector2d interpolate2(const std::vector<double> &triples, double t
     return {triples[3 * (n - 1)], triples[3 * (n - 1) + 1]};
 }
 
-static Vec3 torus_point(const torus_params &tp, const Eigen::Vector2d &theta)
+static Vec3 torus_point(TorusModel &model, const torus_params &tp, const Eigen::Vector2d &theta)
 {
     double e[3];
-    check(torus_position(&tp, theta.data(), e), "torus_position", torus_status_message);
+    check(model.position(&tp, theta.data(), e), "torus_position", torus_status_message);
     return {e[0], e[1], e[2]};
 }
 
-static Mat3 torus_frame(const torus_params &tp, const Eigen::Vector2d &theta)
+static Mat3 torus_frame(TorusModel &model, const torus_params &tp, const Eigen::Vector2d &theta)
 {
     double r[9];
-    check(torus_frame(&tp, theta.data(), r), "torus_frame", torus_status_message);
+    check(model.frame(&tp, theta.data(), r), "torus_frame", torus_status_message);
     return Eigen::Map<const RowMat3>(r);
 }
 
 // The torus placed so that E(theta_start) + offset k2 is the handle position at q0.
-static torus_params place_torus(const Config &cfg, const Vec6 &q0)
+static torus_params place_torus(const Config &cfg, const Vec6 &q0, PumaModel &puma,
+                                TorusModel &torus)
 {
     torus_params tp = TORUS_PARAMS_DEFAULT;
     tp.L1 = cfg.num("torus.L1");
@@ -306,8 +313,9 @@ static torus_params place_torus(const Config &cfg, const Vec6 &q0)
     puma560_params pp = PUMA560_PARAMS_DEFAULT;
     const auto ts = cfg.vec("torus.theta_start", 2);
     const Eigen::Vector2d th(ts[0], ts[1]);
-    const Vec3 x0 = pose(pp, q0).x;
-    const Vec3 c = x0 - torus_point(tp, th) - cfg.num("torus.offset") * torus_frame(tp, th).col(2);
+    const Vec3 x0 = pose(puma, pp, q0).x;
+    const Vec3 c = x0 - torus_point(torus, tp, th) -
+                   cfg.num("torus.offset") * torus_frame(torus, tp, th).col(2);
     tp.x_C = c[0];
     tp.y_C = c[1];
     tp.z_C = c[2];
@@ -325,7 +333,7 @@ double friction_comp_velocity(const Config &cfg)
 // -- the simulated user ---------------------------------------------------------------------
 
 SimulatedUser::SimulatedUser(const Config &cfg, const torus_params &torus)
-    : mode_(cfg.str("user.mode")), path_(cfg.str("user.path")), k_(cfg.num("user.hand_k")),
+    : torus_model_(make_torus_model(cfg)), mode_(cfg.str("user.mode")), path_(cfg.str("user.path")), k_(cfg.num("user.hand_k")),
       d_(cfg.num("user.hand_d")), normal_push_(cfg.num("user.normal_push")),
       k_rot_(cfg.num("user.hand_k_rot")), d_rot_(cfg.num("user.hand_d_rot")),
       period_(cfg.num("user.circle_period")), waypoints_(cfg.list("user.waypoints")),
@@ -365,7 +373,10 @@ Eigen::Vector2d SimulatedUser::target_theta(double t) const
             centre_[1] + 0.5 * radius_[1] * (1.0 - std::cos(w * t))};
 }
 
-Vec3 SimulatedUser::target(double t) const { return torus_point(torus_, target_theta(t)); }
+Vec3 SimulatedUser::target(double t) const
+{
+    return torus_point(*torus_model_, torus_, target_theta(t));
+}
 
 // Quadruples (t, a, b, c): linear in between, held outside.
 static Vec3 profile(const std::vector<double> &q, double t)
@@ -406,7 +417,7 @@ Vec3 SimulatedUser::force(double t, const Vec3 &x, const Vec3 &v) const
     Vec3 f = k_ * (xt - x) + d_ * (vt - v);
     if (normal_push_ != 0.0) {
         double theta[2], xvd[3], Rv[9], S[36], Je[36];
-        if (torus_impedance_terms(&torus_, x.data(), theta, xvd, Rv, S, Je) == 0)
+        if (torus_model_->impedance_terms(&torus_, x.data(), theta, xvd, Rv, S, Je) == 0)
             f += normal_push_ * Eigen::Map<const RowMat3>(Rv).col(2);
     }
     return f;
@@ -415,7 +426,7 @@ Vec3 SimulatedUser::force(double t, const Vec3 &x, const Vec3 &v) const
 // -- the simulated PUMA ---------------------------------------------------------------------
 
 SimulatedPuma::SimulatedPuma(const Config &cfg, const SimulatedUser &user, const Vec6 &q0)
-    : p_(PUMA560_PARAMS_DEFAULT), user_(user), q_(q0), qd_(Vec6::Zero()), tau_(Vec6::Zero()),
+    : puma_(make_puma_model(cfg)), p_(PUMA560_PARAMS_DEFAULT), user_(user), q_(q0), qd_(Vec6::Zero()), tau_(Vec6::Zero()),
       F_r_(Vec6::Zero()), watchdog_(cfg.num("safety.watchdog")),
       enc_res_(cfg.num("robot.encoder_resolution")), ft_limit_(vec6(cfg, "ft.limit")),
       noise_f_(cfg.num("ft.noise_force")), noise_m_(cfg.num("ft.noise_torque")),
@@ -428,14 +439,14 @@ void SimulatedPuma::derivative(const Vec6 &q, const Vec6 &qd, Vec6 &qdd) const
 {
     // (3.5): H qdd + C qd + f + g = tau - J_r^T F_r, F_r the wrench the flange exerts on
     // the hand (minus the hand's wrench on the handle), flange frame
-    check(puma560_forward_dynamics(&p_, q.data(), qd.data(), tau_.data(), F_r_.data(),
-                                   qdd.data()), "puma560_forward_dynamics",
+    check(puma_->forward_dynamics(&p_, q.data(), qd.data(), tau_.data(), F_r_.data(),
+                                  qdd.data()), "puma560_forward_dynamics",
           puma560_status_message);
 }
 
 void SimulatedPuma::update_hand()
 {
-    const Pose ps = pose(p_, q_);
+    const Pose ps = pose(*puma_, p_, q_);
     const Vec6 twist = ps.J * qd_;                       // flange frame
     f_hand_ = user_.force(t_, ps.x, ps.R * twist.head<3>());
     m_hand_ = user_.moment(t_, ps.R, ps.R * twist.tail<3>());
@@ -490,7 +501,7 @@ void SimulatedPuma::read(SensorReading &out)
     out.t = t_;
     for (int i = 0; i < 6; ++i) out.q_encoder[i] = std::round(q_[i] / enc_res_) * enc_res_;
     if (nan_at_ >= 0 && t_ >= nan_at_) out.q_encoder[0] = std::numeric_limits<double>::quiet_NaN();
-    const Pose ps = pose(p_, q_);
+    const Pose ps = pose(*puma_, p_, q_);
     out.ft.head<3>() = ps.R.transpose() * f_hand_;
     out.ft.tail<3>() = ps.R.transpose() * m_hand_;       // base -> flange
     for (int i = 0; i < 3; ++i) out.ft[i] += nf(rng_);
@@ -510,14 +521,15 @@ void SimulatedPuma::write(const Vec6 &tau)
 double SimulatedPuma::kinetic_energy() const
 {
     double H[36];
-    check(puma560_inertia(&p_, q_.data(), H), "puma560_inertia", puma560_status_message);
+    check(puma_->inertia(&p_, q_.data(), H), "puma560_inertia", puma560_status_message);
     return 0.5 * qd_.dot(Eigen::Map<const RowMat6>(H) * qd_);
 }
 
 // -- the controller ---------------------------------------------------------------------------
 
 Controller::Controller(const Config &cfg, const Vec6 &q0)
-    : pp_(PUMA560_PARAMS_DEFAULT), tp_(place_torus(cfg, q0)), kp_(cfg.num("gains.kp")),
+    : puma_(make_puma_model(cfg)), torus_(make_torus_model(cfg)), pp_(PUMA560_PARAMS_DEFAULT),
+      tp_(place_torus(cfg, q0, *puma_, *torus_)), kp_(cfg.num("gains.kp")),
       kd_(cfg.num("gains.kd")), kpo_(cfg.num("gains.kp_orient")),
       kdo_(cfg.num("gains.kd_orient")), period_(1.0 / cfg.num("controller_rate")),
       jitter_limit_(cfg.num("safety.jitter_limit")), shift_(cfg.str("display") == "shift"),
@@ -539,9 +551,9 @@ Controller::Controller(const Config &cfg, const Vec6 &q0)
     a_ft_ = 1.0 - std::exp(-2.0 * M_PI * cfg.num("ft.cutoff") * period_);
     a_vel_ = 1.0 - std::exp(-2.0 * M_PI * cfg.num("velocity.cutoff") * period_);
     // the handle's orientation relative to the virtual end point frame, kept constant
-    const Pose ps = pose(pp_, q0);
+    const Pose ps = pose(*puma_, pp_, q0);
     double theta[2], xvd[3], Rv[9], S[36], Je[36];
-    const int st = torus_impedance_terms(&tp_, ps.x.data(), theta, xvd, Rv, S, Je);
+    const int st = torus_->impedance_terms(&tp_, ps.x.data(), theta, xvd, Rv, S, Je);
     if (st != TORUS_OK)
         throw std::runtime_error(std::string("the handle's start pose has no nearest torus "
                                              "point: ") + torus_status_message(st) +
@@ -586,9 +598,9 @@ void Controller::step(const SensorReading &in, double dt, ControlOutput &out)
     first_ = false;
 
     // -- the virtual manipulator: nearest point, errors, filtered force (5.9)-(5.13) --
-    const Pose ps = pose(pp_, q);
+    const Pose ps = pose(*puma_, pp_, q);
     double theta[2], xvd[3], Rv_[9], S_[36], Je_[36];
-    const int st = torus_impedance_terms(&tp_, ps.x.data(), theta, xvd, Rv_, S_, Je_);
+    const int st = torus_->impedance_terms(&tp_, ps.x.data(), theta, xvd, Rv_, S_, Je_);
     if (st != TORUS_OK) return stop(std::string("torus: ") + torus_status_message(st));
     const Mat3 R_v = Eigen::Map<const RowMat3>(Rv_);
     const Mat6 S = Eigen::Map<const RowMat6>(S_), J_e = Eigen::Map<const RowMat6>(Je_);
@@ -618,7 +630,7 @@ void Controller::step(const SensorReading &in, double dt, ControlOutput &out)
 
     // -- torques (5.16): J_r^T wrench + friction and gravity compensation --
     double g[6];
-    check(puma560_gravity(&pp_, q.data(), g), "puma560_gravity", puma560_status_message);
+    check(puma_->gravity(&pp_, q.data(), g), "puma560_gravity", puma560_status_message);
     const Vec6 tau_display = ps.J.transpose() * wrench;
     // the friction compensation's push direction: the net drive on the joints, the display's
     // torque plus the user's measured wrench (the plant sees tau + J^T F_hand)
@@ -656,7 +668,7 @@ void Controller::shift_forces(const Eigen::Vector2d &theta, const Vec3 &v_r, con
     // impedance field and the fields add: at a corner where two walls are crossed both
     // push, instead of one pushing the handle into the other.
     const double x = theta[1], y = theta[0];
-    const Vec3 e_now = torus_point(tp_, theta);
+    const Vec3 e_now = torus_point(*torus_, tp_, theta);
     const Vec3 n_hat = R_v.col(2);
     const Vec3 v_t = v_r - v_r.dot(n_hat) * n_hat;
     wall = false;
@@ -673,7 +685,7 @@ void Controller::shift_forces(const Eigen::Vector2d &theta, const Vec3 &v_r, con
         const bool violated = c.inside_allowed ? s < 1.0 : s > 1.0;   // rho > 1: outside
         if (!violated) continue;
         const Eigen::Vector2d target(c.y0 + s * dy, c.x0 + s * dx);
-        f_wall += k_wall_ * (torus_point(tp_, target) - e_now);
+        f_wall += k_wall_ * (torus_point(*torus_, tp_, target) - e_now);
         wall = true;
     }
     if (wall) f_wall -= d_wall_ * v_t;

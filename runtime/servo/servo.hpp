@@ -12,14 +12,12 @@
 
 #include <array>
 #include <map>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
 
-extern "C" {
-#include "puma560.h"
-#include "torus.h"
-}
+#include "backends.hpp"    // the model-call seam: our C, CasADi's C or CasADi's C++ API
 
 namespace servo {
 
@@ -67,7 +65,8 @@ struct Pose {
     Mat3 R;
     RowMat6 J;
 };
-Pose pose(const puma560_params &p, const Vec6 &q);
+Pose pose(PumaModel &model, const puma560_params &p, const Vec6 &q);
+Pose pose(const puma560_params &p, const Vec6 &q);     // on our C
 // The controllers' speed-based friction compensation smooths the Coulomb step over this
 // speed [rad/s] (robot.friction_comp_velocity; default 1e-3, the plant's v_s); see
 // FrictionCompensator for what it does below the encoder's speed resolution.
@@ -97,6 +96,7 @@ public:
     Vec6 torque(const Vec6 &qd_est, const Vec6 &tau_cmd);
 
 private:
+    std::unique_ptr<PumaModel> puma_;             // backend.puma560
     puma560_params p_;
     double deadband_, a_cmd_, a_speed_;
     bool speed_only_;
@@ -164,6 +164,7 @@ public:
 
 private:
     Eigen::Vector2d target_theta(double t) const;
+    std::unique_ptr<TorusModel> torus_model_;     // backend.torus
     std::string mode_, path_;
     double k_, d_, normal_push_, k_rot_, d_rot_;
     Eigen::Vector2d centre_, radius_;
@@ -195,11 +196,13 @@ public:
     const std::string &trip_reason() const { return trip_; }
     double kinetic_energy() const;               // [J] 1/2 qd^T H qd (true state)
     const puma560_params &params() const { return p_; }
+    PumaModel &model() const { return *puma_; }  // backend.puma560 (the plant's instance)
 
 private:
     void derivative(const Vec6 &q, const Vec6 &qd, Vec6 &qdd) const;
     void update_hand();                          // the hand's wrench at the current state
     void step_rk4(double dt);
+    std::unique_ptr<PumaModel> puma_;             // backend.puma560
     puma560_params p_;
     const SimulatedUser &user_;
     Vec6 q_, qd_, tau_, F_r_;
@@ -236,10 +239,14 @@ public:
     // One control period: dt is the measured time since the previous call [s].
     void step(const SensorReading &in, double dt, ControlOutput &out);
     const torus_params &torus() const { return tp_; }
+    PumaModel &puma_model() { return *puma_; }
+    TorusModel &torus_model() { return *torus_; }
 
 private:
     void shift_forces(const Eigen::Vector2d &theta, const Vec3 &v_r, const Mat3 &R_v,
                       const Vec3 &f_user, Vec3 &f_wall, bool &wall) const;
+    std::unique_ptr<PumaModel> puma_;             // backend.puma560
+    std::unique_ptr<TorusModel> torus_;           // backend.torus
     puma560_params pp_;
     torus_params tp_;
     double kp_, kd_, kpo_, kdo_, period_, jitter_limit_;

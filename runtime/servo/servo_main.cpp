@@ -29,6 +29,10 @@ double percentile(std::vector<double> v, double p)
     return v[k];
 }
 
+// Significant digits of the log's numbers (log_digits, 9..17): 17 round-trips a double,
+// for comparing the trajectories of two backends; set once in main before the loop.
+int log_digits = 9;
+
 // One CSV row, formatted with std::to_chars (Ryu): the text of printf's %.9g and %.6f at a
 // fraction of its cost (printf was a third of a dumbbell scene's run time).
 class Row {
@@ -36,7 +40,7 @@ public:
     explicit Row(FILE *f) : f_(f) {}
     ~Row() { buf_[n_++] = '\n'; std::fwrite(buf_, 1, n_, f_); }
     Row &time(double t) { return put(t, std::chars_format::fixed, 6); }
-    Row &operator<<(double x) { comma(); return put(x, std::chars_format::general, 9); }
+    Row &operator<<(double x) { comma(); return put(x, std::chars_format::general, log_digits); }
     Row &operator<<(int k) { comma(); n_ = std::to_chars(buf_ + n_, end(), k).ptr - buf_; return *this; }
     template <class V> Row &all(const V &v, int count) {
         for (int i = 0; i < count; ++i) *this << static_cast<double>(v[i]);
@@ -67,12 +71,12 @@ void torus_header(FILE *f)
 }
 
 // Signed distance of the true handle position from the torus (outward +), m.
-double true_normal_error(const SimulatedPuma &robot, const torus_params &tp)
+double true_normal_error(const SimulatedPuma &robot, const torus_params &tp, TorusModel &torus)
 {
     double T[16], theta[2], xvd[3], Rv[9], S[36], Je[36];
-    puma560_fkine(&robot.params(), robot.q().data(), T);
+    if (robot.model().fkine(&robot.params(), robot.q().data(), T) != PUMA560_OK) return NAN;
     const double x[3] = {T[3], T[7], T[11]};
-    if (torus_impedance_terms(&tp, x, theta, xvd, Rv, S, Je) != TORUS_OK) return NAN;
+    if (torus.impedance_terms(&tp, x, theta, xvd, Rv, S, Je) != TORUS_OK) return NAN;
     double e = 0.0;
     for (int i = 0; i < 3; ++i) e += (x[i] - xvd[i]) * Rv[3 * i + 2];
     return e;
@@ -123,7 +127,7 @@ struct Timing {
 // The fixed-rate loop: controller every dt_c with zero-order hold, plant every dt_p.
 template <class Ctrl, class Out, class Row>
 int run_loop(const Timing &tm, Ctrl &controller, SimulatedPuma &robot, FILE *log, Row row,
-             double kp, const torus_params *torus)
+             double kp, const torus_params *torus, TorusModel *torus_model = nullptr)
 {
     const long ticks = std::lround(tm.duration / tm.dt_c);
     std::vector<double> ctrl_ns, plant_ns;   // sized once: the loop does not allocate
@@ -172,7 +176,7 @@ int run_loop(const Timing &tm, Ctrl &controller, SimulatedPuma &robot, FILE *log
         if (!robot.powered() && reason.empty()) reason = robot.trip_reason();
         if (tick % tm.log_every == 0 || !reason.empty()) {
             // (5.19) on the true state at this instant: 1/2 qd^T H qd + 1/2 kp e^2
-            const double e = torus ? true_normal_error(robot, *torus) : 0.0;
+            const double e = torus ? true_normal_error(robot, *torus, *torus_model) : 0.0;
             row(log, robot, out, robot.kinetic_energy() + 0.5 * kp * e * e);
         }
         if (tick % progress_every == 0)
@@ -246,6 +250,11 @@ int main(int argc, char **argv)
         tm.log_every = static_cast<int>(le);
         tm.stall_at = cfg.num("fault.stall_at");
         tm.jitter_at = cfg.num("fault.jitter_at");
+        const double digits = cfg.num("log_digits");
+        if (!(digits >= 9 && digits <= 17 && digits == std::floor(digits)))
+            throw std::runtime_error("log_digits must be an integer from 9 to 17, got " +
+                                     cfg.str("log_digits"));
+        log_digits = static_cast<int>(digits);
     } catch (const std::exception &e) {
         std::fprintf(stderr, "%s\n", e.what());
         return 2;
@@ -280,10 +289,12 @@ int main(int argc, char **argv)
         Controller controller(cfg, q0);
         SimulatedUser user(cfg, controller.torus());
         SimulatedPuma robot(cfg, user, q0);
+        const auto log_torus = make_torus_model(cfg);   // the log's (5.19), its own instance
         open_log();
         torus_header(log);
         return run_loop<Controller, ControlOutput>(tm, controller, robot, log, torus_row,
-                                                   cfg.num("gains.kp"), &controller.torus());
+                                                   cfg.num("gains.kp"), &controller.torus(),
+                                                   log_torus.get());
     } catch (const std::exception &e) {
         std::fprintf(stderr, "%s\n", e.what());
         return 2;
