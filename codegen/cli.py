@@ -293,6 +293,11 @@ def cmd_run(args) -> int:
     progress bar, then write plots and summary.{json,md}; exit 3 on a safety stop."""
     from hapgen.runtime import scene
     try:
+        if args.backends or args.cvodes:      # one scene on every model backend
+            from hapgen.runtime import backend_compare
+            return backend_compare.run(args.scene, args.backends or "c", out=args.out,
+                                       cvodes=args.cvodes, gate=lambda: stale_gate(
+                                           args.allow_stale, "hapgen run"))
         return scene.run(args.scene, out=args.out, plots=not args.no_plots,
                          gate=lambda: stale_gate(args.allow_stale, "hapgen run"))
     except (scene.SceneError, scene.RunError) as err:
@@ -386,6 +391,8 @@ def main(argv=None) -> int:
     rn.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     rn.add_argument("--allow-stale", action="store_true",
                     help="run on a stale or hand-edited generated/ anyway (with a warning)")
+    from hapgen.runtime import backend_compare
+    backend_compare.add_arguments(rn)
     rn.set_defaults(fn=cmd_run)
 
     from hapgen.runtime.studies import stability, wall_map

@@ -117,6 +117,7 @@ DEFAULTS = {
     "backend.torus": "c",
     "backend.casadi_dir": "",
     "log_digits": 9,                    # significant digits of the CSV log (17: exact)
+    "plant_trace": "",                  # file of the plant's inputs per step ("" off)
 }
 
 BACKENDS = ("c", "casadi_c", "casadi")  # ours, CasADi's generated C, casadi::Function::load

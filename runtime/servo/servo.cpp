@@ -58,6 +58,7 @@ static const std::map<std::string, std::string> DEFAULTS = {
     // .casadi Functions are (empty: this build's generated/<model>/casadi)
     {"backend.puma560", "c"}, {"backend.torus", "c"}, {"backend.casadi_dir", ""},
     {"log_digits", "9"},     // significant digits of the CSV log (9..17)
+    {"plant_trace", ""},     // file for the plant's inputs per step (SimulatedPuma), "" off
 };
 
 Config::Config() : values_(DEFAULTS) {}
@@ -433,6 +434,14 @@ SimulatedPuma::SimulatedPuma(const Config &cfg, const SimulatedUser &user, const
       nan_at_(cfg.num("fault.nan_sensor_at")), ft_over_at_(cfg.num("fault.ft_overrange_at")),
       rng_(static_cast<unsigned long>(cfg.num("seed")))
 {
+    const std::string trace = cfg.str("plant_trace");
+    if (!trace.empty() && !(trace_ = std::fopen(trace.c_str(), "wb")))
+        throw std::runtime_error("config key plant_trace: cannot write " + trace);
+}
+
+SimulatedPuma::~SimulatedPuma()
+{
+    if (trace_) std::fclose(trace_);
 }
 
 void SimulatedPuma::derivative(const Vec6 &q, const Vec6 &qd, Vec6 &qdd) const
@@ -482,6 +491,10 @@ void SimulatedPuma::step_rk4(double dt)
         trip_ = "watchdog: no torque command for " + std::to_string(t_ - last_write_) + " s";
     }
     if (!powered_) tau_.setZero();
+    if (trace_) {
+        std::fwrite(tau_.data(), sizeof(double), 6, trace_);
+        std::fwrite(F_r_.data(), sizeof(double), 6, trace_);
+    }
     Vec6 k1q = qd_, k1v, k2q, k2v, k3q, k3v, k4q, k4v;
     derivative(q_, qd_, k1v);
     k2q = qd_ + 0.5 * dt * k1v;

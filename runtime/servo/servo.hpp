@@ -11,6 +11,7 @@
 #include <Eigen/Dense>
 
 #include <array>
+#include <cstdio>
 #include <map>
 #include <memory>
 #include <random>
@@ -184,6 +185,9 @@ private:
 class SimulatedPuma : public RobotIO {
 public:
     SimulatedPuma(const Config &cfg, const SimulatedUser &user, const Vec6 &q0);
+    ~SimulatedPuma();
+    SimulatedPuma(const SimulatedPuma &) = delete;
+    SimulatedPuma &operator=(const SimulatedPuma &) = delete;
     void read(SensorReading &out) override;
     void write(const Vec6 &tau) override;
     void step(double dt);                        // advance the plant by one plant step
@@ -214,6 +218,10 @@ private:
     bool powered_ = true, faulted_ = false;     // faulted_: the plant model refused a state
     std::string trip_;
     mutable std::mt19937_64 rng_;
+    // plant_trace: the inputs of every plant step (tau, F_r: 12 doubles, binary), held over
+    // the step as RK4 sees them, so that another integrator can replay the plant
+    // (runtime/studies/cvodes_reference.py)
+    std::FILE *trace_ = nullptr;
 };
 
 // -- the display controller -------------------------------------------------------------------
