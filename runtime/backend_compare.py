@@ -39,7 +39,7 @@ def parse_backends(text: str) -> list[str]:
 
 
 def read_log(path: Path) -> np.ndarray:
-    return np.genfromtxt(path, delimiter=",", names=True)
+    return np.atleast_1d(np.genfromtxt(path, delimiter=",", names=True))   # 1 row: 0-d
 
 
 def state_columns(log: np.ndarray) -> list[str]:
@@ -52,6 +52,9 @@ def differences(base: np.ndarray, other: np.ndarray) -> dict:
     """Largest differences of ``other``'s log from ``base``'s over their common rows."""
     n = min(len(base), len(other))
     a, b = base[:n], other[:n]
+    if n == 0:
+        return {"rows_compared": 0, "rows": len(other), "max_state_diff": 0.0,
+                "max_relative_diff": 0.0, "worst_column": ""}
     state = max(float(np.max(np.abs(a[c] - b[c]))) for c in state_columns(a))
     rel, worst = 0.0, ""
     for c in a.dtype.names:
@@ -104,7 +107,7 @@ def run(scene_path=None, backends=("c", "casadi_c", "casadi"), out=None, cvodes:
     report = {"scene": scene.name, "duration_s": scene.config["duration"], "backends": runs}
     if cvodes:
         from hapgen.runtime.studies import cvodes_reference
-        print("CVODES reference of the plant (about 2 ms per plant step) ...", file=stream)
+        print("CVODES reference of the plant (about 3 ms per plant step) ...", file=stream)
         report["cvodes"] = cvodes_reference.compare(
             out_dir / DEFAULT / TRACE_NAME, logs[DEFAULT], scene.config["robot.q0"],
             scene.config["plant_rate"], scene.config["controller_rate"])
@@ -142,4 +145,4 @@ def add_arguments(parser) -> None:
                         "<out>/backends/backends.{json,md}")
     parser.add_argument("--cvodes", action="store_true",
                         help="with --backends: also compare the plant's RK4 with CasADi's "
-                        "CVODES on the run's own plant inputs (about 2 ms per plant step)")
+                        "CVODES on the run's own plant inputs (about 3 ms per plant step)")

@@ -10,10 +10,10 @@ initial state, twice:
   ``mapaccum`` of a CasADi step Function: it reproduces the logged state (a check that the
   replay sees what the plant saw) and gives the RK4 state at every plant step;
 - with CasADi's ``integrator("plant", "cvodes", ...)`` at tight tolerances (abstol, reltol
-  1e-12 by default), one plant step per integrator call (``mapaccum``), so that CVODES
+  1e-14 by default, see DEFAULT_TOL), one plant step per integrator call (``mapaccum``), so that CVODES
   starts afresh at every input step: its BDF history never spans a discontinuity of the
   zero-order hold (over a whole grid with piecewise-constant ``u`` it fails its error
-  test at 1e-12 and agrees only to ~1e-8 at 1e-11); about 2 ms per plant step.
+  test at 1e-12 and agrees only to ~1e-8 at 1e-11); about 3 ms per plant step.
 
 Near rest the plant is stiff: the friction's Coulomb step is smoothed over v_s = 1e-3
 rad/s, a slope Tc / v_s of ~1e4 N m s/rad, which puts eigenvalues of ~1e4-1e5 /s at the
@@ -38,7 +38,11 @@ import numpy as np
 from hapgen.codegen.paths import GENERATED
 
 N_INPUTS = 12          # tau (6, N m) and F_r (6, N and N m, flange frame) per plant step
-DEFAULT_TOL = 1e-12
+# abstol = reltol.  Each plant step is a fresh CVODES start, whose local error adds up over
+# the steps: on the frictionless falling arm (tests/test_backends_runtime.py) the energy
+# drifts 2.6e-7 J in 2000 steps at 1e-12, 2.7e-8 at 1e-13 and 2.7e-9 at 1e-14 (RK4 at the
+# plant step: 8e-14), so the reference runs at 1e-14, where it still converges.
+DEFAULT_TOL = 1e-14
 
 
 def _function(name: str, directory: Path | None = None) -> ca.Function:
