@@ -36,7 +36,8 @@ safety.passivity_limit user.grip_path user.hand_k_rot user.hand_d_rot dumbbell.a
 dumbbell.k_angle_box dumbbell.d_angle_box dumbbell.wheels admittance.min_mass_1kHz
 admittance.min_inertia_1kHz robot.friction_comp_velocity safety.saturation_window
 safety.saturation_fraction safety.chatter_window safety.chatter_rate
-robot.friction_comp_mode""".split()
+robot.friction_comp_mode backend.puma560 backend.torus backend.casadi_dir log_digits
+plant_trace""".split()
 
 CSV_HEADER = ("t[s]," + ",".join(f"q{i}[rad]" for i in range(1, 7)) + ","
               + ",".join(f"qd{i}[rad/s]" for i in range(1, 7)) + ","
