@@ -141,11 +141,13 @@ def test_replay_reproduces_the_plant_and_rk4_error_is_reported(torus_report):
     # the replay (RK4 on CasADi's forward dynamics, from the plant's own inputs) is the
     # plant's scheme on another implementation: the same state to round-off
     assert cv["replay_vs_log_q_rad"] <= 1e-12 and cv["replay_vs_log_qd_rad_s"] <= 1e-12
-    # RK4 at 0.1 ms is close to the reference but not equal to it
-    assert 0 < cv["rk4_vs_cvodes_q_rad"] <= 1e-6 and 0 < cv["rk4_vs_cvodes_qd_rad_s"] <= 1e-4
-    # the energy balance with the applied work: both far below the work done
-    assert cv["energy_balance_cvodes_J"] <= 1e-6 * cv["applied_work_J"]
-    assert cv["energy_balance_rk4_J"] <= 1e-6 * cv["applied_work_J"]
+    # RK4 at 0.1 ms is close to the reference but not equal to it, period by period
+    assert 0 < cv["rk4_vs_cvodes_q_rad"] <= 1e-8 and 0 < cv["rk4_vs_cvodes_qd_rad_s"] <= 1e-5
+    assert cv["periods"] == 500
+    # the energy balance with the applied work: both far below the work done, the
+    # reference's far below RK4's bound
+    assert abs(cv["energy_drift_rk4_J"]) <= 1e-6 * cv["applied_work_J"]
+    assert abs(cv["energy_drift_cvodes_J"]) <= 1e-8 * cv["applied_work_J"]
 
 
 def test_rk4_converges_to_cvodes_at_fourth_order(torus_report):

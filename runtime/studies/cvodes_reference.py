@@ -125,56 +125,88 @@ def read_trace(path) -> np.ndarray:
     return raw.reshape(-1, N_INPUTS)
 
 
+def _period_function(step: ca.Function, length: int) -> ca.Function:
+    """x0 (13), the inputs of ``length`` plant steps (12 x length) -> the state after them."""
+    x, U = ca.MX.sym("x", 13), ca.MX.sym("U", N_INPUTS, length)
+    return ca.Function("period", [x, U], [step.mapaccum(length)(x, U)[:, -1]])
+
+
 def compare(trace_path, log, q0, plant_rate: float, controller_rate: float,
             tol: float = DEFAULT_TOL, plant: Plant | None = None) -> dict:
-    """RK4 (the plant's scheme) and CVODES on the run's own plant inputs, from q0 at rest.
+    """RK4 (the plant's scheme) and CVODES on the run's own plant inputs, period by period.
 
-    ``log`` is the run's CSV log as a numpy structured array (columns t[s], q1..q6[rad],
-    qd1..qd6[rad/s]).  Returns the largest differences over the scene: replayed RK4 against
-    the logged state (the replay's fidelity), RK4 against CVODES (the plant's integration
-    error), and each one's energy-balance residual relative to the largest kinetic
-    energy."""
+    ``log`` is the run's CSV log (17 digits: the exact doubles) as a numpy structured array
+    (columns t[s], q1..q6[rad], qd1..qd6[rad/s]).  Each log period (log_every controller
+    periods) starts both integrators from the logged state at its start (the first from q0
+    at rest) with the logged inputs, and compares their ends with the logged state at its
+    end: replayed RK4 - log is the replay's fidelity (the same scheme on CasADi's functions:
+    round-off), CVODES - log the plant's integration error per period, which is what the
+    closed loop sees (one continuous open-loop replay of a whole scene is no measure: the
+    open-loop arm under recorded torques amplifies any difference, 2.6e-2 rad over the 10 s
+    torus scene).  The energy balance of each period, E(end) - E(start) - W, summed over
+    the scene, is each integrator's energy drift with the applied work accounted for."""
     plant = plant or Plant()
     inputs = read_trace(trace_path)
     h = 1.0 / plant_rate
-    x0 = np.concatenate([np.asarray(q0, float), np.zeros(7)])
-    rk4 = plant.rk4(x0, inputs, h)
-    ref = plant.cvodes(x0, inputs, h, tol)
-    steps = np.rint(np.asarray(log["ts"]) * plant_rate).astype(int)
-    steps = steps[steps <= len(inputs)]
-    logged = np.column_stack([log[f"q{i}rad"] for i in range(1, 7)]
-                             + [log[f"qd{i}rads"] for i in range(1, 7)])[:len(steps)]
-    E_rk4, E_ref = plant.energies(rk4), plant.energies(ref)
-    balance_rk4 = E_rk4 - E_rk4[0] - rk4[:, 12]
-    balance_ref = E_ref - E_ref[0] - ref[:, 12]
-    kinetic = E_ref - plant.energies(np.column_stack([ref[:, :6], np.zeros((len(ref), 7))]))
-    err = np.abs(rk4[:, :12] - ref[:, :12])
+    x0 = np.concatenate([np.asarray(q0, float), np.zeros(6)])
+    steps = np.concatenate([[0], np.rint(np.asarray(log["ts"]) * plant_rate).astype(int)])
+    states = np.vstack([x0, np.column_stack([log[f"q{i}rad"] for i in range(1, 7)]
+                                            + [log[f"qd{i}rads"] for i in range(1, 7)])])
+    length = int(steps[1] - steps[0])
+    k = np.nonzero((np.diff(steps) == length) & (steps[1:] <= len(inputs)))[0]
+    if len(k) == 0:
+        raise ValueError("the log has no whole period of plant inputs to compare")
+    starts = np.column_stack([states[k], np.zeros(len(k))])          # W = 0 at each start
+    U = np.concatenate([inputs[steps[j]:steps[j] + length] for j in k]).T
+    x, u = plant._x, plant._u
+    rk4_step = ca.Function("rk4", [x, u], [plant.rk4_step(x, u, h)])
+    dae = {"x": x, "u": u, "ode": plant.ode(x, u)}
+    F = ca.integrator("plant", "cvodes", dae, 0.0, h,
+                      {"abstol": tol, "reltol": tol, "max_num_steps": 100000})
+    X, V = ca.MX.sym("x", 13), ca.MX.sym("u", N_INPUTS)
+    cv_step = ca.Function("cvodes", [X, V], [F(x0=X, u=V)["xf"]])
+    ends = {}
+    for name, step in (("rk4", rk4_step), ("cvodes", cv_step)):
+        f = _period_function(step, length).map(len(k))
+        ends[name] = np.array(f(starts.T, U)).T
+    logged_end = states[k + 1]
+    E0 = plant.energies(starts)
+    balance = {n: plant.energies(e) - E0 - e[:, 12] for n, e in ends.items()}
+    kinetic = plant.energies(starts) - plant.energies(
+        np.column_stack([starts[:, :6], np.zeros((len(k), 7))]))
+    err = np.abs(ends["cvodes"][:, :12] - logged_end)
+    fid = np.abs(ends["rk4"][:, :12] - logged_end)
     return {
         "plant_steps": int(len(inputs)), "plant_step_s": h, "tolerance": tol,
-        "replay_vs_log_q_rad": float(np.max(np.abs(rk4[steps, :6] - logged[:, :6]))),
-        "replay_vs_log_qd_rad_s": float(np.max(np.abs(rk4[steps, 6:12] - logged[:, 6:]))),
+        "periods": int(len(k)), "period_s": length * h,
+        "replay_vs_log_q_rad": float(np.max(fid[:, :6])),
+        "replay_vs_log_qd_rad_s": float(np.max(fid[:, 6:])),
         "rk4_vs_cvodes_q_rad": float(np.max(err[:, :6])),
         "rk4_vs_cvodes_qd_rad_s": float(np.max(err[:, 6:])),
-        "rk4_vs_cvodes_final_q_rad": float(np.max(err[-1, :6])),
         "max_kinetic_energy_J": float(np.max(kinetic)),
-        "energy_balance_rk4_J": float(np.max(np.abs(balance_rk4))),
-        "energy_balance_cvodes_J": float(np.max(np.abs(balance_ref))),
-        "applied_work_J": float(ref[-1, 12]),
+        "energy_drift_rk4_J": float(np.sum(balance["rk4"])),
+        "energy_drift_cvodes_J": float(np.sum(balance["cvodes"])),
+        "energy_balance_rk4_max_period_J": float(np.max(np.abs(balance["rk4"]))),
+        "applied_work_J": float(np.sum(ends["cvodes"][:, 12])),
     }
 
 
 def markdown(res: dict) -> str:
     return "\n".join([
         f"Plant RK4 at {res['plant_step_s'] * 1e3:g} ms against CVODES (abstol = reltol = "
-        f"{res['tolerance']:g}) on the run's own {res['plant_steps']} plant inputs:",
+        f"{res['tolerance']:g}) on the run's own {res['plant_steps']} plant inputs, each of "
+        f"{res['periods']} periods of {res['period_s'] * 1e3:g} ms from the logged state:",
         "",
         "| quantity | value |", "|---|---|",
-        f"| RK4 − CVODES, max over the scene, q | {res['rk4_vs_cvodes_q_rad']:.2e} rad |",
-        f"| RK4 − CVODES, max over the scene, q̇ | {res['rk4_vs_cvodes_qd_rad_s']:.2e} rad/s |",
-        f"| energy balance E − E₀ − W, RK4 | {res['energy_balance_rk4_J']:.2e} J |",
-        f"| energy balance E − E₀ − W, CVODES | {res['energy_balance_cvodes_J']:.2e} J |",
+        f"| RK4 − CVODES at the end of a period, max over the scene, q | "
+        f"{res['rk4_vs_cvodes_q_rad']:.2e} rad |",
+        f"| RK4 − CVODES at the end of a period, max over the scene, q̇ | "
+        f"{res['rk4_vs_cvodes_qd_rad_s']:.2e} rad/s |",
+        f"| energy drift over the scene, Σ (E − E₀ − W) per period, RK4 | "
+        f"{res['energy_drift_rk4_J']:.2e} J (largest period {res['energy_balance_rk4_max_period_J']:.1e} J) |",
+        f"| energy drift over the scene, CVODES | {res['energy_drift_cvodes_J']:.2e} J |",
         f"| largest kinetic energy | {res['max_kinetic_energy_J']:.3g} J |",
-        f"| work of tau, F_r and friction | {res['applied_work_J']:.3g} J |",
+        f"| work of tau, F_r and friction over the scene | {res['applied_work_J']:.3g} J |",
         f"| replayed RK4 − logged state (fidelity of the replay) | "
         f"{res['replay_vs_log_q_rad']:.1e} rad, {res['replay_vs_log_qd_rad_s']:.1e} rad/s |",
     ])
