@@ -97,6 +97,10 @@ def run(scene_path=None, backends=("c", "casadi_c", "casadi"), out=None, cvodes:
     if gate is not None:
         gate()
     dumbbell = scene.config["display"] == "dumbbell"
+    if cvodes and dumbbell:
+        raise SceneError(f"--cvodes needs the joint speeds in the log, which the torus and "
+                         f"shift displays write and the dumbbell display (scene "
+                         f"{scene.name}) does not")
     exe = scenes.build_servo(target=scenes.ADMITTANCE_TARGET if dumbbell else scenes.SERVO_TARGET)
     runs, logs = {}, {}
     for b in names:
