@@ -16,9 +16,10 @@ initial state, twice:
   test at 1e-12 and agrees only to ~1e-8 at 1e-11); about 3 ms per plant step.
 
 Near rest the plant is stiff: the friction's Coulomb step is smoothed over v_s = 1e-3
-rad/s, a slope Tc / v_s of ~1e4 N m s/rad, which puts eigenvalues of ~1e4-1e5 /s at the
-edge of RK4's stability region at 0.1 ms.  The RK4-vs-CVODES error of a scene is
-dominated by the joints that sit near zero speed.
+rad/s, and the eigenvalues of d qdd / d qd reach -6.4e3 /s at rest (-2.8e3 at 1e-3 rad/s,
+-3.6 at 1e-2; default PUMA at the scenes' q0): h lambda = -0.64 at 0.1 ms, inside RK4's
+stability region but where its local error on those modes is ~1e-3 relative.  The
+RK4-vs-CVODES error of a scene is dominated by the joints that sit near zero speed.
 
 Both carry the work of the applied torques and wrench and of friction as an extra state,
 W' = qd . (tau - J_r^T F_r - f(qd)), so that the energy balance residual
