@@ -9,7 +9,8 @@
 //               arrays and checked-out memory; only if built with CasADi's C++ library
 //               (HAPGEN_WITH_CASADI), otherwise asking for it is a clear error.
 // Every implementation has our C's convention: row-major arrays, the model's parameter
-// struct, a status code (0 ok; the code of the first guard that fails) and, on a
+// struct, a status code (0 ok; the code of the first guard that fails; 1000 if CasADi's
+// evaluation itself returns non-zero, which these SX Functions never do) and, on a
 // non-zero status, nothing written.  All allocation happens at construction; a call
 // allocates nothing.  One instance per consumer (controller, plant, ...): an instance's
 // work arrays are not shared between threads.
