@@ -181,3 +181,47 @@ def test_cvodes_conserves_energy_of_the_frictionless_falling_arm():
     assert T[-1] > 1.0                          # it did fall: over a joule of kinetic energy
     assert np.max(np.abs(E - E[0])) <= 1e-8 * T[-1]
     assert np.max(np.abs(ref[:, 12])) <= 1e-12  # no work without inputs or friction
+
+
+def test_a_casadi_users_own_functions_run_the_loop(tmp_path):
+    """backend.casadi_dir: a directory of the user's .casadi Functions.  One of them built
+    by the user (an MX Function calling ours, i.e. another evaluation path) runs the loop
+    to the same trajectory; a missing file and a Function of the wrong size are refused at
+    start naming the file and the size."""
+    import casadi as ca
+    exe = scenes.build_servo()
+    mine = tmp_path / "functions"
+    mine.mkdir()
+    for model in ("puma560", "torus"):
+        for f in (ROOT / "generated" / model / "casadi").glob("*.casadi"):
+            shutil.copy(f, mine / f.name)
+    ours = ca.Function.load(str(mine / "torus_frame_ca.casadi"))
+    th, p = ca.MX.sym("theta", 2), ca.MX.sym("p", ours.size1_in(1))
+    R, guard = ours(th, p)
+    ca.Function("torus_frame_ca", [th, p], [R.T.T, guard], ["theta", "p"],
+                ["R_v", "guard"]).save(str(mine / "torus_frame_ca.casadi"))
+
+    def run(backend, extra=""):
+        cfg = tmp_path / f"{backend}.cfg"
+        cfg.write_text(f"duration = 0.2\nlog_digits = 17\nlog = {backend}.csv\n"
+                       f"backend.puma560 = {backend}\nbackend.torus = {backend}\n"
+                       f"backend.casadi_dir = {mine}\n{extra}")
+        return subprocess.run([str(exe), str(cfg)], capture_output=True, text=True,
+                              cwd=tmp_path)
+    r = run("casadi")
+    if r.returncode == 2 and "needs CasADi's C++ library" in r.stderr:
+        pytest.skip("this build has no CasADi C++ library")
+    assert r.returncode == 0, r.stderr
+    assert run("c").returncode == 0
+    a = backend_compare.read_log(tmp_path / "c.csv")
+    b = backend_compare.read_log(tmp_path / "casadi.csv")
+    assert backend_compare.differences(a, b)["max_state_diff"] <= AGREEMENT
+
+    (mine / "torus_position_ca.casadi").unlink()
+    r = run("casadi")
+    assert r.returncode == 2 and f"{mine}/torus_position_ca.casadi" in r.stderr
+    x, p = ca.SX.sym("theta", 3), ca.SX.sym("p", 6)
+    ca.Function("torus_position_ca", [x, p], [x, ca.vertcat(1.0)]).save(
+        str(mine / "torus_position_ca.casadi"))
+    r = run("casadi")
+    assert r.returncode == 2 and "input 0 has 3 elements, expected 2" in r.stderr
