@@ -43,6 +43,14 @@ def cmd_run(args) -> int:
         return 0
     from hapgen.codegen.gate import stale_gate
     try:
+        if args.backends or args.cvodes:      # one scene on every model backend
+            if args.realtime:
+                raise scene.SceneError("--backends/--cvodes compare runs in simulated time; "
+                                       "give them without --realtime")
+            from hapgen.runtime import backend_compare
+            return backend_compare.run(args.scene, args.backends or "c", out=args.out,
+                                       cvodes=args.cvodes, gate=lambda: stale_gate(
+                                           args.allow_stale, "hapgen run"))
         return scene.run(args.scene, out=args.out, plots=not args.no_plots,
                          gate=lambda: stale_gate(args.allow_stale, "hapgen run"),
                          realtime=args.realtime)
@@ -105,6 +113,8 @@ def add_commands(sub) -> None:
                     help="run on the wall clock: the controller in a real-time thread "
                     "against the robot process hapgen_robot_sim (UDP on loopback); adds the "
                     "jitter, latency and CPU figures and realtime.png")
+    from hapgen.runtime import backend_compare
+    backend_compare.add_arguments(rn)
     rn.add_argument("--list", action="store_true",
                     help="list the bundled scenes (runtime/scenes/*.toml) and exit")
     rn.add_argument("--reference", action="store_true",

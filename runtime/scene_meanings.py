@@ -37,6 +37,8 @@ TABLE_MEANINGS = {
     "accuracy": "the accuracy the scene needs of the PUMA model: H, g and C qd pruned to "
                 "the workspace and checked along the run's log",
     "outputs": "where the log, plots and summary go",
+    "backends": "which implementation of each model the loop calls (runtime/servo/backends.hpp): "
+                "our generated C, CasADi's generated C, or the saved CasADi Functions",
     "realtime": "`hapgen run --realtime` only: the link between the real-time control thread "
                 "and the robot process (protocol: runtime/README.md)",
 }
@@ -191,6 +193,17 @@ MEANINGS = {
     "outputs": {
         "dir": "the output directory (`hapgen run --out` overrides it)",
         "plots": "write the PNG plots",
+        "log_digits": "significant digits of the CSV log's numbers (17: the exact doubles, "
+                      "for comparing backends)",
+    },
+    "backends": {
+        "puma560": "the PUMA 560's functions (plant, controller, friction compensation): "
+                   "\"c\" ours, \"casadi_c\" CasADi's generated C, \"casadi\" the saved "
+                   "Functions through CasADi's C++ library",
+        "torus": "the torus' functions (the controller's (5.19) and the simulated hand), as "
+                 "for puma560",
+        "casadi_dir": "where the \"casadi\" backend loads <model>_<function>_ca.casadi from "
+                      "(a user's own Functions); empty: generated/<model>/casadi",
     },
     "realtime": {
         "sample_timeout": "a sample older than this at its deadline (or none) stops the run "

@@ -51,9 +51,10 @@ def reference_rows() -> dict:
 def test_reference_lists_every_key_of_the_validator():
     rows = reference_rows()
     assert set(rows) == {(t, k) for t, keys in TABLES.items() for k in keys}
-    # every key of the servo contract a scene can set is in it (log: the runner's file)
+    # every key of the servo contract a scene can set is in it (log, plant_trace: files the
+    # runner names itself)
     flat = {f.flat for keys in TABLES.values() for f in keys.values()}
-    assert set(scene_schema.DEFAULTS) - flat == {"log"}
+    assert set(scene_schema.DEFAULTS) - flat == {"log", "plant_trace"}
 
 
 def _cpp_defaults() -> dict:

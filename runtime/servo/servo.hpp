@@ -11,15 +11,14 @@
 #include <Eigen/Dense>
 
 #include <array>
+#include <cstdio>
 #include <map>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
 
-extern "C" {
-#include "puma560.h"
-#include "torus.h"
-}
+#include "backends.hpp"    // the model-call seam: our C, CasADi's C or CasADi's C++ API
 
 namespace servo {
 
@@ -67,7 +66,8 @@ struct Pose {
     Mat3 R;
     RowMat6 J;
 };
-Pose pose(const puma560_params &p, const Vec6 &q);
+Pose pose(PumaModel &model, const puma560_params &p, const Vec6 &q);
+Pose pose(const puma560_params &p, const Vec6 &q);     // on our C
 // The controllers' speed-based friction compensation smooths the Coulomb step over this
 // speed [rad/s] (robot.friction_comp_velocity; default 1e-3, the plant's v_s); see
 // FrictionCompensator for what it does below the encoder's speed resolution.
@@ -97,6 +97,7 @@ public:
     Vec6 torque(const Vec6 &qd_est, const Vec6 &tau_cmd);
 
 private:
+    std::unique_ptr<PumaModel> puma_;             // backend.puma560
     puma560_params p_;
     double deadband_, a_cmd_, a_speed_;
     bool speed_only_;
@@ -164,6 +165,7 @@ public:
 
 private:
     Eigen::Vector2d target_theta(double t) const;
+    std::unique_ptr<TorusModel> torus_model_;     // backend.torus
     std::string mode_, path_;
     double k_, d_, normal_push_, k_rot_, d_rot_;
     Eigen::Vector2d centre_, radius_;
@@ -183,6 +185,9 @@ private:
 class SimulatedPuma : public RobotIO {
 public:
     SimulatedPuma(const Config &cfg, const SimulatedUser &user, const Vec6 &q0);
+    ~SimulatedPuma();
+    SimulatedPuma(const SimulatedPuma &) = delete;
+    SimulatedPuma &operator=(const SimulatedPuma &) = delete;
     void read(SensorReading &out) override;
     void write(const Vec6 &tau) override;
     void step(double dt);                        // advance the plant by one plant step
@@ -195,11 +200,13 @@ public:
     const std::string &trip_reason() const { return trip_; }
     double kinetic_energy() const;               // [J] 1/2 qd^T H qd (true state)
     const puma560_params &params() const { return p_; }
+    PumaModel &model() const { return *puma_; }  // backend.puma560 (the plant's instance)
 
 private:
     void derivative(const Vec6 &q, const Vec6 &qd, Vec6 &qdd) const;
     void update_hand();                          // the hand's wrench at the current state
     void step_rk4(double dt);
+    std::unique_ptr<PumaModel> puma_;             // backend.puma560
     puma560_params p_;
     const SimulatedUser &user_;
     Vec6 q_, qd_, tau_, F_r_;
@@ -211,6 +218,10 @@ private:
     bool powered_ = true, faulted_ = false;     // faulted_: the plant model refused a state
     std::string trip_;
     mutable std::mt19937_64 rng_;
+    // plant_trace: the inputs of every plant step (tau, F_r: 12 doubles, binary), held over
+    // the step as RK4 sees them, so that another integrator can replay the plant
+    // (runtime/studies/cvodes_reference.py)
+    std::FILE *trace_ = nullptr;
 };
 
 // -- the display controller -------------------------------------------------------------------
@@ -236,10 +247,14 @@ public:
     // One control period: dt is the measured time since the previous call [s].
     void step(const SensorReading &in, double dt, ControlOutput &out);
     const torus_params &torus() const { return tp_; }
+    PumaModel &puma_model() { return *puma_; }
+    TorusModel &torus_model() { return *torus_; }
 
 private:
     void shift_forces(const Eigen::Vector2d &theta, const Vec3 &v_r, const Mat3 &R_v,
                       const Vec3 &f_user, Vec3 &f_wall, bool &wall) const;
+    std::unique_ptr<PumaModel> puma_;             // backend.puma560
+    std::unique_ptr<TorusModel> torus_;           // backend.torus
     puma560_params pp_;
     torus_params tp_;
     double kp_, kd_, kpo_, kdo_, period_, jitter_limit_;
