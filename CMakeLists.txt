@@ -99,10 +99,10 @@ else()
   message(STATUS "CasADi C++ library not found: the servo loop's \"casadi\" backend is off")
 endif()
 
-# One servo executable: the loop, the model seam with its three backends, the models.
-function(hapgen_servo_executable target)
-  add_executable(${target} runtime/servo/servo.cpp runtime/servo/servo_main.cpp
-    runtime/servo/backends.cpp ${ARGN})
+# One executable of the loop's parts (servo.cpp: controllers, plant, hand) with the model
+# seam and its three backends; ARGN: its main and other sources.
+function(hapgen_loop_executable target)
+  add_executable(${target} runtime/servo/servo.cpp runtime/servo/backends.cpp ${ARGN})
   target_link_libraries(${target} PRIVATE hapgen::puma560 hapgen::torus
     hapgen::puma560_casadi hapgen::torus_casadi Eigen3::Eigen)
   target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/servo_generated)
@@ -121,10 +121,11 @@ if(Eigen3_FOUND AND "puma560" IN_LIST HAPGEN_MODELS AND "torus" IN_LIST HAPGEN_M
   include(${CMAKE_CURRENT_SOURCE_DIR}/runtime/servo/guard_codes.cmake)
   hapgen_write_guard_codes(${CMAKE_CURRENT_BINARY_DIR}/servo_generated/hapgen_guard_codes.h
     puma560 torus)
-  hapgen_servo_executable(hapgen_servo)
+  hapgen_loop_executable(hapgen_servo runtime/servo/servo_main.cpp)
   # the admittance display of the dumbbell (4.1): the same loop, linking the dumbbell too
   if("dumbbell" IN_LIST HAPGEN_MODELS)
-    hapgen_servo_executable(hapgen_admittance runtime/servo/admittance.cpp)
+    hapgen_loop_executable(hapgen_admittance runtime/servo/servo_main.cpp
+      runtime/servo/admittance.cpp)
     target_compile_definitions(hapgen_admittance PRIVATE HAPGEN_ADMITTANCE)
     target_link_libraries(hapgen_admittance PRIVATE hapgen::dumbbell_hybrid)
   endif()
@@ -140,12 +141,10 @@ if(Eigen3_FOUND AND "puma560" IN_LIST HAPGEN_MODELS AND "torus" IN_LIST HAPGEN_M
       add_dependencies(${exe} hapgen_robot_sim)
     endif()
   endforeach()
-  add_executable(hapgen_robot_sim runtime/servo/robot_sim_main.cpp runtime/servo/servo.cpp
+  # the robot process steps the same plant, on the scene's backends
+  hapgen_loop_executable(hapgen_robot_sim runtime/servo/robot_sim_main.cpp
     ${HAPGEN_REALTIME_SOURCES})
-  target_link_libraries(hapgen_robot_sim PRIVATE hapgen::puma560 hapgen::torus Eigen3::Eigen
-    Threads::Threads)
-  set_target_properties(hapgen_robot_sim PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
-  target_compile_options(hapgen_robot_sim PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+  target_link_libraries(hapgen_robot_sim PRIVATE Threads::Threads)
 elseif(NOT Eigen3_FOUND)
   message(STATUS "Eigen3 not found: the servo loop (runtime/servo) is not built")
 endif()

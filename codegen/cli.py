@@ -6,6 +6,7 @@ with the options every command takes: ``-q/--quiet`` and ``-v/--verbose``
 from __future__ import annotations
 
 import argparse
+import subprocess
 import sys
 import time
 
@@ -367,6 +368,12 @@ def _run_in_checkout(args) -> int:
         # an expected failure (a bad file, a path that cannot be written, an unreachable
         # scheduler): one line naming it, no traceback
         print(f"hapgen {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except subprocess.CalledProcessError as err:
+        # a compiler or CMake failure: its own output (the last lines, all with -v) is above
+        cmd = " ".join(map(str, err.cmd)) if isinstance(err.cmd, (list, tuple)) else err.cmd
+        print(f"hapgen {args.command}: error: `{cmd}` failed with exit status "
+              f"{err.returncode} (its output is above; -v shows all of it)", file=sys.stderr)
         return 2
 
 

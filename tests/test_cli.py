@@ -104,6 +104,22 @@ def test_build_refuses_a_stale_generated_naming_the_file(monkeypatch, capsys):
     assert "warning" in capsys.readouterr().err and built
 
 
+def test_a_failed_build_is_one_error_line_not_a_traceback(monkeypatch, capsys):
+    """A compiler or CMake failure (here: CMake's build step exiting 1) ends with exit 2 and
+    one line naming the command, after CMake's own output."""
+    import subprocess
+    import hapgen.codegen.handle
+    monkeypatch.setattr(generate, "check", lambda deep=False: [])
+
+    def failing_build(**kw):
+        raise subprocess.CalledProcessError(1, ["cmake", "--build", str(ROOT / "build")])
+    monkeypatch.setattr(hapgen.codegen.handle, "build", failing_build)
+    assert cli.main(["build"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert f"hapgen build: error: `cmake --build {ROOT / 'build'}` failed with exit status 1" in err
+
+
 def short_scene(tmp_path):
     path = tmp_path / "short.toml"
     path.write_text('[scene]\nname = "short"\nduration = 0.05\n[outputs]\nplots = false\n')
