@@ -51,6 +51,30 @@ def test_control_thread_does_not_allocate_after_start_up(servo, tmp_path):
     assert rt["allocations"] == 0, s
 
 
+def test_refused_memory_locking_and_real_time_class_are_reported_and_the_run_goes_on(
+        servo, tmp_path):
+    """A system that refuses mlockall and SCHED_FIFO (here: limits of 0 on locked memory and
+    real-time priority, and as root the two capabilities dropped from the bounding set, so
+    the executable really is refused): both processes say so plainly on stderr, the summary
+    records it, and the run completes."""
+    import shutil
+    if not shutil.which("prlimit") or (os.geteuid() == 0 and not shutil.which("setpriv")):
+        pytest.skip("needs prlimit (and setpriv as root) from util-linux")
+    cfg = {"duration": 1, "log": str(tmp_path / "log.csv"),
+           "realtime.timing_log": str(tmp_path / "timing.csv"), **LOOSE}
+    path = tmp_path / "servo.cfg"
+    path.write_text("".join(f"{k} = {v}\n" for k, v in cfg.items()))
+    drop = (["setpriv", "--bounding-set=-ipc_lock,-sys_nice"] if os.geteuid() == 0 else [])
+    p = subprocess.run(drop + ["prlimit", "--memlock=0:0", "--rtprio=0:0", str(servo), str(path),
+                               "--realtime"], capture_output=True, text=True, timeout=60)
+    s = json.loads(p.stdout.strip().splitlines()[-1])
+    assert p.returncode == 0 and s["status"] == "ok", (p.stderr, s)
+    for who in ("hapgen_servo", "hapgen_robot_sim"):
+        assert f"{who}: mlockall refused" in p.stderr and "running anyway" in p.stderr, p.stderr
+        assert f"{who}: SCHED_OTHER: SCHED_FIFO refused" in p.stderr, p.stderr
+    assert s["realtime"]["mlock"].startswith("refused") and "refused" in s["realtime"]["sched"]
+
+
 def test_a_few_lost_samples_are_tolerated(servo, tmp_path):
     p, s, _ = run(servo, tmp_path, **LOOSE, **{"fault.drop_samples_at": 1.0,
                                                "fault.drop_samples": 2, "realtime.max_lost": 2})
