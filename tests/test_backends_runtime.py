@@ -119,9 +119,11 @@ def test_unknown_backend_is_refused_naming_the_key(tmp_path):
 
 def test_build_without_casadi_builds_the_default_and_names_what_is_missing(tmp_path):
     build = tmp_path / "build"
-    for cmd in (["cmake", "-S", str(ROOT), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release",
+    # Debug (-O0): what is tested is the configuration, the link and the refusal, not speed;
+    # the optimiser on the generated C is most of a Release build's minute
+    for cmd in (["cmake", "-S", str(ROOT), "-B", str(build), "-DCMAKE_BUILD_TYPE=Debug",
                  "-DHAPGEN_WITH_CASADI=OFF", "-DHAPGEN_BUILD_EXAMPLES=OFF"],
-                ["cmake", "--build", str(build), "--target", "hapgen_servo"]):
+                ["cmake", "--build", str(build), "--target", "hapgen_servo", "--parallel"]):
         r = subprocess.run(cmd, capture_output=True, text=True)
         assert r.returncode == 0, r.stdout + r.stderr
     cfg = tmp_path / "servo.cfg"
