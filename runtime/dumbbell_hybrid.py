@@ -120,7 +120,8 @@ class Hybrid:
             _fields_ = [("model", Params), ("wheels", C.c_int), ("surface", C.c_int),
                         ("gap_tol", C.c_double), ("max_events", C.c_int),
                         ("release_force", C.c_double), ("correct_drift", C.c_int),
-                        ("bilateral", C.c_int), ("integrator", C.c_int)]
+                        ("bilateral", C.c_int), ("integrator", C.c_int),
+                        ("backend", C.c_void_p)]     # dbh_model *: NULL, our generated C
 
         self.lib = C.CDLL(str(handle.library("dumbbell", "_hybrid", build_dir)))
         lib = self.lib

@@ -7,52 +7,173 @@
 #define MAX_DOF 8
 #define STATE_MAX (3 + 4 + 2 + MAX_DOF)
 
-typedef int (*rhs_fn)(const dumbbell_params *, const double *, const double *, const double *,
-                      const double *, double *, double *, double *);
-typedef int (*speeds_fn)(const dumbbell_params *, const double *, const double *, double *);
-typedef int (*project_fn)(const dumbbell_params *, const double *, const double *, double *,
-                          double *);
+/* -- the model's functions: our generated C as a table, and the calls through one ------- */
 
-/* Modes without contact have no contact_force output: give them one, all zero. */
-#define NO_CONTACT_RHS(m)                                                                   \
-    static int rhs_##m(const dumbbell_params *p, const double *rot, const double *v,        \
-                       const double *f, const double *mo, double *vd, double *ud,           \
-                       double *cf)                                                          \
-    {                                                                                       \
-        int i;                                                                              \
-        for (i = 0; i < 6; i++) cf[i] = 0.0;                                                \
-        return dumbbell_##m##_rhs(p, rot, v, f, mo, vd, ud);                                \
+#define OUR_MODE(m)                                                                          \
+    static int our_##m##_speeds(void *ctx, const dumbbell_params *p, const double *rot,      \
+                                const double *v, double *u)                                  \
+    {                                                                                        \
+        (void)ctx;                                                                           \
+        return dumbbell_##m##_speeds(p, rot, v, u);                                          \
+    }                                                                                        \
+    static int our_##m##_project(void *ctx, const dumbbell_params *p, const double *rot,     \
+                                 const double *u, double *v, double *u_plus)                 \
+    {                                                                                        \
+        (void)ctx;                                                                           \
+        return dumbbell_##m##_project(p, rot, u, v, u_plus);                                 \
     }
-NO_CONTACT_RHS(free)
-NO_CONTACT_RHS(rigid)
-NO_CONTACT_RHS(locked)
+#define OUR_FREE_MODE(m)                                                                     \
+    OUR_MODE(m)                                                                              \
+    static int our_##m##_rhs(void *ctx, const dumbbell_params *p, const double *rot,         \
+                             const double *v, const double *f, const double *mo, double *vd, \
+                             double *ud)                                                     \
+    {                                                                                        \
+        (void)ctx;                                                                           \
+        return dumbbell_##m##_rhs(p, rot, v, f, mo, vd, ud);                                 \
+    }
+#define OUR_CONTACT_MODE(m)                                                                  \
+    OUR_MODE(m)                                                                              \
+    static int our_##m##_rhs(void *ctx, const dumbbell_params *p, const double *rot,         \
+                             const double *v, const double *f, const double *mo, double *vd, \
+                             double *ud, double *cf)                                         \
+    {                                                                                        \
+        (void)ctx;                                                                           \
+        return dumbbell_##m##_rhs(p, rot, v, f, mo, vd, ud, cf);                             \
+    }
+OUR_FREE_MODE(free)
+OUR_FREE_MODE(rigid)
+OUR_FREE_MODE(locked)
+OUR_CONTACT_MODE(sliding_w1)
+OUR_CONTACT_MODE(sliding_w2)
+OUR_CONTACT_MODE(sliding_both)
+OUR_CONTACT_MODE(rolling_w1)
+OUR_CONTACT_MODE(rolling_w2)
+OUR_CONTACT_MODE(rolling_both)
+
+static int our_sliding_w1_constraints(void *ctx, const dumbbell_params *p, const double *rot,
+                                      const double *pos, const double *u, double *gap,
+                                      double *A, double *res)
+{
+    (void)ctx;
+    return dumbbell_sliding_w1_constraints(p, rot, pos, u, gap, A, res);
+}
+static int our_sliding_w2_constraints(void *ctx, const dumbbell_params *p, const double *rot,
+                                      const double *pos, const double *u, double *gap,
+                                      double *A, double *res)
+{
+    (void)ctx;
+    return dumbbell_sliding_w2_constraints(p, rot, pos, u, gap, A, res);
+}
+static int our_energy(void *ctx, const dumbbell_params *p, const double *rot, const double *pos,
+                      const double *u, double *T, double *V)
+{
+    (void)ctx;
+    return dumbbell_energy(p, rot, pos, u, T, V);
+}
+static int our_contact_heights(void *ctx, const dumbbell_params *p, const double *rot,
+                               const double *pos, double *h)
+{
+    (void)ctx;
+    return dumbbell_contact_heights(p, rot, pos, h);
+}
+static int our_rotation_quaternion(void *ctx, const dumbbell_params *p, const double *quat,
+                                   double *rot)
+{
+    (void)ctx;
+    return dumbbell_rotation_quaternion(p, quat, rot);
+}
+static int our_quaternion_rates(void *ctx, const dumbbell_params *p, const double *quat,
+                                const double *omega, double *quat_dot)
+{
+    (void)ctx;
+    return dumbbell_quaternion_rates(p, quat, omega, quat_dot);
+}
+
+#define OUR_ENTRIES(m) our_##m##_speeds, our_##m##_project, our_##m##_rhs
+static const dbh_model OURS = {
+    NULL,
+    OUR_ENTRIES(free), OUR_ENTRIES(rigid), OUR_ENTRIES(locked),
+    OUR_ENTRIES(sliding_w1), OUR_ENTRIES(sliding_w2), OUR_ENTRIES(sliding_both),
+    OUR_ENTRIES(rolling_w1), OUR_ENTRIES(rolling_w2), OUR_ENTRIES(rolling_both),
+    our_sliding_w1_constraints, our_sliding_w2_constraints, our_energy, our_contact_heights,
+    our_rotation_quaternion, our_quaternion_rates,
+};
+
+const dbh_model *dbh_our_model(void) { return &OURS; }
+
+static const dbh_model *fns(const dbh_config *cfg)
+{
+    return cfg->backend ? cfg->backend : &OURS;
+}
 
 typedef struct {
     const char *name;
     int dof;
     int contacts;  /* bit mask of touching wheels */
-    rhs_fn rhs;
-    speeds_fn speeds;
-    project_fn project;
 } mode_entry;
 
 static const mode_entry MODES[DBH_N_MODES] = {
-    {"free", 8, 0, rhs_free, dumbbell_free_speeds, dumbbell_free_project},
-    {"rigid", 6, 0, rhs_rigid, dumbbell_rigid_speeds, dumbbell_rigid_project},
-    {"locked", 6, 0, rhs_locked, dumbbell_locked_speeds, dumbbell_locked_project},
-    {"sliding_w1", 7, 1, dumbbell_sliding_w1_rhs, dumbbell_sliding_w1_speeds,
-     dumbbell_sliding_w1_project},
-    {"sliding_w2", 7, 2, dumbbell_sliding_w2_rhs, dumbbell_sliding_w2_speeds,
-     dumbbell_sliding_w2_project},
-    {"sliding_both", 6, 3, dumbbell_sliding_both_rhs, dumbbell_sliding_both_speeds,
-     dumbbell_sliding_both_project},
-    {"rolling_w1", 5, 1, dumbbell_rolling_w1_rhs, dumbbell_rolling_w1_speeds,
-     dumbbell_rolling_w1_project},
-    {"rolling_w2", 5, 2, dumbbell_rolling_w2_rhs, dumbbell_rolling_w2_speeds,
-     dumbbell_rolling_w2_project},
-    {"rolling_both", 3, 3, dumbbell_rolling_both_rhs, dumbbell_rolling_both_speeds,
-     dumbbell_rolling_both_project},
+    {"free", 8, 0}, {"rigid", 6, 0}, {"locked", 6, 0},
+    {"sliding_w1", 7, 1}, {"sliding_w2", 7, 2}, {"sliding_both", 6, 3},
+    {"rolling_w1", 5, 1}, {"rolling_w2", 5, 2}, {"rolling_both", 3, 3},
 };
+
+#define EACH_MODE(X)                                                                         \
+    X(FREE, free) X(RIGID, rigid) X(LOCKED, locked) X(SLIDING_W1, sliding_w1)                \
+    X(SLIDING_W2, sliding_w2) X(SLIDING_BOTH, sliding_both) X(ROLLING_W1, rolling_w1)        \
+    X(ROLLING_W2, rolling_w2) X(ROLLING_BOTH, rolling_both)
+
+/* The independent speeds v of mode m -> all eight u. */
+static int mode_speeds(const dbh_config *cfg, const mode_entry *m, const double *rot,
+                       const double *v, double *u)
+{
+    const dbh_model *f = fns(cfg);
+    switch (m - MODES) {
+#define SPEEDS(M, n) case DBH_MODE_##M: return f->n##_speeds(f->ctx, &cfg->model, rot, v, u);
+    EACH_MODE(SPEEDS)
+#undef SPEEDS
+    }
+    return DBH_BAD_STATE;
+}
+
+/* The mode's projection of u (impact law / drift removal): its speeds v and u_plus. */
+static int mode_project(const dbh_config *cfg, const mode_entry *m, const double *rot,
+                        const double *u, double *v, double *u_plus)
+{
+    const dbh_model *f = fns(cfg);
+    switch (m - MODES) {
+#define PROJECT(M, n)                                                                        \
+    case DBH_MODE_##M: return f->n##_project(f->ctx, &cfg->model, rot, u, v, u_plus);
+    EACH_MODE(PROJECT)
+#undef PROJECT
+    }
+    return DBH_BAD_STATE;
+}
+
+/* The mode's right-hand side; the contact-free modes have no contact force: all zero. */
+static int mode_rhs(const dbh_config *cfg, const mode_entry *m, const double *rot,
+                    const double *v, const double *force, const double *moment, double *vd,
+                    double *ud, double *cf)
+{
+    const dbh_model *f = fns(cfg);
+    const dumbbell_params *p = &cfg->model;
+    int i;
+    switch (m - MODES) {
+#define FREE_RHS(M, n)                                                                       \
+    case DBH_MODE_##M:                                                                       \
+        for (i = 0; i < 6; i++) cf[i] = 0.0;                                                 \
+        return f->n##_rhs(f->ctx, p, rot, v, force, moment, vd, ud);
+#define CONTACT_RHS(M, n)                                                                    \
+    case DBH_MODE_##M: return f->n##_rhs(f->ctx, p, rot, v, force, moment, vd, ud, cf);
+    FREE_RHS(FREE, free) FREE_RHS(RIGID, rigid) FREE_RHS(LOCKED, locked)
+    CONTACT_RHS(SLIDING_W1, sliding_w1) CONTACT_RHS(SLIDING_W2, sliding_w2)
+    CONTACT_RHS(SLIDING_BOTH, sliding_both) CONTACT_RHS(ROLLING_W1, rolling_w1)
+    CONTACT_RHS(ROLLING_W2, rolling_w2) CONTACT_RHS(ROLLING_BOTH, rolling_both)
+#undef FREE_RHS
+#undef CONTACT_RHS
+    }
+    return DBH_BAD_STATE;
+}
 
 void dbh_config_default(dbh_config *cfg)
 {
@@ -66,6 +187,7 @@ void dbh_config_default(dbh_config *cfg)
     cfg->correct_drift = 1;
     cfg->bilateral = 0;
     cfg->integrator = DBH_RK4;
+    cfg->backend = NULL;
 }
 
 int dbh_check_config(const dbh_config *cfg, const char **field)
@@ -165,14 +287,16 @@ static void normalise(double q[4])
 
 int dbh_rotation(const dbh_config *cfg, const dbh_state *s, double rot[9])
 {
-    return dumbbell_rotation_quaternion(&cfg->model, s->quat, rot);
+    const dbh_model *f = fns(cfg);
+    return f->rotation_quaternion(f->ctx, &cfg->model, s->quat, rot);
 }
 
 int dbh_energy(const dbh_config *cfg, const dbh_state *s, double *T, double *V)
 {
     double rot[9];
     int st = dbh_rotation(cfg, s, rot);
-    return st ? st : dumbbell_energy(&cfg->model, rot, s->pos, s->u, T, V);
+    const dbh_model *f = fns(cfg);
+    return st ? st : f->energy(f->ctx, &cfg->model, rot, s->pos, s->u, T, V);
 }
 
 /* -- one mode: derivative and RK4 ------------------------------------------------------- */
@@ -183,10 +307,11 @@ static int derivative(const dbh_config *cfg, const mode_entry *m, const double *
 {
     double rot[9], u[8], ud[8];
     const double *v = y + 9;
-    int i, st = dumbbell_rotation_quaternion(&cfg->model, y + 3, rot);
-    if (!st) st = m->speeds(&cfg->model, rot, v, u);
-    if (!st) st = m->rhs(&cfg->model, rot, v, force, moment, dy + 9, ud, cf);
-    if (!st) st = dumbbell_quaternion_rates(&cfg->model, y + 3, u, dy + 3);
+    const dbh_model *f = fns(cfg);
+    int i, st = f->rotation_quaternion(f->ctx, &cfg->model, y + 3, rot);
+    if (!st) st = mode_speeds(cfg, m, rot, v, u);
+    if (!st) st = mode_rhs(cfg, m, rot, v, force, moment, dy + 9, ud, cf);
+    if (!st) st = f->quaternion_rates(f->ctx, &cfg->model, y + 3, u, dy + 3);
     if (st) return st;
     for (i = 0; i < 3; i++) dy[i] = u[3 + i];
     dy[7] = u[6] - u[0];   /* wheel angles relative to the axle */
@@ -244,7 +369,8 @@ static double kinetic(const dbh_config *cfg, const double *rot, const double *po
                       const double *u)
 {
     double T = 0.0, V = 0.0;
-    dumbbell_energy(&cfg->model, rot, pos, u, &T, &V);
+    const dbh_model *f = fns(cfg);
+    f->energy(f->ctx, &cfg->model, rot, pos, u, &T, &V);
     return T;
 }
 
@@ -257,7 +383,7 @@ static int project_speeds(const dbh_config *cfg, const mode_entry *m, dbh_state 
     int st = dbh_rotation(cfg, s, rot);
     if (st) return st;
     t0 = kinetic(cfg, rot, s->pos, s->u);
-    st = m->project(&cfg->model, rot, s->u, v, u_plus);
+    st = mode_project(cfg, m, rot, s->u, v, u_plus);
     if (st) return st;
     t1 = kinetic(cfg, rot, s->pos, u_plus);
     memcpy(s->u, u_plus, sizeof u_plus);
@@ -270,8 +396,10 @@ static int normal_row(const dbh_config *cfg, int k, const double *rot, const dou
                       const double *u, double *gap, double row[8])
 {
     double res;
-    return k == 0 ? dumbbell_sliding_w1_constraints(&cfg->model, rot, pos, u, gap, row, &res)
-                  : dumbbell_sliding_w2_constraints(&cfg->model, rot, pos, u, gap, row, &res);
+    const dbh_model *f = fns(cfg);
+    return k == 0
+               ? f->sliding_w1_constraints(f->ctx, &cfg->model, rot, pos, u, gap, row, &res)
+               : f->sliding_w2_constraints(f->ctx, &cfg->model, rot, pos, u, gap, row, &res);
 }
 
 /* Put the touching wheels back on the plane: Gauss-Newton on the gaps over the pose
@@ -345,7 +473,7 @@ static int advance(const dbh_config *cfg, int mode, dbh_state *s, const double *
     memcpy(s->phi, y + 7, 2 * sizeof(double));
     normalise(s->quat);
     st = dbh_rotation(cfg, s, rot);
-    if (!st) st = m->speeds(&cfg->model, rot, y + 9, s->u);
+    if (!st) st = mode_speeds(cfg, m, rot, y + 9, s->u);
     if (!st && cfg->correct_drift) st = correct_pose(cfg, s);
     if (!st && cfg->correct_drift) st = project_speeds(cfg, m, s, v, projection_loss);
     s->t += h;
@@ -355,8 +483,9 @@ static int advance(const dbh_config *cfg, int mode, dbh_state *s, const double *
 static int heights(const dbh_config *cfg, const dbh_state *s, double h[2])
 {
     double rot[9];
+    const dbh_model *f = fns(cfg);
     int st = dbh_rotation(cfg, s, rot);
-    return st ? st : dumbbell_contact_heights(&cfg->model, rot, s->pos, h);
+    return st ? st : f->contact_heights(f->ctx, &cfg->model, rot, s->pos, h);
 }
 
 /* Bit mask of the wheels off the plane that are below it by more than gap_tol. */
@@ -387,8 +516,8 @@ static int release_pulling(const dbh_config *cfg, dbh_state *s, const double *fo
         double rot[9], v[MAX_DOF], vd[MAX_DOF], ud[8], ud_r[8], up[8], cf[6], cf_r[6];
         double gap, row[8], accel = 0.0;
         int st = dbh_rotation(cfg, s, rot), k, worst = -1, i;
-        if (!st) st = m->project(&cfg->model, rot, s->u, v, up);
-        if (!st) st = m->rhs(&cfg->model, rot, v, force, moment, vd, ud, cf);
+        if (!st) st = mode_project(cfg, m, rot, s->u, v, up);
+        if (!st) st = mode_rhs(cfg, m, rot, v, force, moment, vd, ud, cf);
         if (st) return st;
         for (k = 0; k < 2; k++)
             if ((s->contacts & (1 << k)) && cf[3 * k + 2] < -cfg->release_force &&
@@ -396,8 +525,8 @@ static int release_pulling(const dbh_config *cfg, dbh_state *s, const double *fo
                 worst = k;
         if (worst < 0) return DBH_OK;
         mr = &MODES[dbh_mode(cfg, s->contacts & ~(1 << worst))];
-        st = mr->project(&cfg->model, rot, s->u, v, up);
-        if (!st) st = mr->rhs(&cfg->model, rot, v, force, moment, vd, ud_r, cf_r);
+        st = mode_project(cfg, mr, rot, s->u, v, up);
+        if (!st) st = mode_rhs(cfg, mr, rot, v, force, moment, vd, ud_r, cf_r);
         if (!st) st = normal_row(cfg, worst, rot, s->pos, s->u, &gap, row);
         if (st) return st;
         for (i = 0; i < 8; i++) accel += row[i] * (ud_r[i] - ud[i]);
@@ -427,8 +556,8 @@ static void finish_info(const dbh_config *cfg, const dbh_state *s, const double 
     const mode_entry *m = &MODES[dbh_mode(cfg, s->contacts)];
     double rot[9], v[MAX_DOF], vd[MAX_DOF], ud[8];
     info->mode = dbh_mode(cfg, s->contacts);
-    if (dbh_rotation(cfg, s, rot) || m->project(&cfg->model, rot, s->u, v, ud) ||
-        m->rhs(&cfg->model, rot, v, force, moment, vd, ud, info->contact_force))
+    if (dbh_rotation(cfg, s, rot) || mode_project(cfg, m, rot, s->u, v, ud) ||
+        mode_rhs(cfg, m, rot, v, force, moment, vd, ud, info->contact_force))
         memset(info->contact_force, 0, sizeof info->contact_force);
     if (heights(cfg, s, info->gap)) info->gap[0] = info->gap[1] = NAN;
 }

@@ -53,6 +53,61 @@ enum {
 #define DBH_PROJECTION_FAILED 104 /* the touching wheels could not be put back on the plane */
 #define DBH_BAD_STATE 105         /* the state is not finite or its quaternion is zero */
 
+/* The dumbbell functions the module calls: the generated C's arguments (dumbbell.h) after
+ * a context pointer, ctx, which is the table's own (a backend's work arrays, its loaded
+ * Functions); every entry has the generated C's contract: a status (0 or a DUMBBELL_*
+ * code) and nothing written unless 0.  A table lets another implementation of the same
+ * functions (CasADi's generated C, CasADi Functions: runtime/servo/backends_dumbbell.cpp)
+ * run the hybrid system; dbh_our_model() is the generated C itself.  One table per thread
+ * unless its ctx is re-entrant. */
+#define DBH_MODE_FUNCTIONS(m, nv)                                                            \
+    int (*m##_speeds)(void *ctx, const dumbbell_params *p, const double rot[9],              \
+                      const double v[nv], double u[8]);                                      \
+    int (*m##_project)(void *ctx, const dumbbell_params *p, const double rot[9],             \
+                       const double u[8], double v[nv], double u_plus[8]);
+#define DBH_FREE_MODE_FUNCTIONS(m, nv)                                                       \
+    DBH_MODE_FUNCTIONS(m, nv)                                                                \
+    int (*m##_rhs)(void *ctx, const dumbbell_params *p, const double rot[9],                 \
+                   const double v[nv], const double force[3], const double moment[3],        \
+                   double v_dot[nv], double u_dot[8]);
+#define DBH_CONTACT_MODE_FUNCTIONS(m, nv)                                                    \
+    DBH_MODE_FUNCTIONS(m, nv)                                                                \
+    int (*m##_rhs)(void *ctx, const dumbbell_params *p, const double rot[9],                 \
+                   const double v[nv], const double force[3], const double moment[3],        \
+                   double v_dot[nv], double u_dot[8], double contact_force[6]);
+typedef struct dbh_model {
+    void *ctx;
+    DBH_FREE_MODE_FUNCTIONS(free, 8)
+    DBH_FREE_MODE_FUNCTIONS(rigid, 6)
+    DBH_FREE_MODE_FUNCTIONS(locked, 6)
+    DBH_CONTACT_MODE_FUNCTIONS(sliding_w1, 7)
+    DBH_CONTACT_MODE_FUNCTIONS(sliding_w2, 7)
+    DBH_CONTACT_MODE_FUNCTIONS(sliding_both, 6)
+    DBH_CONTACT_MODE_FUNCTIONS(rolling_w1, 5)
+    DBH_CONTACT_MODE_FUNCTIONS(rolling_w2, 5)
+    DBH_CONTACT_MODE_FUNCTIONS(rolling_both, 3)
+    int (*sliding_w1_constraints)(void *ctx, const dumbbell_params *p, const double rot[9],
+                                  const double pos[3], const double u[8], double gap[1],
+                                  double A[8], double residual[1]);
+    int (*sliding_w2_constraints)(void *ctx, const dumbbell_params *p, const double rot[9],
+                                  const double pos[3], const double u[8], double gap[1],
+                                  double A[8], double residual[1]);
+    int (*energy)(void *ctx, const dumbbell_params *p, const double rot[9],
+                  const double pos[3], const double u[8], double T[1], double V[1]);
+    int (*contact_heights)(void *ctx, const dumbbell_params *p, const double rot[9],
+                           const double pos[3], double h[2]);
+    int (*rotation_quaternion)(void *ctx, const dumbbell_params *p, const double quat[4],
+                               double rot[9]);
+    int (*quaternion_rates)(void *ctx, const dumbbell_params *p, const double quat[4],
+                            const double omega[3], double quat_dot[4]);
+} dbh_model;
+#undef DBH_MODE_FUNCTIONS
+#undef DBH_FREE_MODE_FUNCTIONS
+#undef DBH_CONTACT_MODE_FUNCTIONS
+
+/* The generated C (dumbbell.h) as a table; ctx unused. */
+const dbh_model *dbh_our_model(void);
+
 typedef struct {
     dumbbell_params model;  /* masses, sizes, gravity, plane height (generated struct) */
     int wheels;             /* DBH_WHEELS_*: free (all contact modes), rigid or locked */
@@ -68,6 +123,9 @@ typedef struct {
                                the current mode as a model of its own; default 0 */
     int integrator;         /* DBH_RK4 (default), DBH_EULER, DBH_SEMI_IMPLICIT_EULER or
                                DBH_MIDPOINT */
+    const dbh_model *backend; /* the functions called; NULL (default): our generated C.
+                               Last, so that the fields before it keep their offsets
+                               (mirrored in runtime/dumbbell_hybrid.py) */
 } dbh_config;
 
 typedef struct {
