@@ -119,15 +119,21 @@ endfunction()
 
 if(Eigen3_FOUND AND "puma560" IN_LIST HAPGEN_MODELS AND "torus" IN_LIST HAPGEN_MODELS)
   include(${CMAKE_CURRENT_SOURCE_DIR}/runtime/servo/guard_codes.cmake)
+  set(_hapgen_guarded puma560 torus)
+  if("dumbbell" IN_LIST HAPGEN_MODELS)
+    list(APPEND _hapgen_guarded dumbbell)
+  endif()
   hapgen_write_guard_codes(${CMAKE_CURRENT_BINARY_DIR}/servo_generated/hapgen_guard_codes.h
-    puma560 torus)
+    ${_hapgen_guarded})
   hapgen_loop_executable(hapgen_servo runtime/servo/servo_main.cpp)
-  # the admittance display of the dumbbell (4.1): the same loop, linking the dumbbell too
+  # the admittance display of the dumbbell (4.1): the same loop, linking the dumbbell too,
+  # its hybrid module on the dumbbell's backends (backend.dumbbell)
   if("dumbbell" IN_LIST HAPGEN_MODELS)
     hapgen_loop_executable(hapgen_admittance runtime/servo/servo_main.cpp
-      runtime/servo/admittance.cpp)
+      runtime/servo/admittance.cpp runtime/servo/backends_dumbbell.cpp)
     target_compile_definitions(hapgen_admittance PRIVATE HAPGEN_ADMITTANCE)
-    target_link_libraries(hapgen_admittance PRIVATE hapgen::dumbbell_hybrid)
+    target_link_libraries(hapgen_admittance PRIVATE hapgen::dumbbell_hybrid
+      hapgen::dumbbell_casadi)
   endif()
   # --realtime: the robot process, the wall-clock loop and the allocation counter
   # (runtime/servo/realtime*.{hpp,cpp}, robot_link.*, alloc_count.cpp)

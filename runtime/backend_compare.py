@@ -25,6 +25,7 @@ from hapgen.runtime import scene as scenes
 from hapgen.runtime.scene_schema import BACKENDS, LOG_NAME, SceneError
 
 DEFAULT = "c"
+MODELS = ("puma560", "torus", "dumbbell")   # the models a scene's backend choice covers
 TRACE_NAME = "plant_trace.bin"
 
 
@@ -68,7 +69,7 @@ def differences(base: np.ndarray, other: np.ndarray) -> dict:
 
 def run_backend(exe: Path, scene, backend: str, out_dir: Path, trace: bool, stream) -> dict:
     cfg = dict(scene.config)
-    for model in ("puma560", "torus"):
+    for model in MODELS:
         cfg[f"backend.{model}"] = backend
     cfg["log_digits"] = 17
     if trace:

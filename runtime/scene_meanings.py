@@ -202,6 +202,10 @@ MEANINGS = {
                    "Functions through CasADi's C++ library",
         "torus": "the torus' functions (the controller's (5.19) and the simulated hand), as "
                  "for puma560",
+        "dumbbell": "the dumbbell's functions (the admittance display's hybrid simulation, "
+                    "runtime/hybrid: every mode's speeds, projection and right-hand side, the "
+                    "contact constraints, energy, heights and quaternion kinematics), as for "
+                    "puma560",
         "casadi_dir": "where the \"casadi\" backend loads <model>_<function>_ca.casadi from "
                       "(a user's own Functions); empty: generated/<model>/casadi",
     },

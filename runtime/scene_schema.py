@@ -122,6 +122,7 @@ DEFAULTS = {
     # the loop calls; "" = this build's generated/<model>/casadi for the .casadi files
     "backend.puma560": "c",             # c | casadi_c | casadi
     "backend.torus": "c",
+    "backend.dumbbell": "c",            # the hybrid module's functions (admittance display)
     "backend.casadi_dir": "",
     "log_digits": 9,                    # significant digits of the CSV log (17: exact)
     "plant_trace": "",                  # file of the plant's inputs per step ("" off)
@@ -348,6 +349,7 @@ TABLES: dict[str, dict[str, Field]] = {
     "backends": {
         "puma560": _choice("backend.puma560", *BACKENDS),
         "torus": _choice("backend.torus", *BACKENDS),
+        "dumbbell": _choice("backend.dumbbell", *BACKENDS),
         "casadi_dir": Field("backend.casadi_dir", "text",
                             "directory of the <model>_<function>_ca.casadi files, relative "
                             "to the repository root"),

@@ -37,7 +37,8 @@ dumbbell.k_angle_box dumbbell.d_angle_box dumbbell.wheels admittance.min_mass_1k
 admittance.min_inertia_1kHz robot.friction_comp_velocity safety.saturation_window
 safety.saturation_fraction safety.chatter_window safety.chatter_rate
 robot.friction_comp_mode realtime.sample_timeout realtime.max_lost
-realtime.peer_timeout realtime.phase backend.puma560 backend.torus backend.casadi_dir log_digits
+realtime.peer_timeout realtime.phase backend.puma560 backend.torus backend.dumbbell
+backend.casadi_dir log_digits
 plant_trace""".split()
 
 CSV_HEADER = ("t[s]," + ",".join(f"q{i}[rad]" for i in range(1, 7)) + ","

@@ -32,6 +32,8 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
       friction_(cfg, true), torque_monitor_(cfg, tau_limit_)
 {
     dbh_config_default(&dcfg_);
+    dumbbell_ = make_dumbbell_model(cfg);
+    dcfg_.backend = dumbbell_->table();
     dcfg_.model.m_D = cfg.num("dumbbell.m_D");
     dcfg_.model.m_w1 = cfg.num("dumbbell.m_w1");
     dcfg_.model.m_w2 = cfg.num("dumbbell.m_w2");

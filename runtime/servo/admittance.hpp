@@ -4,6 +4,7 @@
 // (4.7) makes the PUMA follow.  Built into `hapgen_admittance` (links the dumbbell too).
 #pragma once
 
+#include "backends_dumbbell.hpp"
 #include "servo.hpp"
 
 extern "C" {
@@ -43,6 +44,7 @@ private:
     Vec6 u_min_ = Vec6::Zero();               // last sample's left singular vector of sigma_min
     std::unique_ptr<PumaModel> puma_;         // backend.puma560
     puma560_params pp_;
+    std::unique_ptr<DumbbellModel> dumbbell_;  // backend.dumbbell: dcfg_.backend's table
     dbh_config dcfg_;
     dbh_state ds_;
     double kp_, kv_, kc_, eps_, lambda_, period_, jitter_limit_, box_, k_box_, d_box_;

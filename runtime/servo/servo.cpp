@@ -63,7 +63,8 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"admittance.dls_eps", "0.05"}, {"admittance.dls_lambda", "0.05"},
     // the model-call seam (backends.hpp): c | casadi_c | casadi per model; where the
     // .casadi Functions are (empty: this build's generated/<model>/casadi)
-    {"backend.puma560", "c"}, {"backend.torus", "c"}, {"backend.casadi_dir", ""},
+    {"backend.puma560", "c"}, {"backend.torus", "c"}, {"backend.dumbbell", "c"},
+    {"backend.casadi_dir", ""},
     {"log_digits", "9"},     // significant digits of the CSV log (9..17)
     {"plant_trace", ""},     // file for the plant's inputs per step (SimulatedPuma), "" off
 };
