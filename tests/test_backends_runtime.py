@@ -84,8 +84,55 @@ def test_dumbbell_scene_agrees_on_every_backend(tmp_path):
         assert r["rows"] == 1200
         assert r["max_state_diff"] <= AGREEMENT, (b, r)
         assert r["max_relative_diff"] <= AGREEMENT, (b, r)
+        # every model of the loop, the dumbbell's hybrid simulation too, on that backend
+        cfg = (tmp_path / "backends" / b / scenes.CONFIG_NAME).read_text()
+        for model in ("puma560", "torus", "dumbbell"):
+            assert f"backend.{model} = {b}\n" in cfg, (b, model)
     log = backend_compare.read_log(tmp_path / "backends" / "casadi" / scenes.LOG_NAME)
     assert np.max(np.abs(log["xdm"] - log["xdm"][0])) > 1e-3      # the dumbbell did move
+
+
+def test_dumbbell_contacts_agree_on_every_backend(tmp_path):
+    """The dumbbell's hybrid simulation (runtime/hybrid) on each backend of its functions,
+    through an impact (0.24 s), rolling on both wheels, and the release of one wheel then
+    the other (2.31 s): the same mode at every sample, the trajectory within AGREEMENT.
+
+    The bound: the 33 dumbbell functions the module calls agree between the backends to
+    4.4e-15 relative (50 random points each, our C against CasADi's C and its Functions);
+    one step makes about 30 calls, and the contact decisions (impact by bisection to
+    gap_tol = 1e-9 m, release on the sign of a normal force) are far from their thresholds
+    at these samples, so the difference grows only by the dynamics: observed 6e-14 (state)
+    at 2 s and 9e-13 at 3 s.  Over the whole 7 s scene it reaches 1.1e-9: after lift-off the
+    spinning free body doubles a perturbation every ~0.35 s, hence the 3 s here."""
+    code = backend_compare.run(short_scene(tmp_path, "dumbbell_liftoff", 3.0), "all",
+                               out=tmp_path)
+    report = json.loads((tmp_path / "backends" / "backends.json").read_text())
+    assert code == 0
+    logs = {b: backend_compare.read_log(tmp_path / "backends" / b / scenes.LOG_NAME)
+            for b in report["backends"]}
+    modes = logs["c"]["mode1"]
+    assert {0, 8} <= set(np.unique(modes))                      # free flight, rolling_both
+    assert np.count_nonzero(np.diff(modes)) >= 3                # impact, release, release
+    for b, r in report["backends"].items():
+        assert r["status"] == "ok" and r["rows"] == 3000, (b, r)
+        assert np.array_equal(logs[b]["mode1"], modes), b
+        assert r["max_state_diff"] <= AGREEMENT, (b, r)
+        assert r["max_relative_diff"] <= AGREEMENT, (b, r)
+
+
+@pytest.mark.parametrize("backend", ["casadi_c", "casadi"])
+def test_dumbbell_nan_stop_is_the_same_on_the_casadi_backends(tmp_path, backend):
+    """An injected NaN sensor on the admittance display, the dumbbell on a CasADi backend:
+    the same stop, with the same message, at the same instant as on our C."""
+    path = short_scene(tmp_path, "dumbbell_liftoff", 0.3, fault={"nan_sensor_at": 0.1})
+    backend_compare.run(path, f"c,{backend}", out=tmp_path)
+    report = json.loads((tmp_path / "backends" / "backends.json").read_text())
+    ours, theirs = report["backends"]["c"], report["backends"][backend]
+    assert ours["status"] == theirs["status"] == "stopped"
+    assert "NaN" in ours["reason"] and theirs["reason"] == ours["reason"]
+    assert theirs["t_end"] == ours["t_end"]
+    assert f"backend.dumbbell = {backend}\n" in (
+        tmp_path / "backends" / backend / scenes.CONFIG_NAME).read_text()
 
 
 @pytest.mark.parametrize("backend", ["casadi_c", "casadi"])
@@ -113,6 +160,20 @@ def test_unknown_backend_is_refused_naming_the_key(tmp_path):
     r = subprocess.run([str(exe), str(cfg)], capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 2
     assert "backend.torus must be c, casadi_c or casadi, got pinocchio" in r.stderr
+    admittance = scenes.build_servo(target=scenes.ADMITTANCE_TARGET)
+    cfg.write_text("duration = 0.01\ndisplay = dumbbell\nbackend.dumbbell = pinocchio\n")
+    r = subprocess.run([str(admittance), str(cfg)], capture_output=True, text=True,
+                       cwd=tmp_path)
+    assert r.returncode == 2
+    assert "backend.dumbbell must be c, casadi_c or casadi, got pinocchio" in r.stderr
+    # the dumbbell's Functions are read from backend.casadi_dir too: a missing one is named
+    cfg.write_text(f"duration = 0.01\ndisplay = dumbbell\nbackend.dumbbell = casadi\n"
+                   f"backend.casadi_dir = {tmp_path}\nlog = l.csv\n")
+    r = subprocess.run([str(admittance), str(cfg)], capture_output=True, text=True,
+                       cwd=tmp_path)
+    assert r.returncode == 2
+    assert (f"{tmp_path}/dumbbell_" in r.stderr and "_ca.casadi" in r.stderr
+            or "needs CasADi's C++ library" in r.stderr), r.stderr
     with pytest.raises(scenes.SceneError, match=r"\[backends\].puma560 must be one of"):
         scenes.scene_from_dict({"scene": {"name": "x"}, "backends": {"puma560": "fast"}})
 
