@@ -54,7 +54,8 @@ endforeach()
 
 # The dumbbell's hybrid system (contacts, impacts, releases) on its generated functions.
 if("dumbbell" IN_LIST HAPGEN_MODELS)
-  add_library(hapgen_dumbbell_hybrid runtime/hybrid/dumbbell_hybrid.c)
+  add_library(hapgen_dumbbell_hybrid runtime/hybrid/dumbbell_hybrid.c
+    runtime/hybrid/dumbbell_model_c.c)
   target_include_directories(hapgen_dumbbell_hybrid PUBLIC
     $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/runtime/hybrid>
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/hapgen>)
