@@ -152,29 +152,43 @@ std::string format_g(double v)
 static constexpr double CMD_CUTOFF = 20.0, CMD_SCALE = 1.0, SPEED_CUTOFF = 10.0,
                         CMD_DEADBAND = 0.5;
 
+static FrictionCompensator::Mode friction_comp_mode(const Config &cfg, bool force_speed)
+{
+    const std::string mode = cfg.str("robot.friction_comp_mode");
+    if (mode != "speed" && mode != "resolution" && mode != "stick")
+        throw std::runtime_error("config key robot.friction_comp_mode must be stick, speed or "
+                                 "resolution, got " + mode);
+    if (force_speed || mode == "speed") return FrictionCompensator::Mode::speed;
+    return mode == "stick" ? FrictionCompensator::Mode::stick
+                           : FrictionCompensator::Mode::resolution;
+}
+
 FrictionCompensator::FrictionCompensator(const Config &cfg, bool force_speed)
     : puma_(make_puma_model(cfg)), p_(PUMA560_PARAMS_DEFAULT),
       deadband_(cfg.num("robot.encoder_resolution") * cfg.num("controller_rate")),
       a_cmd_(1.0 - std::exp(-2.0 * M_PI * CMD_CUTOFF / cfg.num("controller_rate"))),
       a_speed_(1.0 - std::exp(-2.0 * M_PI * SPEED_CUTOFF / cfg.num("controller_rate"))),
-      speed_only_(force_speed || cfg.str("robot.friction_comp_mode") == "speed")
+      mode_(friction_comp_mode(cfg, force_speed))
 {
-    const std::string mode = cfg.str("robot.friction_comp_mode");
-    if (mode != "speed" && mode != "resolution")
-        throw std::runtime_error("config key robot.friction_comp_mode must be speed or "
-                                 "resolution, got " + mode);
     p_.v_s = friction_comp_velocity(cfg);
 }
 
 Vec6 FrictionCompensator::torque(const Vec6 &qd_est, const Vec6 &tau_cmd)
 {
-    if (speed_only_) {
-        Vec6 f;
+    Vec6 f;
+    if (mode_ != Mode::resolution)
         check(puma_->friction(&p_, qd_est.data(), f.data()), "puma560_friction",
               puma560_status_message);
-        return f;
-    }
+    if (mode_ == Mode::speed) return f;
     cmd_f_ += a_cmd_ * (tau_cmd - cmd_f_);
+    if (mode_ == Mode::stick) {
+        // resolved motion (the estimate at or beyond one count per period): the APPENDIX law;
+        // inside the stick band the Coulomb level in the direction of the drive
+        Vec6 out;
+        for (int i = 0; i < 6; ++i)
+            out[i] = std::fabs(qd_est[i]) >= deadband_ ? f[i] : drive_coulomb(i);
+        return out;
+    }
     speed_f_ += a_speed_ * (qd_est.cwiseAbs() - speed_f_);
     Vec6 v, inside;
     for (int i = 0; i < 6; ++i) {
@@ -183,19 +197,21 @@ Vec6 FrictionCompensator::torque(const Vec6 &qd_est, const Vec6 &tau_cmd)
         // faded by the low-passed speed: a single count toggling at rest moves it by ~0.1
         inside[i] = std::max(0.0, 1.0 - speed_f_[i] / deadband_);
     }
-    double f[6];
-    check(puma_->friction(&p_, v.data(), f), "puma560_friction", puma560_status_message);
+    check(puma_->friction(&p_, v.data(), f.data()), "puma560_friction", puma560_status_message);
+    Vec6 out;
+    for (int i = 0; i < 6; ++i) out[i] = f[i] + inside[i] * drive_coulomb(i);
+    return out;
+}
+
+double FrictionCompensator::drive_coulomb(int i) const
+{
     const double tc_pos[6] = {p_.Tc_pos_1, p_.Tc_pos_2, p_.Tc_pos_3, p_.Tc_pos_4, p_.Tc_pos_5,
                               p_.Tc_pos_6};
     const double tc_neg[6] = {p_.Tc_neg_1, p_.Tc_neg_2, p_.Tc_neg_3, p_.Tc_neg_4, p_.Tc_neg_5,
                               p_.Tc_neg_6};
-    Vec6 out;
-    for (int i = 0; i < 6; ++i) {
-        const double c = std::max(0.0, std::fabs(cmd_f_[i]) - CMD_DEADBAND);
-        const double d = std::copysign(std::tanh(c / CMD_SCALE), cmd_f_[i]);   // PD's push
-        out[i] = f[i] + inside[i] * (d >= 0 ? tc_pos[i] : -tc_neg[i]) * d;
-    }
-    return out;
+    const double c = std::max(0.0, std::fabs(cmd_f_[i]) - CMD_DEADBAND);
+    const double d = std::copysign(std::tanh(c / CMD_SCALE), cmd_f_[i]);   // the drive's push
+    return (d >= 0 ? tc_pos[i] : -tc_neg[i]) * d;
 }
 
 // -- torque saturation and chatter monitor ----------------------------------------------------

@@ -92,6 +92,7 @@ public:
     // robot.friction_comp_mode: "speed" (the APPENDIX law on the raw estimate) or
     // "resolution" (the deadband and the drive's direction below it, as above); the
     // admittance display always uses "speed" (force_speed).
+    enum class Mode { speed, resolution, stick };
     FrictionCompensator(const Config &cfg, bool force_speed = false);
     // qd_est [rad/s]; tau_cmd [N m]: the control torque without gravity and friction.
     Vec6 torque(const Vec6 &qd_est, const Vec6 &tau_cmd);
@@ -99,8 +100,10 @@ public:
 private:
     std::unique_ptr<PumaModel> puma_;             // backend.puma560
     puma560_params p_;
+    // the Coulomb level in the direction of the low-passed drive cmd_f_, joint i [N m]
+    double drive_coulomb(int i) const;
     double deadband_, a_cmd_, a_speed_;
-    bool speed_only_;
+    Mode mode_;
     Vec6 cmd_f_ = Vec6::Zero(), speed_f_ = Vec6::Zero();   // low-passed torque and |speed|
 };
 
