@@ -93,10 +93,13 @@ MEANINGS = {
         "encoder_resolution": "quantisation of the joint encoders",
         "friction_comp_velocity": "speed over which the compensated Coulomb friction "
                                   "steps from one sign to the other",
-        "friction_comp_mode": "friction compensation: \"speed\" (the APPENDIX law on the "
-                              "differentiated speed) or \"resolution\" (a deadband of one "
+        "friction_comp_mode": "friction compensation: \"stick\" (the APPENDIX law on the "
+                              "differentiated speed from one encoder count per period up, "
+                              "below it the Coulomb level in the direction of the net "
+                              "drive), \"speed\" (the APPENDIX law on the differentiated "
+                              "speed: buzzes at rest) or \"resolution\" (a deadband of one "
                               "encoder count per period, then the direction of the net "
-                              "drive); see runtime/README.md",
+                              "drive, faded by the speed); see runtime/README.md",
     },
     "sensor": {
         "noise_force": "standard deviation of the transducer's force noise",

@@ -112,7 +112,7 @@ DEFAULTS = {
     "safety.saturation_fraction": 0.5,  # of the window a joint may sit on its torque limit
     "safety.chatter_window": 0.5,       # s
     "safety.chatter_rate": 10.0,        # 1/s, reversals of a saturated torque between limits
-    "robot.friction_comp_mode": "speed",  # speed | resolution (servo.hpp, FrictionCompensator)
+    "robot.friction_comp_mode": "stick",  # stick | speed | resolution (servo.hpp, FrictionCompensator)
     # the link to the robot process, read only with --realtime (servo/robot_link.cpp)
     "realtime.sample_timeout": 0.005,   # s
     "realtime.max_lost": 2,             # samples in a row
@@ -257,7 +257,7 @@ TABLES: dict[str, dict[str, Field]] = {
         "joint_upper": _vec("robot.joint_upper", 6, "rad"),
         "encoder_resolution": _num("robot.encoder_resolution", "rad per count", gt=0),
         "friction_comp_velocity": _num("robot.friction_comp_velocity", "rad/s", gt=0),
-        "friction_comp_mode": _choice("robot.friction_comp_mode", "speed", "resolution"),
+        "friction_comp_mode": _choice("robot.friction_comp_mode", "stick", "speed", "resolution"),
     },
     "sensor": {
         "noise_force": _num("ft.noise_force", "N", ge=0),

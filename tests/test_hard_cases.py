@@ -461,16 +461,18 @@ def test_friction_at_and_around_zero_velocity(puma):
 @pytest.fixture(scope="module")
 def at_rest_runs(servo_exe, tmp_path_factory):
     """The robot coming to rest on the torus, hand off, gravity and friction compensated:
-    with the default encoder (1e-5 rad) and an exact one."""
+    with the default encoder (1e-5 rad) and an exact one, under the default compensation
+    ("stick"), and with the default encoder under the two other laws."""
     tmp = tmp_path_factory.mktemp("rest")
     keys = {"duration": 3, "user.mode": "none", "torus.offset": 0.005}
     return {"default": run_exe(servo_exe, tmp, "default", keys),
             "exact": run_exe(servo_exe, tmp, "exact", {**keys, "robot.encoder_resolution": 1e-12}),
             "resolution": run_exe(servo_exe, tmp, "resolution",
-                                  {**keys, "robot.friction_comp_mode": "resolution"})}
+                                  {**keys, "robot.friction_comp_mode": "resolution"}),
+            "speed": run_exe(servo_exe, tmp, "speed", {**keys, "robot.friction_comp_mode": "speed"})}
 
 
-@pytest.mark.parametrize("encoder", ["default", "exact", "resolution"])
+@pytest.mark.parametrize("encoder", ["default", "exact", "resolution", "speed"])
 def test_robot_at_rest_under_compensation_is_bounded(at_rest_runs, encoder):
     """Case: the simulated PUMA at rest (started 5 mm off the torus, no hand): the plant's
     friction and the controller's compensation both sit on the tanh step at qd ~ 0.
@@ -490,21 +492,26 @@ def test_robot_at_rest_under_compensation_is_bounded(at_rest_runs, encoder):
         assert np.abs(np.diff(torques(d)[late], axis=0)).max() < 1.0
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "BUG (servo.cpp, friction compensation, robot.friction_comp_mode = speed, the default): "
-    "at rest the velocity estimate from a 1e-5 rad encoder moves in steps of 1e-2 rad/s = "
-    "10 v_s, so f(qd_est) flips by about the Coulomb level: 11 N m sample-to-sample jumps on "
-    "joint 2 (about 30 in the last second).  friction_comp_mode = resolution removes it (the "
-    "test below) but lets the shift display's handle further into a wall, so it is not the "
-    "default yet"))
 def test_robot_at_rest_does_not_chatter_with_the_default_encoder(at_rest_runs):
-    """Case: as above with the default 1e-5 rad encoder.  Expected: no torque chatter at
-    rest - less than 1 N m change from one sample to the next over the last second (what the
-    exact encoder gives).  Why: friction compensation that switches by the Coulomb level at
-    1 kHz is a buzz in the user's hand."""
-    p, s, d = at_rest_runs["default"]
-    late = d["ts"] > 2.0
-    assert np.abs(np.diff(torques(d)[late], axis=0)).max() < 1.0
+    """Case: as above with the default 1e-5 rad encoder and the default compensation
+    ("stick").  Expected: no torque chatter at rest - less than 1 N m change from one sample
+    to the next over the last second, what the exact encoder gives - while the raw law
+    ("speed") on the same encoder does jump by more than the Coulomb level's half on joint
+    2 (the defect this law removes).  Why: a speed differentiated from an encoder of
+    resolution r at rate f moves in steps of r f = 1e-2 rad/s = 10 v_s, so below r f it
+    cannot tell motion from a count toggling at rest, and a Coulomb term switched by it
+    buzzes in the user's hand.  "stick" switches on the speed only where it is resolved
+    (|qd_est| >= r f) and inside that band - Karnopp's stick band - compensates the Coulomb
+    level in the direction of the net drive (display torque plus J^T of the measured hand
+    wrench, low-passed), which does not toggle with the counts; unlike "resolution" it
+    leaves no band of speeds with the plant's Coulomb friction uncompensated, the
+    stick-slip that threw the shift display's handle into a wall (tests/test_servo.py)."""
+    late = at_rest_runs["default"][2]["ts"] > 2.0
+    jump = {k: np.abs(np.diff(torques(at_rest_runs[k][2])[late], axis=0)).max(axis=0)
+            for k in ("default", "exact", "speed")}
+    assert jump["default"].max() < 1.0, jump
+    assert jump["exact"].max() < 1.0, jump
+    assert jump["speed"][1] > 0.5 * FRICTION["coulomb_pos"][1], jump     # the old default
 
 
 # -- dumbbell: cos(beta) = 0 and the vertical axle ----------------------------------------------

@@ -25,7 +25,7 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"robot.joint_lower", "-2.79 -3.93 -0.79 -1.92 -1.75 -4.64"},
     {"robot.joint_upper", "2.79 0.79 3.93 2.97 1.75 4.64"},
     {"robot.encoder_resolution", "1e-5"}, {"robot.friction_comp_velocity", "0.001"},
-    {"robot.friction_comp_mode", "speed"},
+    {"robot.friction_comp_mode", "stick"},
     {"ft.noise_force", "0.1"}, {"ft.noise_torque", "0.005"},
     {"ft.limit", "133 133 266 11.3 11.3 11.3"}, {"ft.cutoff", "30"},
     {"velocity.cutoff", "200"},
