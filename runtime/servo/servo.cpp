@@ -183,7 +183,8 @@ Vec6 FrictionCompensator::torque(const Vec6 &qd_est, const Vec6 &tau_cmd)
     cmd_f_ += a_cmd_ * (tau_cmd - cmd_f_);
     if (mode_ == Mode::stick) {
         // resolved motion (the estimate at or beyond one count per period): the APPENDIX law;
-        // inside the stick band the Coulomb level in the direction of the drive
+        // inside the stick band, where a count toggling at rest would flip it, the Coulomb
+        // level in the direction of the drive, which does not toggle with the counts
         Vec6 out;
         for (int i = 0; i < 6; ++i)
             out[i] = std::fabs(qd_est[i]) >= deadband_ ? f[i] : drive_coulomb(i);

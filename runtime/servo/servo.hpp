@@ -68,30 +68,33 @@ struct Pose {
 };
 Pose pose(PumaModel &model, const puma560_params &p, const Vec6 &q);
 Pose pose(const puma560_params &p, const Vec6 &q);     // on our C
-// The controllers' speed-based friction compensation smooths the Coulomb step over this
-// speed [rad/s] (robot.friction_comp_velocity; default 1e-3, the plant's v_s); see
+// The controllers' friction compensation smooths the Coulomb step over this speed
+// [rad/s] (robot.friction_comp_velocity; default 1e-3, the plant's v_s); see
 // FrictionCompensator for what it does below the encoder's speed resolution.
 double friction_comp_velocity(const Config &cfg);
 
-// Friction compensation of both controllers.  With robot.friction_comp_mode = "speed" (the
-// default) the APPENDIX law acts on the speed estimate.  With "resolution": a speed
-// differentiated from an encoder of
+// Friction compensation of both controllers.  A speed differentiated from an encoder of
 // resolution r at rate f moves in steps of r f (1e-2 rad/s = 10 v_s by default): below
 // that it cannot tell motion from a count toggling at rest, and a Coulomb term switched by
-// it buzzes by the Coulomb level.  So the speed-based law (the APPENDIX friction, Coulomb
-// step smoothed over robot.friction_comp_velocity) acts on the speed minus a deadband of
-// one count per period, r f; inside the deadband the Coulomb level is compensated in the
-// direction of the (low-passed, 20 Hz) control torque instead, smoothly:
-// Tc tanh(tau / 1 N m), faded out as the speed leaves the deadband.  At rest on target the
-// control torque is ~0, so is the compensation; off target it still cancels the stiction
-// the PD would otherwise have to overcome.  (Not the default: it lets the shift display's
-// handle 0.048 rad into a wall where "speed" lets it 0.03 rad - the friction that resisted
-// the user's push is compensated - see runtime/README.md.)
+// it buzzes by the Coulomb level.  Three laws (robot.friction_comp_mode):
+// - "stick" (the default), Karnopp's stick band: where the speed is resolved, |qd_est| >=
+//   r f, the APPENDIX law on the estimate (Coulomb step smoothed over
+//   robot.friction_comp_velocity); inside the band the Coulomb level in the direction of
+//   the drive (tau_cmd, low-passed at 20 Hz), smoothly: Tc tanh((|tau| - 0.5 N m) / 1 N m).
+//   One count in one period moves |qd_est| by 0.72 r f (the 200 Hz filter), inside the band, so the torque
+//   follows the smooth drive, ~0 on target; a hand dragging the handle slowly is
+//   compensated in its direction, and a moving joint sees the full Coulomb level on both
+//   sides of r f (no band of uncompensated friction, hence no stick-slip);
+// - "speed": the APPENDIX law on the raw estimate (buzzes at rest by the Coulomb level);
+// - "resolution": the APPENDIX law on the speed minus a deadband of r f, plus the drive's
+//   Coulomb level faded out by the low-passed speed.  Quiet at rest, but between ~0.5 r f
+//   and 1.3 r f the compensation falls while the plant's friction is at its Coulomb level:
+//   negative damping, stick-slip; on the shift display the handle sticks, then lunges
+//   0.048 rad into the channel's end wall (tests/test_servo.py allows 0.03).
 class FrictionCompensator {
 public:
-    // robot.friction_comp_mode: "speed" (the APPENDIX law on the raw estimate) or
-    // "resolution" (the deadband and the drive's direction below it, as above); the
-    // admittance display always uses "speed" (force_speed).
+    // "stick", "speed" or "resolution", as above; the admittance display always uses
+    // "speed" (force_speed).
     enum class Mode { speed, resolution, stick };
     FrictionCompensator(const Config &cfg, bool force_speed = false);
     // qd_est [rad/s]; tau_cmd [N m]: the control torque without gravity and friction.
