@@ -173,25 +173,35 @@ def test_robot_process_cuts_power_when_the_controller_dies(servo, tmp_path):
 def test_realtime_and_simulated_time_runs_agree(servo, tmp_path):
     """The same scene (the torus display, the hand pulling round it) in simulated and in
     real time.  What the clock changes: the torques reach the plant later (realtime.phase
-    = 0.25 of a period, plus the read-to-write latency, rounded up to a plant step: 0.3 ms
-    here, more on a late wake-up), and the controller differentiates over the measured
+    = 0.25 of a period, plus the lateness of the wake-up and the read-to-write latency,
+    rounded up to a plant step), and the controller differentiates over the measured
     periods.  The scene is sensitive to that (stick-slip of the joints' Coulomb friction:
     a 0.3 ms delay alone moves the handle by up to ~5 mm after 2 s), so the bound is the
-    spread of simulated-time runs whose only difference is a transport delay in the range
-    the clock produces (plant.command_delay 0, 0.2 and 0.4 ms): at every instant the
-    real-time run is no farther from the nearest of them than they are from each other at
-    their farthest.  The normal error, which the controller holds, agrees to 10 % rms."""
-    keys = {"duration": 3, **LOOSE}
-    runs = []
-    for delay in (0.0, 0.0002, 0.0004):
-        (tmp_path / f"sim{delay}").mkdir()
-        p, _, d = run(servo, tmp_path / f"sim{delay}", realtime=False,
-                      **{**keys, "plant.command_delay": delay})
-        assert p.returncode == 0, p.stderr
-        runs.append(d)
+    spread of simulated-time runs whose only difference is a transport delay over the
+    range this run's clock produced (plant.command_delay from 0.2 ms to the 99.9th
+    percentile of the measured delay, which a loaded machine raises): at every instant
+    the real-time run is no farther from the nearest of them than they are from each
+    other at their farthest.  The normal error, which the controller holds, agrees to
+    10 % rms."""
+    # friction compensation on the speed estimate: the default "stick" band switches at one
+    # encoder count per *measured* period, so in real time the period jitter itself (not
+    # only the delay) decides when it switches, which no transport delay reproduces
+    keys = {"duration": 3, "robot.friction_comp_mode": "speed", **LOOSE}
     (tmp_path / "rt").mkdir()
     p1, s1, d1 = run(servo, tmp_path / "rt", **keys)
     assert p1.returncode == 0, (p1.stderr, s1)
+    timing = np.genfromtxt(tmp_path / "rt" / "timing.csv", delimiter=",", names=True)
+    period = 1.0 / 1000                                   # the torus scene's controller rate
+    delay = 0.25 * period + timing["lates"] + timing["latencys"]
+    step = 1.0 / 10000                                    # its plant step
+    d_hi = min(max(np.ceil(np.quantile(delay, 0.999) / step) * step, 0.0004), 0.002)
+    runs = []
+    for d in sorted({0.0, 0.0002, 0.0004, round(d_hi, 4)}):
+        (tmp_path / f"sim{d}").mkdir()
+        p, _, data = run(servo, tmp_path / f"sim{d}", realtime=False,
+                         **{**keys, "plant.command_delay": d})
+        assert p.returncode == 0, p.stderr
+        runs.append(data)
     t = d1["ts"]
     t = t[(t > 0.1) & (t < runs[0]["ts"][-1])]
 
@@ -202,7 +212,7 @@ def test_realtime_and_simulated_time_runs_agree(servo, tmp_path):
     x_rt = path(d1)
     spread = max(np.linalg.norm(a - b, axis=1).max() for a in sims for b in sims)
     nearest = np.min([np.linalg.norm(x_rt - x, axis=1) for x in sims], axis=0)
-    assert nearest.max() <= spread, (nearest.max(), spread)
+    assert nearest.max() <= spread, (nearest.max(), spread, d_hi)
     assert np.ptp(sims[0][:, 0]) > 20 * spread            # the comparison is not vacuous
     late = t > 0.5
     rms = [np.sqrt(np.mean(path(d, ("e_normalm",))[late] ** 2)) for d in (runs[0], d1)]
