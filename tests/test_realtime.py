@@ -60,11 +60,13 @@ def test_refused_memory_locking_and_real_time_class_are_reported_and_the_run_goe
     import shutil
     if not shutil.which("prlimit") or (os.geteuid() == 0 and not shutil.which("setpriv")):
         pytest.skip("needs prlimit (and setpriv as root) from util-linux")
+    drop = (["setpriv", "--bounding-set=-ipc_lock,-sys_nice"] if os.geteuid() == 0 else [])
+    if drop and subprocess.run(drop + ["true"], capture_output=True).returncode != 0:
+        pytest.skip("root here cannot drop capabilities (no CAP_SETPCAP): nothing refuses it")
     cfg = {"duration": 1, "log": str(tmp_path / "log.csv"),
            "realtime.timing_log": str(tmp_path / "timing.csv"), **LOOSE}
     path = tmp_path / "servo.cfg"
     path.write_text("".join(f"{k} = {v}\n" for k, v in cfg.items()))
-    drop = (["setpriv", "--bounding-set=-ipc_lock,-sys_nice"] if os.geteuid() == 0 else [])
     p = subprocess.run(drop + ["prlimit", "--memlock=0:0", "--rtprio=0:0", str(servo), str(path),
                                "--realtime"], capture_output=True, text=True, timeout=60)
     s = json.loads(p.stdout.strip().splitlines()[-1])
