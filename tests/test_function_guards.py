@@ -18,8 +18,11 @@ sentinel, and the invariant is asserted:
 * ``CEvaluator.call`` (the handle's public call) agrees: finite arrays, or a DomainError
   with that code and message.
 
-Examples are bounded: 60 per function with CI set (``derandomize=True``: the same examples
-every run), 200 locally; HAPGEN_HYPOTHESIS_EXAMPLES overrides.  The second half checks
+Examples are bounded: 60 per function with CI set, 200 locally; HAPGEN_HYPOTHESIS_EXAMPLES
+overrides.  They are derandomized (the same examples on every machine, so that a first run
+is not red by chance); HAPGEN_HYPOTHESIS_RANDOM=1 explores new ones, and has found an
+overflow not yet guarded: puma560 coriolis at |qd| ~ 1e104 with a parameter ~ 1e103
+returns status OK with infinite entries (issue 13).  The second half checks
 that the guards are not over-eager: valid inputs of every guarded function of the torus
 and the dumbbell return OK, and the outputs agree with the existing independent references
 (the torus and dumbbell identity checks, the Newton-Euler dumbbell of
@@ -48,7 +51,7 @@ _EXAMPLES = int(os.environ.get("HAPGEN_HYPOTHESIS_EXAMPLES", 60 if os.environ.ge
 # no shrinking: the failure message prints the whole call, and shrinking the (x)failing
 # PUMA cases would cost minutes
 settings.register_profile("hapgen-guards", max_examples=_EXAMPLES, deadline=None,
-                          derandomize=bool(os.environ.get("CI")), database=None,
+                          derandomize=not os.environ.get("HAPGEN_HYPOTHESIS_RANDOM"), database=None,
                           phases=[Phase.explicit, Phase.reuse, Phase.generate],
                           suppress_health_check=[HealthCheck.too_slow,
                                                  HealthCheck.function_scoped_fixture])

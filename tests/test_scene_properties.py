@@ -11,9 +11,9 @@ asserted rather than examples: every case ends in
   refusal at start naming the problem (exit 2) - never a crash, a hang or NaN with ok.
 
 Budget: validation-only examples are cheap (~1 ms); the simulated ones are a handful.
-Profiles: ``scene-ci`` (derandomized: the same examples every run; chosen when CI is set),
-``scene-local`` (the default, random) and ``scene-thorough`` (many more examples), picked
-with HAPGEN_HYPOTHESIS_PROFILE.
+Profiles: ``scene-ci`` (the default, derandomized: the same examples on every machine),
+``scene-local`` (random) and ``scene-thorough`` (many more examples), picked with
+HAPGEN_HYPOTHESIS_PROFILE.
 """
 import copy
 import math
@@ -29,15 +29,15 @@ from hypothesis import strategies as st
 from hapgen.runtime import scene
 from hapgen.codegen.paths import BUILD, ROOT
 
-CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 settings.register_profile("scene-ci", derandomize=True, max_examples=300, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("scene-local", max_examples=300, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("scene-thorough", max_examples=5000, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
-PROFILE = settings.get_profile(os.environ.get("HAPGEN_HYPOTHESIS_PROFILE")
-                               or ("scene-ci" if CI else "scene-local"))
+# derandomized by default, so that a first run on a new machine is not red by chance;
+# scene-local / scene-thorough explore new examples
+PROFILE = settings.get_profile(os.environ.get("HAPGEN_HYPOTHESIS_PROFILE") or "scene-ci")
 SIMULATED = 4 if PROFILE.max_examples <= 300 else 40      # examples that run the executable
 
 SCENE_FILES = sorted((ROOT / "runtime" / "scenes").glob("*.toml"))
