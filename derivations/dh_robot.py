@@ -520,16 +520,23 @@ def _add_guards(functions, spec_ps, pivots: dict, gr: Graph) -> None:
                                   "H(q) is not positive definite (inertia parameters that "
                                   "are not a physical robot)"))
         if ps:
-            outs = list(dict.fromkeys(e for o in f.outputs for e in o.exprs))  # H: 21 of 36
-            # |sum of the outputs| is NaN or inf if any output is (n + 1 operations)
-            outs = [e for e in outs if e != 0]
-            if outs and all(e.is_Atom or (-e).is_Atom for e in outs):
+            # the sum of |output| is NaN or inf if any output is (2n operations, fabs is a
+            # bit mask).  A plain sum is not: C has entries x and -x (and sympy would
+            # cancel x - x to 0 before any C is printed), so an infinite pair went
+            # unseen.  |x| and |-x| are one term (H: 21 of 36, C: fewer).
+            outs = list(dict.fromkeys(sp.Abs(e) for o in f.outputs for e in o.exprs))
+            outs = [e for e in outs if not e.is_number]
+
+            def _of_a_local(e):
+                inner = e.args[0] if isinstance(e, sp.Abs) else e
+                return inner.is_Atom or (-inner).is_Atom
+            if outs and all(_of_a_local(e) for e in outs):
                 # the outputs are locals already: add them up as a tree of locals
                 total = _tree_sum(gr, outs)
                 f.locals = _with(gr, f.locals, total)
             else:
                 total = sp.Add(*outs)
             f.guards.append(Guard("PARAMS_NOT_FINITE", 3,
-                                  sp.Float(1e300) - sp.Abs(total),
+                                  sp.Float(1e300) - total,
                                   "a parameter is NaN, infinite or so large that the result "
                                   "is not finite"))

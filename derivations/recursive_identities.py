@@ -63,6 +63,8 @@ class ExactEvaluator:
                 r = max(ev(a) for a in e.args)
             elif isinstance(e, sp.Min):
                 r = min(ev(a) for a in e.args)
+            elif isinstance(e, sp.Abs):
+                r = abs(ev(e.args[0]))
             else:
                 raise TypeError(f"exact evaluation of {type(e).__name__} is not supported")
             memo[e] = r

@@ -20,9 +20,11 @@ sentinel, and the invariant is asserted:
 
 Examples are bounded: 60 per function with CI set, 200 locally; HAPGEN_HYPOTHESIS_EXAMPLES
 overrides.  They are derandomized (the same examples on every machine, so that a first run
-is not red by chance); HAPGEN_HYPOTHESIS_RANDOM=1 explores new ones, and has found an
-overflow not yet guarded: puma560 coriolis at |qd| ~ 1e104 with a parameter ~ 1e103
-returns status OK with infinite entries (issue 13).  The second half checks
+is not red by chance); HAPGEN_HYPOTHESIS_RANDOM=1 explores new ones.  Random exploration
+found puma560 coriolis at |qd| ~ 1e104 with a parameter ~ 1e103 returning OK with infinite
+entries: its PARAMS_NOT_FINITE guard summed the outputs, and C's entries x and -x cancelled
+symbolically; the guard now sums |output| (``test_coriolis_overflow_is_refused`` below keeps
+that case).  The second half checks
 that the guards are not over-eager: valid inputs of every guarded function of the torus
 and the dumbbell return OK, and the outputs agree with the existing independent references
 (the torus and dumbbell identity checks, the Newton-Euler dumbbell of
@@ -200,6 +202,39 @@ def test_the_drawing_reaches_ok_and_refusals(libs):
                 seen.add(check_promise(ev, f, *case) == 0)
             prop()
             assert seen == {True, False}, (model, f.name, seen)
+
+
+ROBOTS = [m for m in MODELS if "coriolis" in {f.name for f in SPECS[m].functions}]
+
+
+@pytest.mark.parametrize("model", ROBOTS)
+def test_coriolis_overflow_is_refused(libs, model):
+    """The case random exploration found (puma560 coriolis, qd_1 = -7e104, r_3_x = -2e103:
+    OK with infinite entries), and its neighbours on every robot: huge joint rates with one
+    huge parameter overflow products inside C(q, qd), whose entries come in pairs x, -x.
+    Every velocity-dependent function keeps the promise at every such point."""
+    ev, spec = libs[model], SPECS[model]
+    statuses = set()
+    for name in ("coriolis", "coriolis_vector", "inertia_dot", "inverse_dynamics"):
+        f = spec.function(name)
+        read = [p.name for p in params_used(f, spec.params)]
+        for speed in (7e104, 1e120, 1e145):
+            for scale in (1e100, 1e103, 1e150):
+                for pname in read:
+                    params = {p.name: float(p.default) for p in spec.params}
+                    params[pname] = -scale * (params[pname] or 1.0)
+                    inputs = _valid_inputs(f, np.random.default_rng(7))
+                    inputs[1][0] = -speed
+                    statuses.add(check_promise(ev, f, inputs, params))
+    if params_used(spec.function("coriolis"), spec.params):   # folded: numbers, no overflow
+        assert 3 in statuses, "no point overflowed: the test does not reach the guard"
+    if model == "puma560":
+        f = spec.function("coriolis")
+        params = {p.name: float(p.default) for p in spec.params}
+        params["r_3_x"] = -2.0e103
+        inputs = [np.full(6, 0.3), np.full(6, 0.1)]
+        inputs[1][0] = -7.0e104
+        assert check_promise(ev, f, inputs, params) == 3
 
 
 # -- the cases the issue names, one by one ---------------------------------------------
