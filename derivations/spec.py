@@ -37,15 +37,50 @@ from typing import Sequence
 import sympy as sp
 from sympy.printing.repr import ReprPrinter
 
-SPEC_FORMAT = 1
-# Expressions are stored as srepr text; unordered printing is ~6x faster than sorting the
-# terms and still deterministic (sympy keeps the arguments of Add and Mul in a canonical
-# order; tests/test_generation.py checks byte-identical output across hash seeds).
-_REPR = ReprPrinter({"order": "none"})
+SPEC_FORMAT = 2
+# Expressions are stored as compact constructor text: srepr's tree, with A/M/P for
+# Add/Mul/Pow, a symbol as its bare name (every symbol of a spec is real), an integer as
+# itself and a double-precision Float as F('<shortest repr>').  Read back (A/M/P without
+# re-evaluation), the tree is the one written (tests/test_generation.py checks it on the
+# committed specs), and it is a third of srepr's size (format 1).
+# Unordered printing is ~6x faster than sorting the terms and still deterministic (sympy
+# keeps the arguments of Add and Mul in a canonical order; tests/test_generation.py checks
+# byte-identical output across hash seeds).
+
+
+class _CompactPrinter(ReprPrinter):
+    def _print_Symbol(self, e):
+        if not e.is_real or e.name in _NAMESPACE or e.name in "AMPF" or not e.name.isidentifier():
+            raise ValueError(f"spec symbol {e.name!r}: symbols must be real and named by an "
+                             "identifier that is not a sympy name")
+        return e.name
+
+    def _print_Integer(self, e):
+        return str(e.p)
+
+    def _print_Float(self, e):
+        if e._prec == 53:       # a double: its shortest repr reads back to the same bits
+            return f"F('{float(e)!r}')"
+        return super()._print_Float(e)
+
+    def _args(self, e):
+        return ", ".join(self._print(a) for a in e.args)
+
+    def _print_Add(self, e, order=None):
+        return f"A({self._args(e)})"
+
+    def _print_Mul(self, e, order=None):
+        return f"M({self._args(e)})"
+
+    def _print_Pow(self, e):
+        return f"P({self._args(e)})"
+
+
+_PRINTER = _CompactPrinter({"order": "none"})
 
 
 def _srepr(expr) -> str:
-    return _REPR.doprint(expr)
+    return _PRINTER.doprint(expr)
 
 
 @dataclass(frozen=True)
@@ -225,9 +260,26 @@ class ModelSpec:
 _NAMESPACE = {name: getattr(sp, name) for name in dir(sp) if not name.startswith("_")}
 
 
+# Add, Mul and Pow are rebuilt as written: evaluating them again could change the tree (a
+# number times a sum is distributed), and the backends must render the derivation's tree
+_UNEVALUATED = {op: (lambda op: lambda *args: op(*args, evaluate=False))(op)
+                for op in (sp.Add, sp.Mul, sp.Pow)}
+
+
+class _Names(dict):
+    """The parser's names: sympy's constructors, A/M/P/F, and any other name a real Symbol."""
+
+    def __missing__(self, name):
+        symbol = self[name] = sp.Symbol(name, real=True)
+        return symbol
+
+
 def _parse_expr(text: str) -> sp.Expr:
-    # srepr output is a Python expression over sympy constructors only.
-    return eval(text, {"__builtins__": {}}, _NAMESPACE)  # noqa: S307 - our own files
+    # the text is a Python expression over sympy constructors only (our own files)
+    names = _Names(_NAMESPACE, A=_UNEVALUATED[sp.Add], M=_UNEVALUATED[sp.Mul],
+                   P=_UNEVALUATED[sp.Pow],
+                   F=lambda r: sp.Float(float(r), precision=53))   # via the exact double
+    return sp.sympify(eval(text, {"__builtins__": {}}, names))  # noqa: S307
 
 
 def canonical_json(obj) -> str:

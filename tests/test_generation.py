@@ -8,9 +8,11 @@ import sys
 from pathlib import Path
 
 import pytest
+import sympy as sp
 
 from hapgen.codegen import generate
 from hapgen.codegen.paths import GENERATED, ROOT
+from hapgen.derivations.spec import ModelSpec, _parse_expr, _srepr
 
 
 def _copy_project(dest: Path) -> Path:
@@ -58,6 +60,31 @@ def test_committed_generated_code_is_a_fresh_regeneration():
         "generated/ differs from a fresh regeneration (toolchain when committed: "
         f"{manifest['toolchain']}, now: {generate.toolchain_versions()}):\n"
         + "\n".join(map(str, problems)))
+
+
+@pytest.mark.parametrize("model", ["torus", "dumbbell", "puma560"])
+def test_spec_text_reads_back_to_the_tree_it_was_printed_from(model):
+    """The spec's compact expression text (format 2) is exact: read back and printed again,
+    every committed spec gives its own text, byte for byte (so the tree the backends render
+    from is the tree the derivation wrote)."""
+    doc = json.loads((GENERATED / model / f"{model}.spec.json").read_text())
+    assert ModelSpec.from_dict(doc["spec"]).to_dict() == doc["spec"]
+
+
+def test_spec_expression_text_is_exact_on_the_awkward_cases():
+    x, y = sp.Symbol("q_0", real=True), sp.Symbol("m_1", real=True)
+    cases = [sp.Integer(0), sp.Integer(-3), sp.Rational(-2, 7), sp.Float(0.1) + sp.Float(0.2) * x,
+             sp.Float(1e300) - x**2, sp.Float(5e-324) * y, sp.Float("0.1", 30) * x,
+             -sp.cos(x) * sp.Abs(y) / 3, sp.Max(x, y) - sp.Min(x, 2), sp.tanh(x / y) ** -2]
+    for e in cases:
+        text = _srepr(e)
+        back = _parse_expr(text)
+        assert sp.srepr(back) == sp.srepr(e), (e, text)
+    # a double's Float is written as its shortest repr: the same 53 bits come back
+    assert _parse_expr(_srepr(sp.Float(0.1) + sp.Float(0.2) * x)).args[0] == sp.Float(0.1)
+    for bad in (sp.Symbol("beta", real=True), sp.Symbol("M", real=True), sp.Symbol("z")):
+        with pytest.raises(ValueError, match="spec symbol"):
+            _srepr(bad + 1)
 
 
 # one model of each derivation path (closed form, Kane, DH recursion, URDF recursion): the
