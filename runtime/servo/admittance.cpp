@@ -1,6 +1,7 @@
 // The admittance display of the dumbbell; see admittance.hpp.
 #include "admittance.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -19,6 +20,22 @@ static Vec3 log_so3(const Mat3 &R)
     return aa.angle() * aa.axis();
 }
 
+static Mat3 exp_so3(const Vec3 &r)
+{
+    const double angle = r.norm();
+    if (!(angle > 0.0)) return Mat3::Identity();
+    return Eigen::AngleAxisd(angle, r / angle).toRotationMatrix();
+}
+
+// The escape from a fold singularity along the null vector: its speed limit and the
+// acceleration it ramps with (slow enough for the PD to follow without a lunge), and the
+// smallest curvature it acts on: a fold that needs more than half a radian of null motion to
+// reach sigma = dls_eps is not escaped (the wrist's saddle has none at all).
+static constexpr double kEscapeSpeed = 0.5;      // rad/s
+static constexpr double kEscapeAccel = 5.0;      // rad/s^2
+static constexpr double kEscapeReach = 0.5;      // rad
+static constexpr double kCurvatureStep = 1e-4;   // rad, central difference along v
+
 AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
     : puma_(make_puma_model(cfg)), pp_(PUMA560_PARAMS_DEFAULT), kp_(cfg.num("admittance.kp")), kv_(cfg.num("admittance.kv")),
       kc_(cfg.num("admittance.kc")), eps_(cfg.num("admittance.dls_eps")),
@@ -28,7 +45,8 @@ AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
       angle_box_(cfg.num("dumbbell.angle_box")), k_angle_(cfg.num("dumbbell.k_angle_box")),
       d_angle_(cfg.num("dumbbell.d_angle_box")), tau_limit_(vec6(cfg, "robot.torque_limit")),
       q_lower_(vec6(cfg, "robot.joint_lower")), q_upper_(vec6(cfg, "robot.joint_upper")),
-      ft_limit_(vec6(cfg, "ft.limit")), passivity_limit_(cfg.num("safety.passivity_limit")),
+      ft_limit_(vec6(cfg, "ft.limit")), noise_f_(cfg.num("ft.noise_force")),
+      noise_m_(cfg.num("ft.noise_torque")), passivity_limit_(cfg.num("safety.passivity_limit")),
       friction_(cfg, true), torque_monitor_(cfg, tau_limit_)
 {
     dbh_config_default(&dcfg_);
@@ -141,6 +159,83 @@ Vec6 AdmittanceController::pinv_times(const RowMat6 &J, const Vec6 &x, double &s
     return J.transpose() * damped.ldlt().solve(x);
 }
 
+// Proxy ("god object") coupling at a singularity: the dumbbell never runs away from what
+// q_d can follow.  Along the lost left-singular direction u (flange-frame twist, [m; rad])
+// a weight w = 1 - (sigma/eps)^2, the one the damping rises with, of the dumbbell's speed is
+// taken out by an impulse along the constraint normal n (twist . u = n . speeds): the
+// speeds change by -mu M^-1 n, so the kinetic energy changes by -(w - w^2/2) (n.u6)^2 /
+// (n M^-1 n) <= 0 (the passivity observer sees dissipation only); and w of the pose error
+// along u is removed by moving the dumbbell onto q_d's pose (no work with gravity off, 7.1).
+// The user feels the lost direction as the stiff constraint the real arm is there.
+double AdmittanceController::project_unachievable(const Pose &pd, double sigma_min, Vec6 &twist,
+                                                  Vec6 &err)
+{
+    if (!(sigma_min < eps_)) return 0.0;
+    const double w = 1.0 - (sigma_min / eps_) * (sigma_min / eps_);
+    const Vec6 &u = u_min_;
+    const Mat3 R_d = quat_rot(dcfg_, ds_);
+    double rot[9], M[36];
+    Eigen::Map<RowMat3> rot_map(rot);
+    rot_map = R_d;
+    check(dumbbell_rigid_mass_matrix(&dcfg_.model, rot, M), "dumbbell_rigid_mass_matrix",
+          dumbbell_status_message);
+    Vec6 n;                                   // speeds u1-u3: omega in D, u4-u6: v in F
+    n.head<3>() = R_d.transpose() * (pd.R * u.tail<3>());
+    n.tail<3>() = pd.R * u.head<3>();
+    Eigen::Map<Vec6> speeds(ds_.u);
+    const Vec6 Minv_n = Eigen::Map<const RowMat6>(M).ldlt().solve(n);
+    const double k = n.dot(Minv_n);
+    if (k > 0.0) speeds -= (w * n.dot(speeds) / k) * Minv_n;
+    err -= (w * u.dot(err)) * u;
+    const Vec3 x_d = pd.x + pd.R * err.head<3>();
+    const Mat3 R_new = pd.R * exp_so3(err.tail<3>());
+    Eigen::Quaterniond q(R_new);
+    q.normalize();
+    if (q.w() * ds_.quat[0] + q.x() * ds_.quat[1] + q.y() * ds_.quat[2] + q.z() * ds_.quat[3] < 0.0)
+        q.coeffs() = -q.coeffs();
+    for (int i = 0; i < 3; ++i) ds_.pos[i] = x_d[i];
+    ds_.quat[0] = q.w(); ds_.quat[1] = q.x(); ds_.quat[2] = q.y(); ds_.quat[3] = q.z();
+    if (ds_.contacts) {                       // back onto the contact constraints
+        dbh_info info;
+        check(dbh_settle(&dcfg_, &ds_, &info), "dbh_settle", dbh_status_message);
+    }
+    twist.head<3>() = pd.R.transpose() * Vec3(ds_.u[3], ds_.u[4], ds_.u[5]);
+    twist.tail<3>() = pd.R.transpose() * (R_new * Vec3(ds_.u[0], ds_.u[1], ds_.u[2]));
+    return w;
+}
+
+// The slow escape from a fold (shoulder, elbow): there the pose along u is x_u(s) = x_u(0) +
+// kappa s^2 / 2 along the null vector v (J v = sigma u), whichever way s goes; while the user
+// pushes along u (the generalized force u . wrench beyond three times the transducer's noise
+// on u) towards the side kappa opens to, q_d moves along v at a speed that ramps up (bounded
+// acceleration) to kEscapeSpeed w, so the lost direction becomes achievable and the proxy and
+// the damping blend back out as sigma grows.  Pushed towards the side the fold closes (out of
+// reach) or at a saddle (kappa ~ 0: the wrist), it does not move.
+Vec6 AdmittanceController::escape_rate(const Pose &pd, double sigma_min, double weight,
+                                       const Vec6 &wrench, double dt)
+{
+    double target = 0.0;
+    if (sigma_min < eps_) {
+        const Eigen::SelfAdjointEigenSolver<Mat6> es(pd.J.transpose() * pd.J);
+        Vec6 v = es.eigenvectors().col(0);
+        if (v.dot(v_null_) < 0.0) v = -v;     // continuous from sample to sample
+        v_null_ = v;
+        const Vec6 &u = u_min_;
+        const double push = u.dot(wrench);
+        const double threshold = 3.0 * std::hypot(noise_f_ * u.head<3>().norm(),
+                                                  noise_m_ * u.tail<3>().norm()) + 1e-9;
+        const double h = kCurvatureStep;
+        const double kappa = u.dot(pose(*puma_, pp_, q_d_ + h * v).J * v -
+                                   pose(*puma_, pp_, q_d_ - h * v).J * v) / (2.0 * h);
+        const bool pushing = std::fabs(push) > (escape_speed_ > 0.0 ? 0.5 : 1.0) * threshold;
+        if (pushing && kappa * push > 0.0 && std::fabs(kappa) > eps_ / kEscapeReach)
+            target = weight * kEscapeSpeed;
+    }
+    const double dv = kEscapeAccel * dt;
+    escape_speed_ = std::max(0.0, escape_speed_ + std::clamp(target - escape_speed_, -dv, dv));
+    return escape_sign_ * escape_speed_ * v_null_;
+}
+
 void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOutput &out)
 {
     out.stop = false;
@@ -200,17 +295,28 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     if (st != DBH_OK) return stop(std::string("dumbbell: ") + dbh_status_message(st));
 
     // -- desired flange motion = the dumbbell's (4.2)-(4.5), drift corrected --
-    const Vec3 x_d(ds_.pos[0], ds_.pos[1], ds_.pos[2]);
-    const Mat3 R_d = quat_rot(dcfg_, ds_);
+    const Vec3 x_d0(ds_.pos[0], ds_.pos[1], ds_.pos[2]);
+    const Mat3 R_d0_step = quat_rot(dcfg_, ds_);
     const Pose pd = pose(*puma_, pp_, q_d_);
     Vec6 twist;                                          // flange frame of q_d
     twist.head<3>() = pd.R.transpose() * Vec3(ds_.u[3], ds_.u[4], ds_.u[5]);
-    twist.tail<3>() = pd.R.transpose() * (R_d * Vec3(ds_.u[0], ds_.u[1], ds_.u[2]));
+    twist.tail<3>() = pd.R.transpose() * (R_d0_step * Vec3(ds_.u[0], ds_.u[1], ds_.u[2]));
     Vec6 err;                                            // pose error of q_d, flange frame
-    err.head<3>() = pd.R.transpose() * (x_d - pd.x);
-    err.tail<3>() = log_so3(pd.R.transpose() * R_d);
+    err.head<3>() = pd.R.transpose() * (x_d0 - pd.x);
+    err.tail<3>() = log_so3(pd.R.transpose() * R_d0_step);
     double sigma_min = 0.0;
-    const Vec6 qd_d = pinv_times(pd.J, twist + kc_ * err, sigma_min);
+    Vec6 qd_d = pinv_times(pd.J, twist + kc_ * err, sigma_min);
+    Vec6 wrench;                                         // on the dumbbell, flange frame
+    wrench.head<3>() = pd.R.transpose() * force;
+    wrench.tail<3>() = pd.R.transpose() * moment_base;
+    const double weight = project_unachievable(pd, sigma_min, twist, err);
+    if (weight > 0.0) {
+        double sigma_again = 0.0;
+        qd_d = pinv_times(pd.J, twist + kc_ * err, sigma_again);
+    }
+    qd_d += escape_rate(pd, sigma_min, weight, wrench, dt);
+    const Vec3 x_d(ds_.pos[0], ds_.pos[1], ds_.pos[2]);   // after the projection
+    const Mat3 R_d = quat_rot(dcfg_, ds_);
     // an impact jumps the dumbbell's velocity: no robot can follow a step in velocity, so
     // its (infinite) acceleration is left out of the feed-forward and the PD takes it up
     const Vec6 qdd_d = info.impacts ? Vec6::Zero().eval() : Vec6((qd_d - qd_d_) / dt);
