@@ -29,12 +29,16 @@ static Mat3 exp_so3(const Vec3 &r)
 
 // The escape from a fold singularity along the null vector: its speed limit and the
 // acceleration it ramps with (slow enough for the PD to follow without a lunge), and the
-// smallest curvature it acts on: a fold that needs more than half a radian of null motion to
-// reach sigma = dls_eps is not escaped (the wrist's saddle has none at all).
+// smallest curvature it acts on (the wrist's saddle has none at all: moving q4 against q6
+// at q5 = 0 does not move the flange).
 static constexpr double kEscapeSpeed = 0.5;      // rad/s
-static constexpr double kEscapeAccel = 5.0;      // rad/s^2
-static constexpr double kEscapeReach = 0.5;      // rad
+static constexpr double kEscapeAccel = 2.0;      // rad/s^2
+static constexpr double kNullAccel = 2.0;        // rad/s^2, any motion along v at sigma = 0
+static constexpr double kNullSpeed = 0.5;        // rad/s, any motion along v at sigma = 0
+static constexpr double kMinCurvature = 1e-3;    // m/rad^2 (or rad/rad^2)
 static constexpr double kCurvatureStep = 1e-4;   // rad, central difference along v
+// The dumbbell's largest lead on q_d along the lost direction at a singularity [m or rad].
+static constexpr double kProxyLag = 2e-3;
 
 AdmittanceController::AdmittanceController(const Config &cfg, const Vec6 &q0)
     : puma_(make_puma_model(cfg)), pp_(PUMA560_PARAMS_DEFAULT), kp_(cfg.num("admittance.kp")), kv_(cfg.num("admittance.kv")),
@@ -161,32 +165,51 @@ Vec6 AdmittanceController::pinv_times(const RowMat6 &J, const Vec6 &x, double &s
 
 // Proxy ("god object") coupling at a singularity: the dumbbell never runs away from what
 // q_d can follow.  Along the lost left-singular direction u (flange-frame twist, [m; rad])
-// a weight w = 1 - (sigma/eps)^2, the one the damping rises with, of the dumbbell's speed is
-// taken out by an impulse along the constraint normal n (twist . u = n . speeds): the
-// speeds change by -mu M^-1 n, so the kinetic energy changes by -(w - w^2/2) (n.u6)^2 /
-// (n M^-1 n) <= 0 (the passivity observer sees dissipation only); and w of the pose error
-// along u is removed by moving the dumbbell onto q_d's pose (no work with gravity off, 7.1).
-// The user feels the lost direction as the stiff constraint the real arm is there.
-double AdmittanceController::project_unachievable(const Pose &pd, double sigma_min, Vec6 &twist,
-                                                  Vec6 &err)
+// the dumbbell may lead q_d's pose by at most kProxyLag / w, w = 1 - (sigma/eps)^2 the weight
+// the damping rises with (no bound far from the singularity, kProxyLag at it): beyond, it is
+// put back on the bound (no work with gravity off, 7.1) and its speed away from q_d along u
+// is taken out, along u only (an impulse along M^-1 u would turn a mixed [m; rad] u into a
+// jump of the angular speed, which the wrist would follow) as far as that only removes
+// kinetic energy, the rest by an impulse along the constraint normal n (twist . u = n .
+// speeds), which always does: the passivity observer sees dissipation, never generation.  The user feels the lost direction as the
+// stiff constraint the real arm is there; the lag it leaves, times kc, is what the DLS turns
+// into joint rates as sigma grows (kc kProxyLag / (2 dls_lambda) ~ 1 rad/s at most: no lunge).
+double AdmittanceController::project_unachievable(const Pose &pd, double sigma_min,
+                                                  const Vec6 &qd_d, Vec6 &twist, Vec6 &err)
 {
+    proxy_impulse_ = false;
     if (!(sigma_min < eps_)) return 0.0;
     const double w = 1.0 - (sigma_min / eps_) * (sigma_min / eps_);
     const Vec6 &u = u_min_;
+    const double lead = u.dot(err), bound = kProxyLag / w;
+    if (!(std::fabs(lead) > bound)) return w;
+    const double side = lead > 0.0 ? 1.0 : -1.0;
     const Mat3 R_d = quat_rot(dcfg_, ds_);
-    double rot[9], M[36];
-    Eigen::Map<RowMat3> rot_map(rot);
-    rot_map = R_d;
-    check(dumbbell_rigid_mass_matrix(&dcfg_.model, rot, M), "dumbbell_rigid_mass_matrix",
-          dumbbell_status_message);
-    Vec6 n;                                   // speeds u1-u3: omega in D, u4-u6: v in F
-    n.head<3>() = R_d.transpose() * (pd.R * u.tail<3>());
-    n.tail<3>() = pd.R * u.head<3>();
-    Eigen::Map<Vec6> speeds(ds_.u);
-    const Vec6 Minv_n = Eigen::Map<const RowMat6>(M).ldlt().solve(n);
-    const double k = n.dot(Minv_n);
-    if (k > 0.0) speeds -= (w * n.dot(speeds) / k) * Minv_n;
-    err -= (w * u.dot(err)) * u;
+    const double away = side * (u.dot(twist) - u.dot(pd.J * qd_d));   // relative speed along u
+    if (away > 0.0) {
+        double rot[9], M[36];
+        Eigen::Map<RowMat3> rot_map(rot);
+        rot_map = R_d;
+        check(dumbbell_rigid_mass_matrix(&dcfg_.model, rot, M), "dumbbell_rigid_mass_matrix",
+              dumbbell_status_message);
+        Vec6 n;                               // speeds u1-u3: omega in D, u4-u6: v in F
+        n.head<3>() = R_d.transpose() * (pd.R * u.tail<3>());
+        n.tail<3>() = pd.R * u.head<3>();     // twist = T speeds, T orthogonal: u along n
+        Eigen::Map<Vec6> speeds(ds_.u);
+        const Eigen::Map<const RowMat6> Mm(M);
+        const double delta = side * away, p = n.dot(Mm * speeds), k = n.dot(Mm * n);
+        // the change -beta delta n takes out kinetic energy, -beta delta p + beta^2 delta^2
+        // k / 2 <= 0, for beta <= 2 p / (delta k): all of it where that allows
+        const double beta = delta * p > 0.0 && k > 0.0 ? std::min(1.0, 2.0 * p / (delta * k)) : 0.0;
+        speeds -= (beta * delta) * n;
+        // the rest by an impulse along the constraint normal, -mu M^-1 n, which always only
+        // removes kinetic energy: -(rest)^2 / (2 n M^-1 n)
+        const Vec6 Minv_n = Mm.ldlt().solve(n);
+        const double rest = (1.0 - beta) * delta, kinv = n.dot(Minv_n);
+        if (rest != 0.0 && kinv > 0.0) speeds -= (rest / kinv) * Minv_n;
+        proxy_impulse_ = true;
+    }
+    err -= (lead - side * bound) * u;
     const Vec3 x_d = pd.x + pd.R * err.head<3>();
     const Mat3 R_new = pd.R * exp_so3(err.tail<3>());
     Eigen::Quaterniond q(R_new);
@@ -228,7 +251,7 @@ Vec6 AdmittanceController::escape_rate(const Pose &pd, double sigma_min, double 
         const double kappa = u.dot(pose(*puma_, pp_, q_d_ + h * v).J * v -
                                    pose(*puma_, pp_, q_d_ - h * v).J * v) / (2.0 * h);
         const bool pushing = std::fabs(push) > (escape_speed_ > 0.0 ? 0.5 : 1.0) * threshold;
-        if (pushing && kappa * push > 0.0 && std::fabs(kappa) > eps_ / kEscapeReach)
+        if (pushing && kappa * push > 0.0 && std::fabs(kappa) > kMinCurvature)
             target = weight * kEscapeSpeed;
     }
     const double dv = kEscapeAccel * dt;
@@ -309,17 +332,29 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
     Vec6 wrench;                                         // on the dumbbell, flange frame
     wrench.head<3>() = pd.R.transpose() * force;
     wrench.tail<3>() = pd.R.transpose() * moment_base;
-    const double weight = project_unachievable(pd, sigma_min, twist, err);
+    const double weight = project_unachievable(pd, sigma_min, qd_d, twist, err);
     if (weight > 0.0) {
         double sigma_again = 0.0;
         qd_d = pinv_times(pd.J, twist + kc_ * err, sigma_again);
     }
     qd_d += escape_rate(pd, sigma_min, weight, wrench, dt);
+    if (weight > 0.0) {
+        // along the null vector the task rate is sigma times the joint rate: the DLS asks for
+        // fast joint motion there for little task motion; its speed and acceleration are
+        // bounded (kNullSpeed / w, kNullAccel / w), and what q_d does not follow the proxy
+        // holds back next sample
+        const double c = v_null_.dot(qd_d), c_prev = v_null_.dot(qd_d_);
+        const double dc = kNullAccel / weight * dt, c_max = kNullSpeed / weight;
+        const double c_new = std::clamp(c_prev + std::clamp(c - c_prev, -dc, dc), -c_max, c_max);
+        qd_d += (c_new - c) * v_null_;
+    }
     const Vec3 x_d(ds_.pos[0], ds_.pos[1], ds_.pos[2]);   // after the projection
     const Mat3 R_d = quat_rot(dcfg_, ds_);
-    // an impact jumps the dumbbell's velocity: no robot can follow a step in velocity, so
-    // its (infinite) acceleration is left out of the feed-forward and the PD takes it up
-    const Vec6 qdd_d = info.impacts ? Vec6::Zero().eval() : Vec6((qd_d - qd_d_) / dt);
+    // an impact (or the proxy's impulse) jumps the dumbbell's velocity: no robot can follow a
+    // step in velocity, so its (infinite) acceleration is left out of the feed-forward and the
+    // PD takes it up
+    const Vec6 qdd_d = info.impacts || proxy_impulse_ ? Vec6::Zero().eval()
+                                                      : Vec6((qd_d - qd_d_) / dt);
     q_d_ += qd_d * dt;
     qd_d_ = qd_d;
 

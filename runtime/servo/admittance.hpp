@@ -41,10 +41,11 @@ public:
 
 private:
     Vec6 pinv_times(const RowMat6 &J, const Vec6 &x, double &sigma_min);
-    // the proxy coupling at a singularity: the part of the dumbbell's motion along the lost
-    // direction u_min_ that q_d cannot follow is taken out of the dumbbell (velocity by a
-    // constraint impulse, pose clamped to q_d's); returns the weight (0 when sigma >= eps)
-    double project_unachievable(const Pose &pd, double sigma_min, Vec6 &twist, Vec6 &err);
+    // the proxy coupling at a singularity: the dumbbell's lead on q_d along the lost direction
+    // u_min_ is bounded (pose put back, speed away taken out by a constraint impulse); twist
+    // and err are those of the projected dumbbell; returns the weight (0 when sigma >= eps)
+    double project_unachievable(const Pose &pd, double sigma_min, const Vec6 &qd_d,
+                                Vec6 &twist, Vec6 &err);
     // the slow escape along the null vector while the user pushes towards the reachable
     // side of a fold; returns the joint rate [rad/s] it adds to qd_d
     Vec6 escape_rate(const Pose &pd, double sigma_min, double weight, const Vec6 &wrench,
@@ -52,6 +53,7 @@ private:
     Vec6 u_min_ = Vec6::Zero();               // last sample's left singular vector of sigma_min
     Vec6 v_null_ = Vec6::Zero();              // last sample's right singular vector of sigma_min
     double escape_speed_ = 0.0;               // [rad/s] along +-v_null_, >= 0
+    bool proxy_impulse_ = false;              // this sample's projection changed the speeds
     double escape_sign_ = 1.0;                // which branch of the fold the escape takes
     std::unique_ptr<PumaModel> puma_;         // backend.puma560
     puma560_params pp_;
