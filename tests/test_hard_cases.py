@@ -13,8 +13,8 @@ Never against the code under test itself.
 | PUMA wrist q5 = 0; elbow folded 1.6178 / stretched -1.5238 rad; shoulder q2 = -2.5585 at q3 = 0.45 | J_r = numpy reference (1e-13) and finite differences (1e-9); SVD sigma_min < 1e-14, one direction lost, sigma_min linear in the distance | 2.2e-16; sigma_min <= 1.2e-16, sigma_5 >= 0.037 |
 | elbow found by minimising sigma_min (q2 = -1) | the closed form 1.6178 rad (1e-7): the folded arm, also 4e-4 from the shoulder singularity | |
 | PUMA dynamics at those poses | inverse / forward dynamics = numpy RNEA (1e-10 / 1e-9); H: lambda_min > 0.1, cond < 100 | 1.9e-15 / 1.5e-15; 0.171, 32 |
-| admittance display started exactly at a singularity | bounded or safe stop, torques within limits; target out of reach: e_pos <= distance outside + 5 mm, torques < 50 % | e_pos - outside <= 2e-6 m |
-| ... pushed along the lost direction into reach | graceful: e_pos < 1 cm, torques < 50 % | XFAIL: 3.5-11 cm, then a lunge with 4-6 torques saturated |
+| admittance display started exactly at a singularity | bounded or safe stop, torques within limits; target out of reach (a free dumbbell would go 12 cm in): held on the boundary, <= 3 mm inside, e_pos <= 5 mm, torques < 50 % | 2.0 mm inside, e_pos 2.4 mm, torques <= 22 % |
+| ... pushed along the lost direction into reach | graceful: e_pos < 1 cm, torques < 50 % | e_pos <= 2.8 mm, torques <= 29 % (was 3.5-11 cm, then a lunge with 4-6 torques saturated) |
 | friction at qd = 0, +-1e-12, +-1e-6 | f(0) = 0; tanh law (1e-14 rel); odd; Lipschitz | 1.5e-16 |
 | robot at rest, gravity + friction compensated | bounded: qd < 1e-2 rad/s, e < 1 mm, V / 100 | 2.5e-3 rad/s, 0.5 mm, V / 166 |
 | ... default 1e-5 rad encoder | no chatter (< 1 N m per sample) | XFAIL: 11 N m jumps (exact encoder: 0.02) |
@@ -392,40 +392,55 @@ def workspace_excess(d):
     return np.maximum(0.0, D3 - np.hypot(d["xdm"], d["ydm"]))
 
 
+def free_dumbbell_inward(d, mass=10.0, dt=1e-3):
+    """How far a free dumbbell (m_D + m_w1 + m_w2 = 10 kg, the defaults) would have moved
+    towards the joint-1 axis under the logged user force, from the start: the double integral
+    of the force's component along the inward radius of the start position, over the mass."""
+    r0 = np.array([d["xdm"][0], d["ydm"][0]])
+    inward = -r0 / np.linalg.norm(r0)
+    force = d["Fu_xN"] * inward[0] + d["Fu_yN"] * inward[1]
+    return np.cumsum(np.cumsum(force) / mass * dt) * dt
+
+
 @pytest.mark.parametrize("name", list(ADM_SINGULAR))
 def test_admittance_display_started_at_a_singularity_stays_bounded(admittance_at_singularities,
                                                                    name):
     """Case: the admittance display (DLS inverse, computed torque) started exactly on the
     wrist, folded-elbow or shoulder singularity and pushed along the lost direction.
     Expected: bounded or a safe stop - finite log, torques within their limits, sigma_min
-    logged ~0 at the start (< 1e-10: detected); where the push takes the dumbbell into the
-    cylinder of radius d3 round the joint-1 axis that the flange cannot enter, the handle
-    waits on the boundary: e_pos <= the dumbbell's distance inside it + 5 mm, with torques
-    below 50 % of their limits; otherwise the handle is back on the dumbbell (< 5 mm) at the
-    end.  Why: a singular J_r must not turn into unbounded joint rates or NaN torques."""
+    logged ~0 at the start (< 1e-10: detected); where the push would take the dumbbell into
+    the cylinder of radius d3 round the joint-1 axis that the flange cannot enter (a free
+    dumbbell under the logged user force would go more than 5 cm in), the display's proxy
+    holds the dumbbell on the boundary: at most 3 mm inside (its lead on the arm along the
+    lost direction is bounded by 2 mm), e_pos <= its distance inside + 5 mm, torques below
+    50 % of their limits; otherwise the handle is back on the dumbbell (< 5 mm) at the end.
+    Why: a singular J_r must not turn into unbounded joint rates or NaN torques, and the
+    user should feel the workspace boundary as the wall it is."""
     p, s, d = admittance_at_singularities[name]
     unreachable = ADM_SINGULAR[name][3]
     assert_bounded_or_safe_stop(p, s, d)
     assert d["sigma_min1"][:5].min() < 1e-10
     if unreachable:
+        assert free_dumbbell_inward(d).max() > 0.05        # the push really aims out of reach
+        assert workspace_excess(d).max() <= 0.003           # ... and the proxy holds it back
         assert (d["e_posm"] <= workspace_excess(d) + 0.005).all()
-        assert workspace_excess(d).max() > 0.05              # it really went out of reach
         assert (np.abs(torques(d)).max(axis=0) < 0.5 * LIMITS).all()
     elif p.returncode == 0:
         assert d["e_posm"][-1] < 0.005 and d["e_rotrad"][-1] < 0.01
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "BUG (runtime/servo/admittance.cpp, pinv_times): at an exact singularity the DLS gain "
-    "along the lost direction is 0, so q_d does not move; the error builds up (3.5-11 cm) "
-    "until q_d leaves the singular set and the robot lunges after it with four to six of "
-    "the torques at their limits for ~0.1 s"))
 @pytest.mark.parametrize("name", [n for n, c in ADM_SINGULAR.items() if not c[3]])
 def test_admittance_display_leaves_a_singularity_gracefully(admittance_at_singularities, name):
     """Case: as above, pushed along the lost direction into reachable space.  Expected:
     graceful degradation as near (not at) the singularities (tests/test_admittance.py): the
-    error stays within 1 cm and the torques below 50 % of their limits.  Why: the user holds
-    the handle; a saturated lunge of the arm is what a haptic display must never do."""
+    error stays within 1 cm and the torques below 50 % of their limits.  What the display
+    does (runtime/servo/admittance.cpp): the dumbbell's lead on q_d along the lost direction
+    is bounded (a proxy: the user feels a stiff constraint), joint motion along the null
+    vector is speed- and acceleration-limited, and at a fold (elbow, shoulder) q_d escapes
+    slowly along the null vector to the side the user pushes towards.  Before, the error
+    built up to 3.5-11 cm at q_d's standstill and the arm lunged after it with four to six
+    torques saturated.  Why: the user holds the handle; a saturated lunge of the arm is what
+    a haptic display must never do."""
     p, s, d = admittance_at_singularities[name]
     e_max = d["e_posm"].max()
     fraction = (np.abs(torques(d)).max(axis=0) / LIMITS).round(2)
