@@ -141,8 +141,14 @@ def expand_function(spec: ModelSpec, function: str, basis: Basis,
         memo[e] = r
         return r
 
+    # only the locals the outputs need: the guards' (sums of |output|) are not polynomials
+    needed = set().union(*(e.free_symbols for o in f.outputs for e in o.exprs))
+    for name, e in reversed(f.locals):
+        if name in needed:
+            needed |= e.free_symbols
     for name, e in f.locals:
-        env[name] = conv(e)
+        if name in needed:
+            env[name] = conv(e)
     return [conv(e) for o in f.outputs for e in o.exprs]
 
 
