@@ -3,7 +3,7 @@
 #     find_package(hapgen REQUIRED)
 #     target_link_libraries(app PRIVATE hapgen::torus)
 # Per model M: hapgen::M (our generated C) and hapgen::M_casadi (CasADi's C).
-cmake_minimum_required(VERSION 3.16)
+cmake_minimum_required(VERSION 3.18)   # file(ARCHIVE_EXTRACT)
 project(hapgen VERSION 0.1.0 LANGUAGES C CXX)
 
 option(BUILD_SHARED_LIBS "Build shared libraries (the Python handle needs them)" ON)
@@ -16,10 +16,37 @@ include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 include(${CMAKE_CURRENT_SOURCE_DIR}/generated/models.cmake)
 
+# The saved CasADi Functions: generated/ holds one archive per model (their serialisation
+# is opaque and compresses ~13x); expanded here into <build>/casadi/<model>/ at configure
+# time, and again whenever the archive changes (a configure dependency: `cmake --build`
+# re-runs the configure step).  archive.sha256 records which archive the files came from
+# (the Python readers, codegen/casadi_archive.py, use them only if it matches).
+set(HAPGEN_CASADI_DIR ${CMAKE_CURRENT_BINARY_DIR}/casadi)
+function(hapgen_expand_casadi_archive model archive)
+  set(dest ${HAPGEN_CASADI_DIR}/${model})
+  if(NOT EXISTS ${archive})
+    message(WARNING "${archive} is missing (run `hapgen regenerate`): the \"casadi\" "
+      "backend cannot load ${model}'s Functions")
+    return()
+  endif()
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${archive})
+  file(SHA256 ${archive} digest)
+  set(expanded "")
+  if(EXISTS ${dest}/archive.sha256)
+    file(READ ${dest}/archive.sha256 expanded)
+  endif()
+  if(NOT expanded STREQUAL digest)
+    file(REMOVE_RECURSE ${dest})
+    file(ARCHIVE_EXTRACT INPUT ${archive} DESTINATION ${dest})
+    file(WRITE ${dest}/archive.sha256 ${digest})
+  endif()
+endfunction()
+
 find_library(MATH_LIBRARY m)
 set(HAPGEN_TARGETS)
 foreach(model IN LISTS HAPGEN_MODELS)
   set(dir ${CMAKE_CURRENT_SOURCE_DIR}/generated/${model})
+  hapgen_expand_casadi_archive(${model} ${dir}/casadi/${model}_functions.casadi.tar.gz)
   foreach(variant IN ITEMS "" "_casadi")
     set(target hapgen_${model}${variant})
     if(variant STREQUAL "")
@@ -74,7 +101,8 @@ endif()
 # `hapgen run SCENE` builds only this target, so only the models it links.
 find_package(Eigen3 3.3 QUIET NO_MODULE)
 # The loop's model backends (runtime/servo/backends.hpp): our C, CasADi's generated C
-# (always built) and the saved .casadi Functions through CasADi's C++ library, which the
+# (always built) and the saved .casadi Functions (expanded into <build>/casadi/<model>
+# above) through CasADi's C++ library, which the
 # casadi wheel ships (libcasadi.so, include/, cmake/casadi-config.cmake): found from the
 # installed Python package unless casadi_DIR is given.  Without it the servo still builds,
 # and a scene asking for backend "casadi" fails naming what is missing.
@@ -107,8 +135,7 @@ function(hapgen_loop_executable target)
   target_link_libraries(${target} PRIVATE hapgen::puma560 hapgen::torus
     hapgen::puma560_casadi hapgen::torus_casadi Eigen3::Eigen)
   target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/servo_generated)
-  target_compile_definitions(${target} PRIVATE
-    HAPGEN_GENERATED_DIR="${CMAKE_CURRENT_SOURCE_DIR}/generated")
+  target_compile_definitions(${target} PRIVATE HAPGEN_CASADI_DIR="${HAPGEN_CASADI_DIR}")
   if(casadi_FOUND)
     target_sources(${target} PRIVATE runtime/servo/backends_casadi.cpp)
     target_link_libraries(${target} PRIVATE casadi::casadi)

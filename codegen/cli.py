@@ -147,10 +147,8 @@ def cmd_bench(args) -> int:
     from hapgen.codegen.reports import write_json
     import subprocess
 
-    import casadi as ca
-
     from hapgen.codegen import handle
-    from hapgen.codegen.paths import BUILD, GENERATED
+    from hapgen.codegen.paths import BUILD
 
     # only the requested models' targets (the URDF models' builds are large)
     handle.build(targets=[t for m in args.model for t in (f"hapgen_{m}", f"hapgen_{m}_casadi",
@@ -168,7 +166,7 @@ def cmd_bench(args) -> int:
         rows = [json.loads(line) for line in run.stdout.splitlines() if line.strip()]
         ours_ops.update({(model, r["function"]): r["ours_ops"] for r in rows})
         for r in rows:
-            fn = ca.Function.load(str(GENERATED / model / "casadi" / f"{model}_{r['function']}_ca.casadi"))
+            fn = handle.casadi_function(model, r["function"], BUILD)
             r["casadi_instructions"] = int(fn.n_instructions())
             if r["status"]:
                 lines.append(f"| {model} | {r['function']} | input refused by a guard (status "

@@ -8,7 +8,8 @@ Backends:
 * ``ReferenceEvaluator`` - the spec's expressions in mpmath at 50 digits (slow, the
   high-precision reference);
 * ``CEvaluator``       - our compiled generated C, through ctypes;
-* ``CasadiEvaluator``  - the saved CasADi Functions (``Function.load``) or CasADi's
+* ``CasadiEvaluator``  - the saved CasADi Functions (``Function.load``, from the model's
+  archive or the build's expansion of it, ``casadi_archive``) or CasADi's
   generated C compiled into a shared library (``casadi.external``).
 """
 from __future__ import annotations
@@ -19,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
+from hapgen.codegen import casadi_archive
+from hapgen.codegen.paths import BUILD
 from hapgen.derivations.spec import ModelSpec, input_symbols, param_symbols
 # the spec's own numeric evaluation is in derivations/ (its identity checks use it);
 # re-exported here with the compiled backends, which extend its base class
@@ -92,26 +95,31 @@ class CEvaluator(_Base):
 
 
 class CasadiEvaluator(_Base):
-    """CasADi Functions: ``route='load'`` reads the saved .casadi files; ``route='c'``
-    calls CasADi's generated C compiled into ``library`` via ``casadi.external``."""
+    """CasADi Functions: ``route='load'`` reads the saved Functions, from ``casadi_dir`` (a
+    directory of loose ``<model>_<f>_ca.casadi`` files) if given, else the model's archive
+    as :mod:`hapgen.codegen.casadi_archive` finds it (the expansion in ``build_dir``, or
+    ``generated/``); ``route='c'`` calls CasADi's generated C compiled into ``library``
+    via ``casadi.external``."""
 
-    def __init__(self, spec: ModelSpec, casadi_dir: Path, route: str = "load",
-                 library: Path | None = None):
+    def __init__(self, spec: ModelSpec, casadi_dir: Path | None = None, route: str = "load",
+                 library: Path | None = None, build_dir: Path = BUILD):
         import casadi as ca
 
         super().__init__(spec)
         self.name = "CasADi Function.load" if route == "load" else "CasADi generated C"
-        self._fns = {}
-        for f in spec.functions:
-            fname = f"{spec.name}_{f.name}_ca"
-            if route == "load":
-                self._fns[f.name] = ca.Function.load(str(Path(casadi_dir) / f"{fname}.casadi"))
-            elif route == "c":
-                if library is None:
-                    raise ValueError("route='c' needs the compiled CasADi library path")
-                self._fns[f.name] = ca.external(fname, str(library))
-            else:
-                raise ValueError(f"route must be 'load' or 'c', got {route!r}")
+        names = [f.name for f in spec.functions]
+        if route == "load" and casadi_dir is None:
+            self._fns = casadi_archive.load_functions(spec.name, names, build_dir)
+        elif route == "load":
+            self._fns = {f: ca.Function.load(str(Path(casadi_dir) /
+                                                 casadi_archive.member_name(spec.name, f)))
+                         for f in names}
+        elif route == "c":
+            if library is None:
+                raise ValueError("route='c' needs the compiled CasADi library path")
+            self._fns = {f: ca.external(f"{spec.name}_{f}_ca", str(library)) for f in names}
+        else:
+            raise ValueError(f"route must be 'load' or 'c', got {route!r}")
 
     def call(self, function: str, *inputs, params=None):
         f = self.spec.function(function)

@@ -27,7 +27,8 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
 from hapgen.derivations.spec import ModelSpec, canonical_json, sha256_text
 
-from hapgen.codegen import GENERATOR, __version__, c_backend, casadi_backend, models
+from hapgen.codegen import (GENERATOR, __version__, c_backend, casadi_archive, casadi_backend,
+                            models)
 from hapgen.codegen.paths import GENERATED, ROOT, TEMPLATES
 
 MANIFEST = "MANIFEST.json"
@@ -84,6 +85,7 @@ class ModelReport:
     spec_hash: str
     seconds: float
     files: list[str]
+    archive_members: dict[str, str]     # sha256 of each saved Function in the archive
 
 
 def _emit_model(entry: models.ModelEntry, out: Path, verify: bool) -> ModelReport:
@@ -116,16 +118,20 @@ def _emit_model(entry: models.ModelEntry, out: Path, verify: bool) -> ModelRepor
     cadir = mdir / "casadi"
     cadir.mkdir()
     functions = casadi_backend.build_functions(spec)
-    for fn in functions:
-        fn.save(str(cadir / f"{fn.name()}.casadi"))
     with tempfile.TemporaryDirectory() as tmp:
+        saved = {}
+        for fn in functions:           # Function.save writes only files
+            fn.save(str(Path(tmp) / f"{fn.name()}.casadi"))
+            saved[f"{fn.name()}.casadi"] = (Path(tmp) / f"{fn.name()}.casadi").read_bytes()
+        casadi_archive.write_archive(casadi_archive.archive_path(entry.name, out), saved)
         base = f"{entry.name}_casadi"
         casadi_backend.generate_c(functions, base, tmp)
         for ext in ("c", "h"):
             body = (Path(tmp) / f"{base}.{ext}").read_text()
             (cadir / f"{base}.{ext}").write_text(provenance(spec_rel, h) + body)
     files = sorted(str(p.relative_to(out)) for p in mdir.rglob("*") if p.is_file())
-    return ModelReport(entry.name, h, time.perf_counter() - t0, files)
+    members = {n: hashlib.sha256(b).hexdigest() for n, b in sorted(saved.items())}
+    return ModelReport(entry.name, h, time.perf_counter() - t0, files, members)
 
 
 def _source_hashes(entry: models.ModelEntry) -> dict:
@@ -159,6 +165,7 @@ def regenerate(names: list[str] | None = None, target: Path = GENERATED,
                 "spec_sha256": report.spec_hash,
                 "sources": _source_hashes(entry),
                 "files": {f: sha256_file(staging / f) for f in report.files},
+                "casadi_archive_members": report.archive_members,
             }
         target.mkdir(parents=True, exist_ok=True)
         for name in names:
@@ -173,7 +180,8 @@ def regenerate(names: list[str] | None = None, target: Path = GENERATED,
         "generator_version": __version__,
         "toolchain": toolchain_versions(),
         "note": "GENERATED FILE - DO NOT EDIT. Written by `hapgen regenerate`; read by "
-                "`hapgen check`. Binary CasADi files (*.casadi) carry their provenance here.",
+                "`hapgen check`. The CasADi Functions' archives (*.casadi.tar.gz) carry "
+                "their provenance here, with the sha256 of each member.",
         "files": {"models.cmake": sha256_file(target / "models.cmake")},
     })
     (target / MANIFEST).write_text(canonical_json(manifest))
@@ -236,6 +244,8 @@ def check(target: Path = GENERATED, deep: bool = False) -> list[Problem]:
         elif sha256_file(path) != digest:
             problems.append(Problem(f"{rel}/{f}", "differs from what was generated "
                                     "(edited by hand?)"))
+    for name, m in sorted(manifest["models"].items()):
+        problems += _archive_problems(target, rel, name, m)
     for path in sorted(p for p in target.rglob("*") if p.is_file()):
         f = str(path.relative_to(target))
         if f not in listed and "__pycache__" not in f:
@@ -247,6 +257,31 @@ def check(target: Path = GENERATED, deep: bool = False) -> list[Problem]:
             for f in sorted(_all_listed_files(_read_manifest(fresh))):
                 if not (target / f).exists() or (fresh / f).read_bytes() != (target / f).read_bytes():
                     problems.append(Problem(f"{rel}/{f}", "differs from a fresh regeneration"))
+    return problems
+
+
+def _archive_problems(target: Path, rel: str, model: str, m: dict) -> list[Problem]:
+    """Members of ``model``'s CasADi archive that are missing, changed or extra against the
+    manifest (the archive's own hash is checked with the other files)."""
+    expected = m.get("casadi_archive_members")
+    archive = casadi_archive.archive_path(model, target)
+    if expected is None or not archive.exists():
+        return []                       # no record, or "listed but missing" already
+    where = f"{rel}/{archive.relative_to(target)}"
+    try:
+        members = casadi_archive.read_members(archive)
+    except casadi_archive.ArchiveError as err:
+        return [Problem(where, str(err).split(": ", 1)[-1])]
+    problems = []
+    for name in sorted(set(expected) | set(members)):
+        if name not in members:
+            problems.append(Problem(f"{where}:{name}", "missing from the archive"))
+        elif name not in expected:
+            problems.append(Problem(f"{where}:{name}", "in the archive but not produced by "
+                                    "the generator"))
+        elif hashlib.sha256(members[name]).hexdigest() != expected[name]:
+            problems.append(Problem(f"{where}:{name}", "differs from what was generated "
+                                    "(edited by hand?)"))
     return problems
 
 

@@ -3,6 +3,7 @@
     >>> from hapgen.codegen import handle
     >>> torus = handle.load("torus")              # builds if needed
     >>> theta, = torus.call("closest_point", [0.1, 0.03, 0.25])
+    >>> frame = handle.casadi_function("torus", "frame")   # a casadi.Function
 
 ``load`` returns a :class:`hapgen.codegen.evaluate.CEvaluator` on the compiled shared
 library, which refuses a library built from a different spec than the one in
@@ -16,7 +17,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from hapgen.codegen import progress
+from hapgen.codegen import casadi_archive, progress
 
 from hapgen.codegen.evaluate import CasadiEvaluator, CEvaluator, SympyEvaluator
 from hapgen.codegen.generate import load_spec
@@ -33,7 +34,7 @@ def build(build_dir: Path = BUILD, build_type: str = "Release", quiet: bool | No
     build_dir = Path(build_dir)
     generator = ["-G", "Ninja"] if shutil.which("ninja") else []
     if not shutil.which("cmake"):
-        raise SystemExit("cmake is not on PATH: install CMake >= 3.16 to build the generated C")
+        raise SystemExit("cmake is not on PATH: install CMake >= 3.18 to build the generated C")
     show = progress.level() >= progress.VERBOSE if quiet is None else not quiet
     if not (build_dir / "CMakeCache.txt").exists():
         with progress.step(f"cmake configure {build_dir}"):
@@ -98,10 +99,16 @@ def evaluators(model: str, build_dir: Path = BUILD, rebuild: bool = True) -> lis
     if rebuild:
         build(build_dir)
     s = spec(model)
-    casadi_dir = GENERATED / model / "casadi"
     return [
         SympyEvaluator(s),
         CEvaluator(s, library(model, "", build_dir)),
-        CasadiEvaluator(s, casadi_dir, "load"),
-        CasadiEvaluator(s, casadi_dir, "c", library(model, "_casadi", build_dir)),
+        CasadiEvaluator(s, route="load", build_dir=build_dir),
+        CasadiEvaluator(s, route="c", library=library(model, "_casadi", build_dir)),
     ]
+
+
+def casadi_function(model: str, function: str, build_dir: Path = BUILD):
+    """The saved CasADi Function ``<model>_<function>_ca`` (a ``casadi.Function``): from
+    the build's expansion of ``generated/<model>/casadi/<model>_functions.casadi.tar.gz``
+    if it is current, else from the archive itself; no build needed."""
+    return casadi_archive.load_function(model, function, build_dir)

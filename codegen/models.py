@@ -10,6 +10,7 @@ COMMON_SOURCES = [
     "codegen/__init__.py",
     "codegen/c_backend.py",
     "codegen/casadi_backend.py",
+    "codegen/casadi_archive.py",
     "codegen/generate.py",
     "codegen/templates/provenance.j2",
     "codegen/templates/model.h.j2",

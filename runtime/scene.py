@@ -89,7 +89,7 @@ def build_servo(build_dir: Path = BUILD, build_type: str = "Release",
     the executable."""
     build_dir = Path(build_dir)
     if not shutil.which("cmake"):
-        raise RunError("cmake is not on PATH: install CMake >= 3.16 to build hapgen_servo")
+        raise RunError("cmake is not on PATH: install CMake >= 3.18 to build hapgen_servo")
     generator = ["-G", "Ninja"] if shutil.which("ninja") else []
     steps = []
     if not (build_dir / "CMakeCache.txt").exists():

@@ -210,7 +210,9 @@ MEANINGS = {
                     "contact constraints, energy, heights and quaternion kinematics), as for "
                     "puma560",
         "casadi_dir": "where the \"casadi\" backend loads <model>_<function>_ca.casadi from "
-                      "(a user's own Functions); empty: generated/<model>/casadi",
+                      "(a user's own Functions); empty: the build's casadi/<model>, which "
+                      "the build expands from generated/<model>/casadi/"
+                      "<model>_functions.casadi.tar.gz",
     },
     "realtime": {
         "sample_timeout": "a sample older than this at its deadline (or none) stops the run "

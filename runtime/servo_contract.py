@@ -102,7 +102,8 @@ DEFAULTS = {
     "realtime.peer_timeout": 0.5,       # s
     "realtime.phase": 0.25,             # of a period, after the sample
     # the model-call seam (runtime/servo/backends.hpp): which implementation of each model
-    # the loop calls; "" = this build's generated/<model>/casadi for the .casadi files
+    # the loop calls; "" = this build's casadi/<model> for the .casadi files (expanded by
+    # CMake from generated/<model>/casadi/<model>_functions.casadi.tar.gz)
     "backend.puma560": "c",             # c | casadi_c | casadi
     "backend.torus": "c",
     "backend.dumbbell": "c",            # the hybrid module's functions (admittance display)

@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from hapgen.codegen.evaluate import CasadiEvaluator, CEvaluator, DomainError, SympyEvaluator, _Base
-from hapgen.codegen.paths import GENERATED, ROOT
+from hapgen.codegen.paths import ROOT
 from hapgen.codegen.bench.peers_bench import TIMING as PEER_TIMING
 from hapgen.codegen.bench.rows import rel_error, row as _row, worst_error as _worst  # noqa: F401
 
@@ -355,11 +355,10 @@ def measure_model(model: str, build_dir: Path, reps: int, points: int, batch: in
     spec = handle.spec(model)
     pvec = np.array([p.default for p in spec.params], float)
     params = {p.name: p.default for p in spec.params}
-    casadi_dir = GENERATED / model / "casadi"
     evs = {"our C": CEvaluator(spec, handle.library(model, "", build_dir)),
-           "CasADi C": CasadiEvaluator(spec, casadi_dir, "c",
-                                       handle.library(model, "_casadi", build_dir)),
-           "CasADi VM": CasadiEvaluator(spec, casadi_dir, "load")}
+           "CasADi C": CasadiEvaluator(spec, route="c",
+                                       library=handle.library(model, "_casadi", build_dir)),
+           "CasADi VM": CasadiEvaluator(spec, route="load", build_dir=build_dir)}
     numpy_ev, ref = SympyEvaluator(spec), Mpmath50(spec, digits)
     rnea = (Rnea(build_rnea(Path(build_dir) / "reference"))
             if model in ROBOT_MODELS else None)

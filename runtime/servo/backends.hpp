@@ -66,7 +66,8 @@ bool backend_available(const std::string &name);
 // backend.torus); throws std::runtime_error naming the key, the backend and what is
 // missing (an unknown name, a build without CasADi's C++ library, an unreadable .casadi
 // file, a function whose sizes are not the model's).  The .casadi files are read from
-// backend.casadi_dir (default: this build's generated/<model>/casadi).
+// backend.casadi_dir (default: this build's casadi/<model>, which CMake expands from
+// generated/<model>/casadi/<model>_functions.casadi.tar.gz).
 std::unique_ptr<PumaModel> make_puma_model(const Config &cfg);
 std::unique_ptr<TorusModel> make_torus_model(const Config &cfg);
 

@@ -20,8 +20,10 @@
 #include <utility>
 #include <vector>
 
-#ifndef HAPGEN_GENERATED_DIR
-#define HAPGEN_GENERATED_DIR "generated"
+// where the build expanded generated/<model>/casadi/<model>_functions.casadi.tar.gz
+// (CMakeLists.txt: <build>/casadi, one directory per model)
+#ifndef HAPGEN_CASADI_DIR
+#define HAPGEN_CASADI_DIR "build/casadi"
 #endif
 
 namespace servo::detail {
@@ -206,7 +208,7 @@ public:
         : model_(model), backend_(backend), generated_(generated)
     {
         dir_ = cfg.str("backend.casadi_dir");
-        if (dir_.empty()) dir_ = std::string(HAPGEN_GENERATED_DIR) + "/" + model + "/casadi";
+        if (dir_.empty()) dir_ = std::string(HAPGEN_CASADI_DIR) + "/" + model;
     }
     // the kernel of <model>_<function>_ca
     std::unique_ptr<Kernel> operator()(const std::string &function) const

@@ -62,7 +62,7 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"admittance.kp", "400"}, {"admittance.kv", "40"}, {"admittance.kc", "50"},
     {"admittance.dls_eps", "0.05"}, {"admittance.dls_lambda", "0.05"},
     // the model-call seam (backends.hpp): c | casadi_c | casadi per model; where the
-    // .casadi Functions are (empty: this build's generated/<model>/casadi)
+    // .casadi Functions are (empty: this build's casadi/<model>, expanded from generated/)
     {"backend.puma560", "c"}, {"backend.torus", "c"}, {"backend.dumbbell", "c"},
     {"backend.casadi_dir", ""},
     {"log_digits", "9"},     // significant digits of the CSV log (9..17)

@@ -3,7 +3,7 @@
 The servo executable can write the inputs of every plant step (``plant_trace``: the held
 torques tau and the flange wrench F_r, 12 doubles per step, exactly as its RK4 sees
 them).  This module replays that trace through the CasADi forward dynamics Function of
-the PUMA (``generated/puma560/casadi/puma560_forward_dynamics_ca.casadi``), from the same
+the PUMA (``puma560_forward_dynamics_ca.casadi``, ``handle.casadi_function``), from the same
 initial state, twice:
 
 - with RK4 at the plant step, the same scheme as ``SimulatedPuma::step_rk4``, as one
@@ -36,6 +36,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from hapgen.codegen import handle
 from hapgen.codegen.paths import GENERATED
 
 N_INPUTS = 12          # tau (6, N m) and F_r (6, N and N m, flange frame) per plant step
@@ -47,8 +48,11 @@ DEFAULT_TOL = 1e-14
 
 
 def _function(name: str, directory: Path | None = None) -> ca.Function:
-    d = Path(directory) if directory else GENERATED / "puma560" / "casadi"
-    return ca.Function.load(str(d / f"puma560_{name}_ca.casadi"))
+    """The PUMA's saved Function ``name``: loose in ``directory`` if given, else ours
+    (the build's expansion of the model's archive, or the archive)."""
+    if directory:
+        return ca.Function.load(str(Path(directory) / f"puma560_{name}_ca.casadi"))
+    return handle.casadi_function("puma560", name)
 
 
 def default_params() -> np.ndarray:
