@@ -18,6 +18,7 @@ import tomllib
 import numpy as np
 import pytest
 
+from hapgen.codegen import casadi_archive
 from hapgen.codegen.paths import BUILD, ROOT
 from hapgen.runtime import backend_compare, scene as scenes
 from hapgen.runtime.studies import cvodes_reference
@@ -255,9 +256,8 @@ def test_a_casadi_users_own_functions_run_the_loop(tmp_path):
     exe = scenes.build_servo()
     mine = tmp_path / "functions"
     mine.mkdir()
-    for model in ("puma560", "torus"):
-        for f in (ROOT / "generated" / model / "casadi").glob("*.casadi"):
-            shutil.copy(f, mine / f.name)
+    for model in ("puma560", "torus"):          # ours, as loose files (from the archives)
+        casadi_archive.extract(model, mine)
     ours = ca.Function.load(str(mine / "torus_frame_ca.casadi"))
     th, p = ca.MX.sym("theta", 2), ca.MX.sym("p", ours.size1_in(1))
     R, guard = ours(th, p)

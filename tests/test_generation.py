@@ -93,9 +93,116 @@ def test_every_generated_file_carries_provenance():
         elif path.suffix == ".json":
             doc = json.loads(path.read_text())
             assert doc["spec_sha256"] == spec_hash and "GENERATED" in doc["note"]
-        else:  # binary CasADi files: provenance in the manifest
-            assert path.suffix == ".casadi"
+        else:  # the CasADi Functions' archive: provenance in the manifest
+            assert path.name == "torus_functions.casadi.tar.gz", f
     assert "GENERATED FILE" in (GENERATED / "models.cmake").read_text()
+
+
+def test_archive_holds_one_function_per_spec_function_as_the_manifest_records():
+    """The archive's members are the spec's functions (one saved Function each, named
+    <model>_<f>_ca.casadi) and hash to what the manifest records; no loose .casadi left."""
+    import hashlib
+    import tarfile
+    manifest = json.loads((GENERATED / "MANIFEST.json").read_text())
+    for model, m in manifest["models"].items():
+        spec = json.loads((GENERATED / model / f"{model}.spec.json").read_text())["spec"]
+        archive = GENERATED / model / "casadi" / f"{model}_functions.casadi.tar.gz"
+        with tarfile.open(archive, "r:gz") as tar:
+            members = {i.name: tar.extractfile(i).read() for i in tar.getmembers()}
+            assert all(i.uid == i.gid == 0 and i.mtime == 0 and not i.uname and not i.gname
+                       for i in tar.getmembers())
+        assert sorted(members) == sorted(f"{model}_{f['name']}_ca.casadi"
+                                         for f in spec["functions"])
+        assert {n: hashlib.sha256(b).hexdigest() for n, b in members.items()} == \
+            m["casadi_archive_members"]
+        assert not list((GENERATED / model).rglob("*.casadi"))
+
+
+def test_archive_bytes_depend_only_on_the_members(tmp_path):
+    """Written twice, members given in different orders, at different times: the same
+    bytes; the gzip header carries no time (bytes 4-7) and no file name (flag bit 3)."""
+    import time
+    from hapgen.codegen import casadi_archive
+    members = {"b_ca.casadi": b"bbbb" * 100, "a_ca.casadi": b"a" * 7}
+    casadi_archive.write_archive(tmp_path / "one.tar.gz", members)
+    time.sleep(1.1)
+    casadi_archive.write_archive(tmp_path / "two.tar.gz", dict(reversed(members.items())))
+    one = (tmp_path / "one.tar.gz").read_bytes()
+    assert one == (tmp_path / "two.tar.gz").read_bytes()
+    assert one[4:8] == b"\0\0\0\0" and not one[3] & 0x08
+    assert casadi_archive.read_members(tmp_path / "one.tar.gz") == members
+    with pytest.raises(ValueError, match="plain file name"):
+        casadi_archive.write_archive(tmp_path / "bad.tar.gz", {"../x.casadi": b""})
+
+
+def test_regenerating_twice_gives_the_same_archive(tmp_path):
+    """Two regenerations of the torus into fresh trees: byte-identical archives (and equal
+    to the committed one)."""
+    archives = []
+    for run in ("first", "second"):
+        generate.regenerate(["torus"], target=tmp_path / run, verify=False)
+        archives.append((tmp_path / run / "torus" / "casadi" /
+                         "torus_functions.casadi.tar.gz").read_bytes())
+    assert archives[0] == archives[1] == \
+        (GENERATED / "torus" / "casadi" / "torus_functions.casadi.tar.gz").read_bytes()
+
+
+def _rewrite_archive(path: Path, edit) -> None:
+    from hapgen.codegen import casadi_archive
+    members = casadi_archive.read_members(path)
+    edit(members)
+    casadi_archive.write_archive(path, members)
+
+
+ARCHIVE_EDITS = {
+    "member missing": (lambda m: m.pop("torus_frame_ca.casadi"),
+                       "torus_functions.casadi.tar.gz:torus_frame_ca.casadi: missing from "
+                       "the archive"),
+    "member edited": (lambda m: m.update({"torus_position_ca.casadi":
+                                          m["torus_position_ca.casadi"] + b"\n"}),
+                      "torus_functions.casadi.tar.gz:torus_position_ca.casadi: differs"),
+    "member added": (lambda m: m.update({"torus_mine_ca.casadi": b"x"}),
+                     "torus_functions.casadi.tar.gz:torus_mine_ca.casadi: in the archive "
+                     "but not produced"),
+}
+
+
+@pytest.mark.parametrize("kind", list(ARCHIVE_EDITS))
+def test_check_names_a_hand_edited_archive_and_its_member(project, kind):
+    archive = project / "generated" / "torus" / "casadi" / "torus_functions.casadi.tar.gz"
+    original = archive.read_bytes()
+    edit, named = ARCHIVE_EDITS[kind]
+    try:
+        _rewrite_archive(archive, edit)
+        r = _hapgen(project, "check")
+        assert r.returncode != 0
+        assert "generated/torus/casadi/torus_functions.casadi.tar.gz: differs" in r.stderr
+        assert named in r.stderr
+    finally:
+        archive.write_bytes(original)
+    assert _hapgen(project, "check").returncode == 0
+
+
+def test_check_names_a_stale_or_unreadable_archive(project):
+    """A truncated archive is named as unreadable (a stale one, of an earlier generation,
+    differs as a hand-edited one does, above); loose .casadi files beside it, as the
+    generator wrote them before the archive, are not the generator's any more."""
+    cadir = project / "generated" / "torus" / "casadi"
+    archive = cadir / "torus_functions.casadi.tar.gz"
+    original = archive.read_bytes()
+    try:
+        archive.write_bytes(original[: len(original) // 2])
+        r = _hapgen(project, "check")
+        assert r.returncode != 0 and "torus_functions.casadi.tar.gz: not a readable" in r.stderr
+        archive.write_bytes(original)
+        (cadir / "torus_frame_ca.casadi").write_text("loose")
+        r = _hapgen(project, "check")
+        assert r.returncode != 0
+        assert "generated/torus/casadi/torus_frame_ca.casadi: not produced" in r.stderr
+    finally:
+        archive.write_bytes(original)
+        (cadir / "torus_frame_ca.casadi").unlink(missing_ok=True)
+    assert _hapgen(project, "check").returncode == 0
 
 
 EDITS = {
