@@ -17,7 +17,7 @@ include(CMakePackageConfigHelpers)
 include(${CMAKE_CURRENT_SOURCE_DIR}/generated/models.cmake)
 
 # The saved CasADi Functions: generated/ holds one archive per model (their serialisation
-# is opaque and compresses ~13x); expanded here into <build>/casadi/<model>/ at configure
+# is opaque and compresses ~10x); expanded here into <build>/casadi/<model>/ at configure
 # time, and again whenever the archive changes (a configure dependency: `cmake --build`
 # re-runs the configure step).  archive.sha256 records which archive the files came from
 # (the Python readers, codegen/casadi_archive.py, use them only if it matches).

@@ -1,7 +1,7 @@
 """The serialised CasADi Functions of a model: one archive in generated/, expanded by the build.
 
 ``Function.save`` writes CasADi's serialisation, hex-nibble text that no one reviews in a
-diff and that gzip compresses about 13x, so ``generated/<model>/casadi/`` holds one
+diff and that gzip compresses 9-12x, so ``generated/<model>/casadi/`` holds one
 deterministic ``<model>_functions.casadi.tar.gz`` with every ``<model>_<f>_ca.casadi``
 (the reviewable CasADi artefact is CasADi's generated C beside it).  CMake's configure
 step expands the archive into ``<build>/casadi/<model>/`` and writes the archive's sha256
