@@ -28,6 +28,10 @@ STAMP = "archive.sha256"        # written by CMakeLists.txt beside the expanded 
 class ArchiveError(RuntimeError):
     """An archive that is missing, unreadable, or lacks the member asked for."""
 
+    def __init__(self, path: Path, reason: str):
+        super().__init__(f"{path}: {reason}")
+        self.path, self.reason = Path(path), reason
+
 
 def member_name(model: str, function: str) -> str:
     """The file name of a saved Function: ``<model>_<function>_ca.casadi``."""
@@ -67,17 +71,17 @@ def read_members(path: Path) -> dict[str, bytes]:
     is missing or not a gzip tar of plain files."""
     path = Path(path)
     if not path.is_file():
-        raise ArchiveError(f"{path}: missing (run `hapgen regenerate`)")
+        raise ArchiveError(path, "missing (run `hapgen regenerate`)")
     try:
         with tarfile.open(path, mode="r:gz") as tar:
             out = {}
             for info in tar.getmembers():
                 if not info.isfile() or "/" in info.name:
-                    raise ArchiveError(f"{path}: member {info.name!r} is not a plain file")
+                    raise ArchiveError(path, f"member {info.name!r} is not a plain file")
                 out[info.name] = tar.extractfile(info).read()
             return out
     except (tarfile.TarError, OSError, EOFError) as err:
-        raise ArchiveError(f"{path}: not a readable gzip tar archive ({err})") from None
+        raise ArchiveError(path, f"not a readable gzip tar archive ({err})") from None
 
 
 def current_expansion(model: str, build_dir: Path = BUILD,
@@ -106,7 +110,7 @@ def load_functions(model: str, functions: list[str], build_dir: Path = BUILD,
     members = read_members(archive)
     missing = sorted(n for n in names.values() if n not in members)
     if missing:
-        raise ArchiveError(f"{archive}: no member {', '.join(missing)}")
+        raise ArchiveError(archive, f"no member {', '.join(missing)}")
     with tempfile.TemporaryDirectory(prefix="hapgen_casadi_") as tmp:
         out = {}
         for f, n in names.items():

@@ -271,7 +271,7 @@ def _archive_problems(target: Path, rel: str, model: str, m: dict) -> list[Probl
     try:
         members = casadi_archive.read_members(archive)
     except casadi_archive.ArchiveError as err:
-        return [Problem(where, str(err).split(": ", 1)[-1])]
+        return [Problem(where, err.reason)]
     problems = []
     for name in sorted(set(expected) | set(members)):
         if name not in members:
