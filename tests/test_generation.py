@@ -76,7 +76,8 @@ def test_regeneration_is_deterministic_across_hash_seeds(project, tmp_path):
     fresh = {f: b for f, b in _tree(out).items() if f.split("/")[0] in SEED_MODELS}
     committed = {f: b for f, b in _tree(project / "generated").items()
                  if f.split("/")[0] in SEED_MODELS}
-    assert fresh.keys() == committed.keys() and len(fresh) > 100
+    # per model: spec, C and header, bench, CasADi's C and header, the Functions' archive
+    assert fresh.keys() == committed.keys() and len(fresh) == 7 * len(SEED_MODELS)
     differing = [f for f in fresh if fresh[f] != committed[f]]
     assert not differing
 
