@@ -103,7 +103,8 @@ def test_regeneration_is_deterministic_across_hash_seeds(project, tmp_path):
     fresh = {f: b for f, b in _tree(out).items() if f.split("/")[0] in SEED_MODELS}
     committed = {f: b for f, b in _tree(project / "generated").items()
                  if f.split("/")[0] in SEED_MODELS}
-    assert fresh.keys() == committed.keys() and len(fresh) > 100
+    # per model: spec, C and header, bench, CasADi's C and header, the Functions' archive
+    assert fresh.keys() == committed.keys() and len(fresh) == 7 * len(SEED_MODELS)
     differing = [f for f in fresh if fresh[f] != committed[f]]
     assert not differing
 
@@ -120,9 +121,156 @@ def test_every_generated_file_carries_provenance():
         elif path.suffix == ".json":
             doc = json.loads(path.read_text())
             assert doc["spec_sha256"] == spec_hash and "GENERATED" in doc["note"]
-        else:  # binary CasADi files: provenance in the manifest
-            assert path.suffix == ".casadi"
+        else:  # the CasADi Functions' archive: provenance in the manifest
+            assert path.name == "torus_functions.casadi.tar.gz", f
     assert "GENERATED FILE" in (GENERATED / "models.cmake").read_text()
+
+
+def test_archive_holds_one_function_per_spec_function_as_the_manifest_records():
+    """The archive's members are the spec's functions (one saved Function each, named
+    <model>_<f>_ca.casadi) and hash to what the manifest records; no loose .casadi left."""
+    import hashlib
+    import tarfile
+    manifest = json.loads((GENERATED / "MANIFEST.json").read_text())
+    for model, m in manifest["models"].items():
+        spec = json.loads((GENERATED / model / f"{model}.spec.json").read_text())["spec"]
+        archive = GENERATED / model / "casadi" / f"{model}_functions.casadi.tar.gz"
+        with tarfile.open(archive, "r:gz") as tar:
+            members = {i.name: tar.extractfile(i).read() for i in tar.getmembers()}
+            assert all(i.uid == i.gid == 0 and i.mtime == 0 and not i.uname and not i.gname
+                       for i in tar.getmembers())
+        assert sorted(members) == sorted(f"{model}_{f['name']}_ca.casadi"
+                                         for f in spec["functions"])
+        assert {n: hashlib.sha256(b).hexdigest() for n, b in members.items()} == \
+            m["casadi_archive_members"]
+        assert not list((GENERATED / model).rglob("*.casadi"))
+
+
+def test_archive_bytes_depend_only_on_the_members(tmp_path):
+    """Written twice, members given in different orders, at different times: the same
+    bytes; the gzip header carries no time (bytes 4-7) and no file name (flag bit 3)."""
+    import time
+    from hapgen.codegen import casadi_archive
+    members = {"b_ca.casadi": b"bbbb" * 100, "a_ca.casadi": b"a" * 7}
+    casadi_archive.write_archive(tmp_path / "one.tar.gz", members)
+    time.sleep(1.1)
+    casadi_archive.write_archive(tmp_path / "two.tar.gz", dict(reversed(members.items())))
+    one = (tmp_path / "one.tar.gz").read_bytes()
+    assert one == (tmp_path / "two.tar.gz").read_bytes()
+    assert one[4:8] == b"\0\0\0\0" and not one[3] & 0x08
+    assert casadi_archive.read_members(tmp_path / "one.tar.gz") == members
+    with pytest.raises(ValueError, match="plain file name"):
+        casadi_archive.write_archive(tmp_path / "bad.tar.gz", {"../x.casadi": b""})
+
+
+def test_regenerating_twice_gives_the_same_archive(tmp_path):
+    """Two regenerations of the torus into fresh trees: byte-identical archives, with the
+    committed archive's members (its compressed bytes may come from another zlib)."""
+    from hapgen.codegen import casadi_archive
+    archives = []
+    for run in ("first", "second"):
+        generate.regenerate(["torus"], target=tmp_path / run, verify=False)
+        archives.append(casadi_archive.archive_path("torus", tmp_path / run))
+    assert archives[0].read_bytes() == archives[1].read_bytes()
+    assert casadi_archive.read_members(archives[0]) == \
+        casadi_archive.read_members(casadi_archive.archive_path("torus"))
+
+
+def test_an_archive_compressed_by_another_zlib_is_kept_and_passes_the_deep_check(tmp_path):
+    """gzip output depends on the zlib build (zlib-ng differs from zlib): an archive with the
+    same members but other compressed bytes (here: level 1 instead of 9) is left as it is by
+    a forced regeneration, and the deep check compares members, not bytes."""
+    import gzip
+    import io
+    import tarfile
+
+    from hapgen.codegen import casadi_archive
+    target = tmp_path / "generated"
+    generate.regenerate(["torus"], target=target, verify=False)
+    archive = casadi_archive.archive_path("torus", target)
+    members = casadi_archive.read_members(archive)
+    raw = io.BytesIO()
+    with tarfile.open(fileobj=raw, mode="w", format=tarfile.USTAR_FORMAT) as tar:
+        for name in sorted(members):
+            info = tarfile.TarInfo(name)
+            info.size = len(members[name])
+            tar.addfile(info, io.BytesIO(members[name]))
+    other = gzip.compress(raw.getvalue(), compresslevel=1, mtime=0)
+    assert other != archive.read_bytes()
+    archive.write_bytes(other)
+    manifest = json.loads((target / "MANIFEST.json").read_text())
+    manifest["models"]["torus"]["files"]["torus/casadi/torus_functions.casadi.tar.gz"] = \
+        generate.sha256_file(archive)          # as if committed from that machine
+    (target / "MANIFEST.json").write_text(generate.canonical_json(manifest))
+    generate.regenerate(["torus"], target=target, verify=False, force=True)
+    assert archive.read_bytes() == other
+    # (the tree holds the torus only: the other models are "missing", nothing else)
+    assert [p for p in generate.check(target) if "model missing" not in p.reason] == []
+    # the deep check's comparison: equal members pass, a changed member does not
+    fresh = tmp_path / "fresh"
+    generate.regenerate(["torus"], target=fresh, verify=False)
+    assert generate._same_content(casadi_archive.archive_path("torus", fresh), archive)
+    members["torus_frame_ca.casadi"] += b"\n"
+    casadi_archive.write_archive(archive, members)
+    assert not generate._same_content(casadi_archive.archive_path("torus", fresh), archive)
+
+
+def _rewrite_archive(path: Path, edit) -> None:
+    from hapgen.codegen import casadi_archive
+    members = casadi_archive.read_members(path)
+    edit(members)
+    casadi_archive.write_archive(path, members)
+
+
+ARCHIVE_EDITS = {
+    "member missing": (lambda m: m.pop("torus_frame_ca.casadi"),
+                       "torus_functions.casadi.tar.gz:torus_frame_ca.casadi: missing from "
+                       "the archive"),
+    "member edited": (lambda m: m.update({"torus_position_ca.casadi":
+                                          m["torus_position_ca.casadi"] + b"\n"}),
+                      "torus_functions.casadi.tar.gz:torus_position_ca.casadi: differs"),
+    "member added": (lambda m: m.update({"torus_mine_ca.casadi": b"x"}),
+                     "torus_functions.casadi.tar.gz:torus_mine_ca.casadi: in the archive "
+                     "but not produced"),
+}
+
+
+@pytest.mark.parametrize("kind", list(ARCHIVE_EDITS))
+def test_check_names_a_hand_edited_archive_and_its_member(project, kind):
+    archive = project / "generated" / "torus" / "casadi" / "torus_functions.casadi.tar.gz"
+    original = archive.read_bytes()
+    edit, named = ARCHIVE_EDITS[kind]
+    try:
+        _rewrite_archive(archive, edit)
+        r = _hapgen(project, "check")
+        assert r.returncode != 0
+        assert "generated/torus/casadi/torus_functions.casadi.tar.gz: differs" in r.stderr
+        assert named in r.stderr
+    finally:
+        archive.write_bytes(original)
+    assert _hapgen(project, "check").returncode == 0
+
+
+def test_check_names_a_stale_or_unreadable_archive(project):
+    """A truncated archive is named as unreadable (a stale one, of an earlier generation,
+    differs as a hand-edited one does, above); loose .casadi files beside it, as the
+    generator wrote them before the archive, are not the generator's any more."""
+    cadir = project / "generated" / "torus" / "casadi"
+    archive = cadir / "torus_functions.casadi.tar.gz"
+    original = archive.read_bytes()
+    try:
+        archive.write_bytes(original[: len(original) // 2])
+        r = _hapgen(project, "check")
+        assert r.returncode != 0 and "torus_functions.casadi.tar.gz: not a readable" in r.stderr
+        archive.write_bytes(original)
+        (cadir / "torus_frame_ca.casadi").write_text("loose")
+        r = _hapgen(project, "check")
+        assert r.returncode != 0
+        assert "generated/torus/casadi/torus_frame_ca.casadi: not produced" in r.stderr
+    finally:
+        archive.write_bytes(original)
+        (cadir / "torus_frame_ca.casadi").unlink(missing_ok=True)
+    assert _hapgen(project, "check").returncode == 0
 
 
 EDITS = {
