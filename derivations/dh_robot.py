@@ -520,22 +520,22 @@ def _add_guards(functions, spec_ps, pivots: dict, gr: Graph) -> None:
                                   "H(q) is not positive definite (inertia parameters that "
                                   "are not a physical robot)"))
         if ps:
-            # the sum of |output| is NaN or inf if any output is (2n operations, fabs is a
-            # bit mask).  A plain sum is not: C has entries x and -x (and sympy would
-            # cancel x - x to 0 before any C is printed), so an infinite pair went
-            # unseen.  |x| and |-x| are one term (H: 21 of 36, C: fewer).
-            outs = list(dict.fromkeys(sp.Abs(e) for o in f.outputs for e in o.exprs))
-            outs = [e for e in outs if not e.is_number]
-
-            def _of_a_local(e):
-                inner = e.args[0] if isinstance(e, sp.Abs) else e
-                return inner.is_Atom or (-inner).is_Atom
-            if outs and all(_of_a_local(e) for e in outs):
-                # the outputs are locals already: add them up as a tree of locals
-                total = _tree_sum(gr, outs)
+            # One sum that is NaN or inf if any output is.  The outputs must each enter it
+            # once: C has entries x and -x, and a plain sum of all outputs cancelled them
+            # symbolically (sympy turns x - x into 0 before any C is printed), so an
+            # infinite pair went unseen.  Outputs that are locals (or negated locals) are
+            # distinct atoms once the signs are dropped: their sum cannot cancel (n
+            # operations, a tree of locals).  Other outputs enter as |e| (a bit mask each),
+            # so that no term of one can cancel another's.
+            outs = [e for e in dict.fromkeys(e for o in f.outputs for e in o.exprs)
+                    if not e.is_number]
+            if outs and all(e.is_Atom or (-e).is_Atom for e in outs):
+                atoms = list(dict.fromkeys(e if e.is_Atom else -e for e in outs))
+                total = _tree_sum(gr, atoms)
                 f.locals = _with(gr, f.locals, total)
+                total = sp.Abs(total)
             else:
-                total = sp.Add(*outs)
+                total = sp.Add(*dict.fromkeys(sp.Abs(e) for e in outs))
             f.guards.append(Guard("PARAMS_NOT_FINITE", 3,
                                   sp.Float(1e300) - total,
                                   "a parameter is NaN, infinite or so large that the result "
