@@ -27,16 +27,23 @@ static Mat3 exp_so3(const Vec3 &r)
     return Eigen::AngleAxisd(angle, r / angle).toRotationMatrix();
 }
 
-// The escape from a fold singularity along the null vector: its speed limit and the
-// acceleration it ramps with (slow enough for the PD to follow without a lunge), and the
-// smallest curvature it acts on (the wrist's saddle has none at all: moving q4 against q6
-// at q5 = 0 does not move the flange).
-static constexpr double kEscapeSpeed = 0.5;      // rad/s
-static constexpr double kEscapeAccel = 2.0;      // rad/s^2
-static constexpr double kNullAccel = 2.0;        // rad/s^2, any motion along v at sigma = 0
-static constexpr double kNullSpeed = 0.5;        // rad/s, any motion along v at sigma = 0
+// The escape from a fold singularity along the null vector: the fastest any joint moves in
+// it and the acceleration that speed ramps with (bounded per joint: the null vector's
+// wrist part, which keeps the flange's orientation, is larger than its arm part - twice at
+// the shoulder), and the smallest curvature it acts on (the wrist's saddle has none at all:
+// moving q4 against q6 at q5 = 0 does not move the flange).  At the shoulder the flange's
+// reach along u grows as kappa s^2 / 2, kappa ~ 0.017 m/rad^2 per unit of the normalised
+// null vector (0.14 per unit of its arm part): sigma reaches dls_eps after s ~ 1.2 rad, which
+// these limits cover within half a second of push, at less than a fifth of the torque limits.
+static constexpr double kEscapeSpeed = 2.0;      // rad/s, fastest joint
+static constexpr double kEscapeAccel = 8.0;      // rad/s^2, fastest joint
+static constexpr double kNullAccel = 2.0;        // rad/s^2, any other motion along v at sigma = 0
+static constexpr double kNullSpeed = 0.5;        // rad/s, any other motion along v at sigma = 0
 static constexpr double kMinCurvature = 1e-3;    // m/rad^2 (or rad/rad^2)
 static constexpr double kCurvatureStep = 1e-4;   // rad, central difference along v
+// How far along each branch of the fold the escape looks to choose the one that opens
+// faster (sigma grows faster along one side: at the shoulder 0.009 against 0.006 at 0.4 rad).
+static constexpr double kBranchProbe = 0.2;      // rad along the normalised null vector
 // The dumbbell's largest lead on q_d along the lost direction at a singularity [m or rad].
 static constexpr double kProxyLag = 2e-3;
 
@@ -227,13 +234,23 @@ double AdmittanceController::project_unachievable(const Pose &pd, double sigma_m
     return w;
 }
 
-// The slow escape from a fold (shoulder, elbow): there the pose along u is x_u(s) = x_u(0) +
+// The escape from a fold (the shoulder): there the pose along u is x_u(s) = x_u(0) +
 // kappa s^2 / 2 along the null vector v (J v = sigma u), whichever way s goes; while the user
 // pushes along u (the generalized force u . wrench beyond three times the transducer's noise
 // on u) towards the side kappa opens to, q_d moves along v at a speed that ramps up (bounded
-// acceleration) to kEscapeSpeed w, so the lost direction becomes achievable and the proxy and
-// the damping blend back out as sigma grows.  Pushed towards the side the fold closes (out of
-// reach) or at a saddle (kappa ~ 0: the wrist), it does not move.
+// acceleration) to kEscapeSpeed w on the fastest joint, so the lost direction becomes
+// achievable and the proxy and the damping blend back out as sigma grows.  Of the two
+// branches it takes the one along which sigma grows faster (kBranchProbe).  Pushed towards
+// the side the fold closes (out of reach) or at a saddle (kappa ~ 0: the wrist, and the
+// folded elbow, whose null vector turns the folded arm about the joint-2 axis the wrist
+// centre lies on - a self-motion, along which nothing opens), it does not move.
+static double smallest_singular_value(const RowMat6 &J)
+{
+    const double l = Eigen::SelfAdjointEigenSolver<Mat6>(J.transpose() * J,
+                                                         Eigen::EigenvaluesOnly).eigenvalues()[0];
+    return std::sqrt(std::max(0.0, l));
+}
+
 Vec6 AdmittanceController::escape_rate(const Pose &pd, double sigma_min, double weight,
                                        const Vec6 &wrench, double dt)
 {
@@ -251,10 +268,18 @@ Vec6 AdmittanceController::escape_rate(const Pose &pd, double sigma_min, double 
         const double kappa = u.dot(pose(*puma_, pp_, q_d_ + h * v).J * v -
                                    pose(*puma_, pp_, q_d_ - h * v).J * v) / (2.0 * h);
         const bool pushing = std::fabs(push) > (escape_speed_ > 0.0 ? 0.5 : 1.0) * threshold;
-        if (pushing && kappa * push > 0.0 && std::fabs(kappa) > kMinCurvature)
-            target = weight * kEscapeSpeed;
+        if (pushing && kappa * push > 0.0 && std::fabs(kappa) > kMinCurvature) {
+            // speeds along the unit null vector: the fastest joint at kEscapeSpeed
+            target = weight * kEscapeSpeed / v.cwiseAbs().maxCoeff();
+            if (escape_speed_ == 0.0) {
+                const double plus = smallest_singular_value(pose(*puma_, pp_, q_d_ + kBranchProbe * v).J);
+                const double minus = smallest_singular_value(pose(*puma_, pp_, q_d_ - kBranchProbe * v).J);
+                escape_sign_ = plus >= minus ? 1.0 : -1.0;
+            }
+        }
     }
-    const double dv = kEscapeAccel * dt;
+    const double v_max = v_null_.cwiseAbs().maxCoeff();      // >= 1/sqrt(6) once set
+    const double dv = kEscapeAccel / (v_max > 0.0 ? v_max : 1.0) * dt;
     escape_speed_ = std::max(0.0, escape_speed_ + std::clamp(target - escape_speed_, -dv, dv));
     return escape_sign_ * escape_speed_ * v_null_;
 }
@@ -337,17 +362,19 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
         double sigma_again = 0.0;
         qd_d = pinv_times(pd.J, twist + kc_ * err, sigma_again);
     }
-    qd_d += escape_rate(pd, sigma_min, weight, wrench, dt);
+    const Vec6 escape = escape_rate(pd, sigma_min, weight, wrench, dt);
     if (weight > 0.0) {
         // along the null vector the task rate is sigma times the joint rate: the DLS asks for
         // fast joint motion there for little task motion; its speed and acceleration are
         // bounded (kNullSpeed / w, kNullAccel / w), and what q_d does not follow the proxy
-        // holds back next sample
-        const double c = v_null_.dot(qd_d), c_prev = v_null_.dot(qd_d_);
+        // holds back next sample.  The escape has its own limits: it is bounded apart.
+        const double c = v_null_.dot(qd_d), c_prev = v_null_.dot(qd_d_ - escape_prev_);
         const double dc = kNullAccel / weight * dt, c_max = kNullSpeed / weight;
         const double c_new = std::clamp(c_prev + std::clamp(c - c_prev, -dc, dc), -c_max, c_max);
         qd_d += (c_new - c) * v_null_;
     }
+    qd_d += escape;
+    escape_prev_ = escape;
     const Vec3 x_d(ds_.pos[0], ds_.pos[1], ds_.pos[2]);   // after the projection
     const Mat3 R_d = quat_rot(dcfg_, ds_);
     // an impact (or the proxy's impulse) jumps the dumbbell's velocity: no robot can follow a
