@@ -33,12 +33,15 @@ static Mat3 exp_so3(const Vec3 &r)
 // the shoulder), and the smallest curvature it acts on (the wrist's saddle has none at all:
 // moving q4 against q6 at q5 = 0 does not move the flange).  At the shoulder the flange's
 // reach along u grows as kappa s^2 / 2, kappa ~ 0.017 m/rad^2 per unit of the normalised
-// null vector (0.14 per unit of its arm part): sigma reaches dls_eps after s ~ 1.2 rad, which
-// these limits cover within half a second of push, at less than a fifth of the torque limits.
+// null vector (0.14 per unit of its arm part, q1 with a2/a3 compensating): sigma reaches
+// dls_eps after s ~ 1.2 rad on the faster branch, 1.8 on the other.  With these limits a
+// 4 N push of 0.6 s gets there in 0.73 s (the old 0.5 rad/s, 2 rad/s^2 on the unit vector
+// got to s ~ 0.35, sigma 0.0055), joint 1 at 35 % of its torque limit.
 static constexpr double kEscapeSpeed = 2.0;      // rad/s, fastest joint
-static constexpr double kEscapeAccel = 8.0;      // rad/s^2, fastest joint
+static constexpr double kEscapeAccel = 6.0;      // rad/s^2, fastest joint
 static constexpr double kNullAccel = 2.0;        // rad/s^2, any other motion along v at sigma = 0
 static constexpr double kNullSpeed = 0.5;        // rad/s, any other motion along v at sigma = 0
+static constexpr double kNullWeightFloor = 0.25; // the acceleration bound's largest: 4 kNullAccel
 static constexpr double kMinCurvature = 1e-3;    // m/rad^2 (or rad/rad^2)
 static constexpr double kCurvatureStep = 1e-4;   // rad, central difference along v
 // How far along each branch of the fold the escape looks to choose the one that opens
@@ -235,15 +238,20 @@ double AdmittanceController::project_unachievable(const Pose &pd, double sigma_m
 }
 
 // The escape from a fold (the shoulder): there the pose along u is x_u(s) = x_u(0) +
-// kappa s^2 / 2 along the null vector v (J v = sigma u), whichever way s goes; while the user
+// kappa s^2 / 2 along the null vector v (J v = sigma u), whichever way s goes; once the user
 // pushes along u (the generalized force u . wrench beyond three times the transducer's noise
-// on u) towards the side kappa opens to, q_d moves along v at a speed that ramps up (bounded
-// acceleration) to kEscapeSpeed w on the fastest joint, so the lost direction becomes
-// achievable and the proxy and the damping blend back out as sigma grows.  Of the two
-// branches it takes the one along which sigma grows faster (kBranchProbe).  Pushed towards
-// the side the fold closes (out of reach) or at a saddle (kappa ~ 0: the wrist, and the
-// folded elbow, whose null vector turns the folded arm about the joint-2 axis the wrist
-// centre lies on - a self-motion, along which nothing opens), it does not move.
+// on u) towards the side kappa opens to, q_d moves along v at a speed that follows how hard
+// the dumbbell presses on the proxy there (its lead over the proxy's bound: the arm never
+// outruns the dumbbell, which would make it turn back at the hand-over to the DLS), ramped
+// (kEscapeAccel) and kEscapeSpeed w at most on the fastest joint, so the lost direction
+// becomes achievable and the proxy and the damping blend back out as sigma grows.  Of the
+// two branches it takes the one along which sigma grows faster (kBranchProbe).  Pushed
+// towards the side the fold closes (out of reach) or at a saddle (kappa ~ 0) it does not
+// move: the wrist, and the folded elbow, whose null vector turns the folded arm about the
+// joint-2 axis the wrist centre lies on (q2 against q5) - a self-motion, along which
+// nothing opens; there the fold opens only 0.57 rad further along it (q2 = -1.57 from -1),
+// where joint 3 moves the wrist centre horizontally and q1 with q3 becomes a second null
+// direction with kappa 0.068 m/rad^2.
 static double smallest_singular_value(const RowMat6 &J)
 {
     const double l = Eigen::SelfAdjointEigenSolver<Mat6>(J.transpose() * J,
@@ -252,14 +260,17 @@ static double smallest_singular_value(const RowMat6 &J)
 }
 
 Vec6 AdmittanceController::escape_rate(const Pose &pd, double sigma_min, double weight,
-                                       const Vec6 &wrench, double dt)
+                                       const Vec6 &wrench, double lead, double dt)
 {
     double target = 0.0;
-    if (sigma_min < eps_) {
+    if (sigma_min < eps_ || null_catching_up_) {
         const Eigen::SelfAdjointEigenSolver<Mat6> es(pd.J.transpose() * pd.J);
         Vec6 v = es.eigenvectors().col(0);
         if (v.dot(v_null_) < 0.0) v = -v;     // continuous from sample to sample
         v_null_ = v;
+    }
+    if (sigma_min < eps_) {
+        const Vec6 &v = v_null_;
         const Vec6 &u = u_min_;
         const double push = u.dot(wrench);
         const double threshold = 3.0 * std::hypot(noise_f_ * u.head<3>().norm(),
@@ -267,10 +278,15 @@ Vec6 AdmittanceController::escape_rate(const Pose &pd, double sigma_min, double 
         const double h = kCurvatureStep;
         const double kappa = u.dot(pose(*puma_, pp_, q_d_ + h * v).J * v -
                                    pose(*puma_, pp_, q_d_ - h * v).J * v) / (2.0 * h);
-        const bool pushing = std::fabs(push) > (escape_speed_ > 0.0 ? 0.5 : 1.0) * threshold;
-        if (pushing && kappa * push > 0.0 && std::fabs(kappa) > kMinCurvature) {
-            // speeds along the unit null vector: the fastest joint at kEscapeSpeed
-            target = weight * kEscapeSpeed / v.cwiseAbs().maxCoeff();
+        const bool pushing = std::fabs(push) > (escape_speed_ > 0.0 ? 0.5 : 1.0) * threshold &&
+                             kappa * push > 0.0;
+        // how hard the dumbbell presses on the proxy towards the open side: its lead on q_d
+        // along u over the proxy's bound, 1 at the bound, 0 when the arm has caught up
+        const double pressing = std::clamp(std::copysign(lead, kappa) * weight / kProxyLag, 0.0, 1.0);
+        if ((pushing || escape_speed_ > 0.0) && std::fabs(kappa) > kMinCurvature) {
+            // the speed follows the pressure, so the arm never outruns the dumbbell (it would
+            // have to come back); the fastest joint at kEscapeSpeed w at most
+            target = pressing * weight * kEscapeSpeed / v.cwiseAbs().maxCoeff();
             if (escape_speed_ == 0.0) {
                 const double plus = smallest_singular_value(pose(*puma_, pp_, q_d_ + kBranchProbe * v).J);
                 const double minus = smallest_singular_value(pose(*puma_, pp_, q_d_ - kBranchProbe * v).J);
@@ -362,16 +378,21 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
         double sigma_again = 0.0;
         qd_d = pinv_times(pd.J, twist + kc_ * err, sigma_again);
     }
-    const Vec6 escape = escape_rate(pd, sigma_min, weight, wrench, dt);
-    if (weight > 0.0) {
+    const Vec6 escape = escape_rate(pd, sigma_min, weight, wrench, u_min_.dot(err), dt);
+    if (weight > 0.0 || null_catching_up_) {
         // along the null vector the task rate is sigma times the joint rate: the DLS asks for
         // fast joint motion there for little task motion; its speed and acceleration are
         // bounded (kNullSpeed / w, kNullAccel / w), and what q_d does not follow the proxy
-        // holds back next sample.  The escape has its own limits: it is bounded apart.
+        // holds back next sample.  The acceleration bound stays finite as w -> 0 and holds
+        // on past sigma = eps until the rate has caught up with the DLS's: else the rate it
+        // still lags by there (1.2 rad/s leaving the shoulder) would be a step.  The escape
+        // has its own limits: it is bounded apart.
         const double c = v_null_.dot(qd_d), c_prev = v_null_.dot(qd_d_ - escape_prev_);
-        const double dc = kNullAccel / weight * dt, c_max = kNullSpeed / weight;
+        const double dc = kNullAccel / std::max(weight, kNullWeightFloor) * dt;
+        const double c_max = weight > 0.0 ? kNullSpeed / weight : HUGE_VAL;
         const double c_new = std::clamp(c_prev + std::clamp(c - c_prev, -dc, dc), -c_max, c_max);
         qd_d += (c_new - c) * v_null_;
+        null_catching_up_ = c_new != c;
     }
     qd_d += escape;
     escape_prev_ = escape;

@@ -47,14 +47,16 @@ private:
     double project_unachievable(const Pose &pd, double sigma_min, const Vec6 &qd_d,
                                 Vec6 &twist, Vec6 &err);
     // the escape along the null vector while the user pushes towards the reachable
-    // side of a fold; returns the joint rate [rad/s] it adds to qd_d
+    // side of a fold, at a speed that follows the dumbbell's lead on q_d along u, lead
+    // [m or rad]; returns the joint rate [rad/s] it adds to qd_d
     Vec6 escape_rate(const Pose &pd, double sigma_min, double weight, const Vec6 &wrench,
-                     double dt);
+                     double lead, double dt);
     Vec6 u_min_ = Vec6::Zero();               // last sample's left singular vector of sigma_min
     Vec6 v_null_ = Vec6::Zero();              // last sample's right singular vector of sigma_min
     double escape_speed_ = 0.0;               // [rad/s] along +-v_null_, >= 0
     Vec6 escape_prev_ = Vec6::Zero();         // [rad/s] last sample's escape joint rate
     bool proxy_impulse_ = false;              // this sample's projection changed the speeds
+    bool null_catching_up_ = false;           // the DLS's rate along v_null_ still bounded
     double escape_sign_ = 1.0;                // which branch of the fold the escape takes
     std::unique_ptr<PumaModel> puma_;         // backend.puma560
     puma560_params pp_;
