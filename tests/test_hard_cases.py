@@ -430,22 +430,70 @@ def test_admittance_display_started_at_a_singularity_stays_bounded(admittance_at
 
 
 @pytest.mark.parametrize("name", [n for n, c in ADM_SINGULAR.items() if not c[3]])
-def test_admittance_display_leaves_a_singularity_gracefully(admittance_at_singularities, name):
+def test_admittance_display_leaves_a_singularity_gracefully(admittance_at_singularities, puma,
+                                                           name):
     """Case: as above, pushed along the lost direction into reachable space.  Expected:
     graceful degradation as near (not at) the singularities (tests/test_admittance.py): the
     error stays within 1 cm and the torques below 50 % of their limits.  What the display
     does (runtime/servo/admittance.cpp): the dumbbell's lead on q_d along the lost direction
     is bounded (a proxy: the user feels a stiff constraint), joint motion along the null
-    vector is speed- and acceleration-limited, and at a fold (elbow, shoulder) q_d escapes
-    slowly along the null vector to the side the user pushes towards.  Before, the error
-    built up to 3.5-11 cm at q_d's standstill and the arm lunged after it with four to six
-    torques saturated.  Why: the user holds the handle; a saturated lunge of the arm is what
-    a haptic display must never do."""
+    vector is speed- and acceleration-limited, and at a fold that opens (the shoulder) q_d
+    escapes along the null vector to the side the user pushes towards, as fast as the
+    dumbbell presses on the proxy.  At the shoulder the display must also really leave
+    (assert_display_gives_way: sigma_min > dls_eps, >= 2 cm out): a display that held the
+    user on the fold forever would pass the bounds alone.  Before, the error built up to
+    3.5-11 cm at q_d's standstill and the arm lunged after it with four to six torques
+    saturated; then it held the dumbbell 2-4 mm out (sigma_min <= 0.0055).  Why: the user
+    holds the handle; a saturated lunge of the arm is what a haptic display must never do,
+    and a wall where the arm can go is not the dumbbell."""
     p, s, d = admittance_at_singularities[name]
     e_max = d["e_posm"].max()
     fraction = (np.abs(torques(d)).max(axis=0) / LIMITS).round(2)
     assert p.returncode == 0 and e_max < 0.01 and (fraction < 0.5).all(), (
         p.returncode, e_max, fraction)
+    if name in FOLDS_THAT_OPEN:
+        assert_display_gives_way(puma, d)
+
+
+# The reachable folds whose null vector opens (kappa != 0): pushed outward, the display must
+# give way.  The folded elbow's does not (see the xfail below).
+FOLDS_THAT_OPEN = ("shoulder, outward",)
+DLS_EPS = 0.05                      # admittance.dls_eps, the default the fixture runs with
+
+
+def arm_sigma_min(puma, d):
+    """Smallest singular value of J_r at the logged joint angles of the arm, by numpy's SVD of
+    the generated Jacobian (the display finds it by inverse iteration, at q_d)."""
+    q = np.stack([d[f"q{i}rad"] for i in range(1, 7)], axis=1)
+    return np.array([np.linalg.svd(np.reshape(puma.call("jacobian", qi)[0], (6, 6)),
+                                   compute_uv=False)[-1] for qi in q])
+
+
+def assert_display_gives_way(puma, d):
+    """The arm leaves the singular set: sigma_min of J_r above dls_eps, where the damping is
+    zero and the DLS renders the free dumbbell again; and the user feels it give way: the
+    dumbbell, and the handle with it, go at least 2 cm out from the joint-1 axis - ten times
+    the proxy's 2 mm lead, so not the proxy's compliance - but no further than a free 10 kg
+    dumbbell under the logged user force (+ that lead): the escape follows the user, it
+    never drives the dumbbell."""
+    sigma = arm_sigma_min(puma, d)
+    out_d = np.hypot(d["xdm"], d["ydm"]) - np.hypot(d["xdm"][0], d["ydm"][0])
+    out_r = np.hypot(d["xm"], d["ym"]) - np.hypot(d["xm"][0], d["ym"][0])
+    free_out = -free_dumbbell_inward(d)
+    assert sigma.max() > DLS_EPS, sigma.max()
+    assert out_d.max() >= 0.02 and out_r.max() >= 0.02, (out_d.max(), out_r.max())
+    assert out_d.max() <= free_out.max() + 0.002, (out_d.max(), free_out.max())
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the folded elbow's null vector (q2 against q5) turns the folded arm about the joint-2 "
+    "axis the wrist centre lies on, a self-motion along which nothing opens (kappa ~ 1e-6): "
+    "the fold opens outward only 0.57 rad further along it (q2 = -1.57), and from there "
+    "sigma needs ~0.7 rad more along q1 with q3 (kappa 0.068 m/rad^2) - more than a 0.6 s "
+    "push of 1.2 N s gets through the proxy; the display holds the dumbbell 2 mm out"))
+def test_admittance_display_gives_way_at_the_folded_elbow(admittance_at_singularities, puma):
+    """Case, expected, why: as for the shoulder in the test above."""
+    assert_display_gives_way(puma, admittance_at_singularities["folded elbow, outward"][2])
 
 
 # -- PUMA friction at zero velocity ------------------------------------------------------------
