@@ -390,7 +390,9 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
         const double c = v_null_.dot(qd_d), c_prev = v_null_.dot(qd_d_ - escape_prev_);
         const double dc = kNullAccel / std::max(weight, kNullWeightFloor) * dt;
         const double c_max = weight > 0.0 ? kNullSpeed / weight : HUGE_VAL;
-        const double c_new = std::clamp(c_prev + std::clamp(c - c_prev, -dc, dc), -c_max, c_max);
+        // towards the capped rate, at the bounded acceleration: a rate above the cap (the arm
+        // coming back into the fold at speed) is braked, not cut in one sample
+        const double c_new = c_prev + std::clamp(std::clamp(c, -c_max, c_max) - c_prev, -dc, dc);
         qd_d += (c_new - c) * v_null_;
         null_catching_up_ = c_new != c;
     }
