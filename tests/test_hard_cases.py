@@ -489,8 +489,9 @@ def assert_display_gives_way(puma, d):
     "the folded elbow's null vector (q2 against q5) turns the folded arm about the joint-2 "
     "axis the wrist centre lies on, a self-motion along which nothing opens (kappa ~ 1e-6): "
     "the fold opens outward only 0.57 rad further along it (q2 = -1.57), and from there "
-    "sigma needs ~0.7 rad more along q1 with q3 (kappa 0.068 m/rad^2) - more than a 0.6 s "
-    "push of 1.2 N s gets through the proxy; the display holds the dumbbell 2 mm out"))
+    "sigma needs ~0.7 rad more along q1 with q3 (kappa 0.068 m/rad^2); the escape takes no "
+    "such two-stage path (and at its limits it would need about a second of push, against "
+    "this push's 0.6 s), so the display holds the dumbbell 2 mm out"))
 def test_admittance_display_gives_way_at_the_folded_elbow(admittance_at_singularities, puma):
     """Case, expected, why: as for the shoulder in the test above."""
     assert_display_gives_way(puma, admittance_at_singularities["folded elbow, outward"][2])

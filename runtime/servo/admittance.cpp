@@ -33,7 +33,7 @@ static Mat3 exp_so3(const Vec3 &r)
 // the shoulder), and the smallest curvature it acts on (the wrist's saddle has none at all:
 // moving q4 against q6 at q5 = 0 does not move the flange).  At the shoulder the flange's
 // reach along u grows as kappa s^2 / 2, kappa ~ 0.017 m/rad^2 per unit of the normalised
-// null vector (0.14 per unit of its arm part, q1 with a2/a3 compensating): sigma reaches
+// null vector (0.14 per unit of its arm part, q1 with q2 compensating): sigma reaches
 // dls_eps after s ~ 1.2 rad on the faster branch, 1.8 on the other.  With these limits a
 // 4 N push of 0.6 s gets there in 0.73 s (the old 0.5 rad/s, 2 rad/s^2 on the unit vector
 // got to s ~ 0.35, sigma 0.0055), joint 1 at 35 % of its torque limit.

@@ -46,9 +46,9 @@ private:
     // and err are those of the projected dumbbell; returns the weight (0 when sigma >= eps)
     double project_unachievable(const Pose &pd, double sigma_min, const Vec6 &qd_d,
                                 Vec6 &twist, Vec6 &err);
-    // the escape along the null vector while the user pushes towards the reachable
-    // side of a fold, at a speed that follows the dumbbell's lead on q_d along u, lead
-    // [m or rad]; returns the joint rate [rad/s] it adds to qd_d
+    // the escape along the null vector once the user pushes towards the reachable side of
+    // a fold, at a speed that follows the dumbbell's lead on q_d along u, lead [m or rad];
+    // returns the joint rate [rad/s] it adds to qd_d
     Vec6 escape_rate(const Pose &pd, double sigma_min, double weight, const Vec6 &wrench,
                      double lead, double dt);
     Vec6 u_min_ = Vec6::Zero();               // last sample's left singular vector of sigma_min
