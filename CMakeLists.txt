@@ -128,19 +128,28 @@ else()
   message(STATUS "CasADi C++ library not found: the servo loop's \"casadi\" backend is off")
 endif()
 
-# One executable of the loop's parts (servo.cpp: controllers, plant, hand) with the model
-# seam and its three backends; ARGN: its main and other sources.
-function(hapgen_loop_executable target)
-  add_executable(${target} runtime/servo/servo.cpp runtime/servo/backends.cpp ${ARGN})
-  target_link_libraries(${target} PRIVATE hapgen::puma560 hapgen::torus
+# The loop's parts (servo.cpp: controllers, plant, hand) with the model seam and its three
+# backends, compiled once for the three executables that share them (no source of theirs
+# depends on which executable it is in: HAPGEN_ADMITTANCE is read by servo_main.cpp only).
+function(hapgen_loop_objects)
+  add_library(hapgen_loop OBJECT runtime/servo/servo.cpp runtime/servo/backends.cpp)
+  target_link_libraries(hapgen_loop PUBLIC hapgen::puma560 hapgen::torus
     hapgen::puma560_casadi hapgen::torus_casadi Eigen3::Eigen)
-  target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/servo_generated)
-  target_compile_definitions(${target} PRIVATE HAPGEN_CASADI_DIR="${HAPGEN_CASADI_DIR}")
+  target_include_directories(hapgen_loop PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/servo_generated)
+  target_compile_definitions(hapgen_loop PUBLIC HAPGEN_CASADI_DIR="${HAPGEN_CASADI_DIR}")
   if(casadi_FOUND)
-    target_sources(${target} PRIVATE runtime/servo/backends_casadi.cpp)
-    target_link_libraries(${target} PRIVATE casadi::casadi)
-    target_compile_definitions(${target} PRIVATE HAPGEN_WITH_CASADI)
+    target_sources(hapgen_loop PRIVATE runtime/servo/backends_casadi.cpp)
+    target_link_libraries(hapgen_loop PUBLIC casadi::casadi)
+    target_compile_definitions(hapgen_loop PUBLIC HAPGEN_WITH_CASADI)
   endif()
+  set_target_properties(hapgen_loop PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+  target_compile_options(hapgen_loop PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+endfunction()
+
+# One executable of the loop: the shared parts and ARGN (its main and other sources).
+function(hapgen_loop_executable target)
+  add_executable(${target} ${ARGN})
+  target_link_libraries(${target} PRIVATE hapgen_loop)
   set_target_properties(${target} PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
   target_compile_options(${target} PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
 endfunction()
@@ -153,6 +162,7 @@ if(Eigen3_FOUND AND "puma560" IN_LIST HAPGEN_MODELS AND "torus" IN_LIST HAPGEN_M
   endif()
   hapgen_write_guard_codes(${CMAKE_CURRENT_BINARY_DIR}/servo_generated/hapgen_guard_codes.h
     ${_hapgen_guarded})
+  hapgen_loop_objects()
   hapgen_loop_executable(hapgen_servo runtime/servo/servo_main.cpp)
   # the admittance display of the dumbbell (4.1): the same loop, linking the dumbbell too,
   # its hybrid module on the dumbbell's backends (backend.dumbbell)
@@ -166,19 +176,21 @@ if(Eigen3_FOUND AND "puma560" IN_LIST HAPGEN_MODELS AND "torus" IN_LIST HAPGEN_M
   # --realtime: the robot process, the wall-clock loop and the allocation counter
   # (runtime/servo/realtime*.{hpp,cpp}, robot_link.*, alloc_count.cpp)
   find_package(Threads REQUIRED)
-  set(HAPGEN_REALTIME_SOURCES runtime/servo/realtime.cpp runtime/servo/robot_link.cpp
+  add_library(hapgen_realtime OBJECT runtime/servo/realtime.cpp runtime/servo/robot_link.cpp
     runtime/servo/alloc_count.cpp)
-  foreach(exe IN ITEMS hapgen_servo hapgen_admittance)
+  target_link_libraries(hapgen_realtime PUBLIC hapgen_loop Threads::Threads)
+  set_target_properties(hapgen_realtime PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+  target_compile_options(hapgen_realtime PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+  # the robot process steps the same plant, on the scene's backends
+  hapgen_loop_executable(hapgen_robot_sim runtime/servo/robot_sim_main.cpp)
+  foreach(exe IN ITEMS hapgen_servo hapgen_admittance hapgen_robot_sim)
     if(TARGET ${exe})
-      target_sources(${exe} PRIVATE ${HAPGEN_REALTIME_SOURCES})
-      target_link_libraries(${exe} PRIVATE Threads::Threads)
-      add_dependencies(${exe} hapgen_robot_sim)
+      target_link_libraries(${exe} PRIVATE hapgen_realtime)
+      if(NOT exe STREQUAL "hapgen_robot_sim")
+        add_dependencies(${exe} hapgen_robot_sim)
+      endif()
     endif()
   endforeach()
-  # the robot process steps the same plant, on the scene's backends
-  hapgen_loop_executable(hapgen_robot_sim runtime/servo/robot_sim_main.cpp
-    ${HAPGEN_REALTIME_SOURCES})
-  target_link_libraries(hapgen_robot_sim PRIVATE Threads::Threads)
 elseif(NOT Eigen3_FOUND)
   message(STATUS "Eigen3 not found: the servo loop (runtime/servo) is not built")
 endif()

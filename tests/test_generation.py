@@ -52,14 +52,31 @@ def _tree(d: Path) -> dict:
     return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
 
 
-def test_committed_generated_code_is_a_fresh_regeneration():
-    """Drake-style golden check: regenerating gives the committed bytes."""
+# one model of each derivation path (closed form, Kane, DH recursion, URDF recursion),
+# regenerated under a fixed hash seed below; the others by the golden check
+SEED_MODELS = ["torus", "dumbbell", "puma560", "ur5"]
+
+
+def _differing(fresh: Path, committed: Path, models) -> list[str]:
+    """Files of ``models`` that differ between two generated/ trees (a CasADi archive by
+    its members: gzip's bytes depend on the zlib build)."""
+    files = sorted({str(p.relative_to(d)) for d in (fresh, committed)
+                    for m in models for p in (d / m).rglob("*") if p.is_file()})
+    return [f for f in files if not generate._same_content(fresh / f, committed / f)]
+
+
+def test_committed_generated_code_is_a_fresh_regeneration(tmp_path):
+    """Drake-style golden check: regenerating gives the committed bytes.  Every model is
+    regenerated, the SEED_MODELS under a fixed hash seed by the test below, the others
+    here; the fast check covers the manifest and every file's hash."""
     manifest = json.loads((GENERATED / "MANIFEST.json").read_text())
-    problems = generate.check(deep=True)
-    assert not problems, (
-        "generated/ differs from a fresh regeneration (toolchain when committed: "
-        f"{manifest['toolchain']}, now: {generate.toolchain_versions()}):\n"
-        + "\n".join(map(str, problems)))
+    where = (f"(toolchain when committed: {manifest['toolchain']}, now: "
+             f"{generate.toolchain_versions()})")
+    assert not generate.check(), where
+    others = [m for m in manifest["models"] if m not in SEED_MODELS]
+    generate.regenerate(others, target=tmp_path / "generated", verify=False)
+    differing = _differing(tmp_path / "generated", GENERATED, others)
+    assert not differing, f"differ from a fresh regeneration {where}: {differing}"
 
 
 @pytest.mark.parametrize("model", ["torus", "dumbbell", "puma560"])
@@ -87,14 +104,9 @@ def test_spec_expression_text_is_exact_on_the_awkward_cases():
             _srepr(bad + 1)
 
 
-# one model of each derivation path (closed form, Kane, DH recursion, URDF recursion): the
-# folded variants and the Panda take the same paths at twice the time
-SEED_MODELS = ["torus", "dumbbell", "puma560", "ur5"]
-
-
 def test_regeneration_is_deterministic_across_hash_seeds(project, tmp_path):
     """A regeneration under a fixed hash seed gives the committed bytes, which were made
-    under another (random) seed; the deep check above uses a third (all models)."""
+    under another (random) seed; the golden check above regenerates the other models."""
     out = tmp_path / "seed12345"
     code = ("import sys; from pathlib import Path; from hapgen.codegen import generate; "
             f"generate.regenerate({SEED_MODELS!r}, target=Path({str(out)!r}), verify=False)")
@@ -105,8 +117,7 @@ def test_regeneration_is_deterministic_across_hash_seeds(project, tmp_path):
                  if f.split("/")[0] in SEED_MODELS}
     # per model: spec, C and header, bench, CasADi's C and header, the Functions' archive
     assert fresh.keys() == committed.keys() and len(fresh) == 7 * len(SEED_MODELS)
-    differing = [f for f in fresh if fresh[f] != committed[f]]
-    assert not differing
+    assert not _differing(out, project / "generated", SEED_MODELS)
 
 
 def test_every_generated_file_carries_provenance():
