@@ -407,6 +407,19 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
                                                       : Vec6((qd_d - qd_d_) / dt);
     q_d_ += qd_d * dt;
     qd_d_ = qd_d;
+    // the state is logged before the checks below, so a stop's row shows where it stopped
+    out.x_r = ps.x;
+    out.x_d = x_d;
+    out.e_pos = (x_d - ps.x).norm();
+    out.e_rot = Eigen::AngleAxisd(ps.R.transpose() * R_d).angle();
+    out.sigma_min = sigma_min;
+    out.v_d = Vec3(ds_.u[3], ds_.u[4], ds_.u[5]);
+    out.w_d = R_d * Vec3(ds_.u[0], ds_.u[1], ds_.u[2]);
+    out.rot_d = log_so3(R_d * R_start_.transpose());
+    out.rot_r = log_so3(ps.R * R_start_.transpose());
+    out.spin[0] = ds_.u[6];
+    out.spin[1] = ds_.u[7];
+    out.mode = info.mode;
 
     // -- computed torque with PD (4.7), cancelling the user's wrench (F_r = -ft) --
     double H[36], cq[6], g[6];
@@ -434,18 +447,6 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
                     std::to_string(passivity_limit_) + " J): the virtual dumbbell's mass or "
                     "inertia, or a virtual box's stiffness (dumbbell.k_box, k_angle_box), is "
                     "beyond what this sample rate and these gains render");
-    out.x_r = ps.x;
-    out.x_d = x_d;
-    out.e_pos = (x_d - ps.x).norm();
-    out.e_rot = Eigen::AngleAxisd(ps.R.transpose() * R_d).angle();
-    out.sigma_min = sigma_min;
-    out.v_d = Vec3(ds_.u[3], ds_.u[4], ds_.u[5]);
-    out.w_d = R_d * Vec3(ds_.u[0], ds_.u[1], ds_.u[2]);
-    out.rot_d = log_so3(R_d * R_start_.transpose());
-    out.rot_r = log_so3(ps.R * R_start_.transpose());
-    out.spin[0] = ds_.u[6];
-    out.spin[1] = ds_.u[7];
-    out.mode = info.mode;
 }
 
 }  // namespace servo

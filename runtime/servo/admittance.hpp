@@ -13,17 +13,18 @@ extern "C" {
 
 namespace servo {
 
+// Every field starts at zero: a stop before a field is computed logs 0, never stale memory.
 struct AdmittanceOutput {
     Vec6 tau = Vec6::Zero();        // [N m] saturated
-    Vec3 x_r, x_d;                  // [m] handle and dumbbell centre, base frame
+    Vec3 x_r = Vec3::Zero(), x_d = Vec3::Zero();  // [m] handle and dumbbell centre, base frame
     double e_pos = 0.0;             // [m] |x_d - x_r|
     double e_rot = 0.0;             // [rad] angle of R_r^T R_d
     double sigma_min = 0.0;         // smallest singular value of J_r at q_d
-    Vec3 force;                     // [N] filtered user force on the dumbbell, base frame
-    Vec3 v_d;                       // [m/s] dumbbell velocity, base frame
-    Vec3 moment;                    // [N m] filtered user moment (+ angular box), base frame
-    Vec3 w_d;                       // [rad/s] dumbbell angular velocity, base frame
-    Vec3 rot_d, rot_r;              // [rad] rotation vectors of dumbbell and handle from the
+    Vec3 force = Vec3::Zero();      // [N] filtered user force on the dumbbell, base frame
+    Vec3 v_d = Vec3::Zero();        // [m/s] dumbbell velocity, base frame
+    Vec3 moment = Vec3::Zero();     // [N m] filtered user moment (+ angular box), base frame
+    Vec3 w_d = Vec3::Zero();        // [rad/s] dumbbell angular velocity, base frame
+    Vec3 rot_d = Vec3::Zero(), rot_r = Vec3::Zero();  // [rad] rotation vectors of dumbbell and handle from the
                                     // start orientation, base frame
     double spin[2] = {0.0, 0.0};    // [rad/s] wheel angular velocities about the axle (u7, u8)
     int mode = 0;                   // dumbbell constraint mode (dbh mode index)

@@ -232,13 +232,14 @@ private:
 
 // -- the display controller -------------------------------------------------------------------
 
+// Every field starts at zero: a stop before a field is computed logs 0, never stale memory.
 struct ControlOutput {
     Vec6 tau = Vec6::Zero();        // [N m] saturated
-    Vec3 x_r, x_vd;                 // [m] handle and nearest torus point, base frame
-    Eigen::Vector2d theta;          // [rad] virtual manipulator angles
+    Vec3 x_r = Vec3::Zero(), x_vd = Vec3::Zero();  // [m] handle and nearest torus point, base frame
+    Eigen::Vector2d theta = Eigen::Vector2d::Zero();  // [rad] virtual manipulator angles
     double e_normal = 0.0;          // [m] signed distance from the torus, outward +
-    Vec3 display_force;             // [N] force the robot applies to the hand: (F_theta1, F_theta2, F_normal)
-    Vec3 ft_filtered_force;         // [N] filtered transducer force, flange frame
+    Vec3 display_force = Vec3::Zero();  // [N] force the robot applies to the hand: (F_theta1, F_theta2, F_normal)
+    Vec3 ft_filtered_force = Vec3::Zero();  // [N] filtered transducer force, flange frame
     bool wall = false;              // a shift wall pushes back
     bool stop = false;              // a safety monitor tripped
     std::string reason;
