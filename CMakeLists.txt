@@ -16,18 +16,19 @@ include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 include(${CMAKE_CURRENT_SOURCE_DIR}/generated/models.cmake)
 
-# The saved CasADi Functions: generated/ holds one archive per model (their serialisation
-# is opaque and compresses ~10x); expanded here into <build>/casadi/<model>/ at configure
-# time, and again whenever the archive changes (a configure dependency: `cmake --build`
-# re-runs the configure step).  archive.sha256 records which archive the files came from
-# (the Python readers, codegen/casadi_archive.py, use them only if it matches).
+# CasADi's artefacts of each model, the saved Functions (<model>_<f>_ca.casadi) and
+# CasADi's C of them (<model>_casadi.c/.h): generated/ holds them in one archive per model
+# (CasADi renders both from the spec; they compress 5-12x); expanded here into
+# <build>/casadi/<model>/ at configure time, and again whenever the archive changes (a
+# configure dependency: `cmake --build` re-runs the configure step).  archive.sha256
+# records which archive the files came from (the Python readers,
+# codegen/casadi_archive.py, use them only if it matches).
 set(HAPGEN_CASADI_DIR ${CMAKE_CURRENT_BINARY_DIR}/casadi)
 function(hapgen_expand_casadi_archive model archive)
   set(dest ${HAPGEN_CASADI_DIR}/${model})
   if(NOT EXISTS ${archive})
-    message(WARNING "${archive} is missing (run `hapgen regenerate`): the \"casadi\" "
-      "backend cannot load ${model}'s Functions")
-    return()
+    message(FATAL_ERROR "${archive} is missing (run `hapgen regenerate`): it holds "
+      "${model}'s CasADi C and saved Functions")
   endif()
   set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${archive})
   file(SHA256 ${archive} digest)
@@ -56,9 +57,9 @@ foreach(model IN LISTS HAPGEN_MODELS)
       target_compile_options(${target} PRIVATE
         $<$<C_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic>)
     else()
-      add_library(${target} ${dir}/casadi/${model}_casadi.c)
-      set(include_dir ${dir}/casadi)
-      set(header ${dir}/casadi/${model}_casadi.h)
+      add_library(${target} ${HAPGEN_CASADI_DIR}/${model}/${model}_casadi.c)
+      set(include_dir ${HAPGEN_CASADI_DIR}/${model})
+      set(header ${HAPGEN_CASADI_DIR}/${model}/${model}_casadi.h)
     endif()
     target_include_directories(${target} PUBLIC
       $<BUILD_INTERFACE:${include_dir}>

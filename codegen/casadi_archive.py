@@ -1,14 +1,17 @@
-"""The serialised CasADi Functions of a model: one archive in generated/, expanded by the build.
+"""CasADi's artefacts of a model: one archive in generated/, expanded by the build.
 
-``Function.save`` writes CasADi's serialisation, hex-nibble text that no one reviews in a
-diff and that gzip compresses 9-12x, so ``generated/<model>/casadi/`` holds one
-deterministic ``<model>_functions.casadi.tar.gz`` with every ``<model>_<f>_ca.casadi``
-(the reviewable CasADi artefact is CasADi's generated C beside it).  CMake's configure
-step expands the archive into ``<build>/casadi/<model>/`` and writes the archive's sha256
-there (``archive.sha256``); the servo loop's "casadi" backend reads that directory.
-Python reads it too when its stamp matches the archive, and otherwise the archive itself
-(each member extracted to a temporary file for ``casadi.Function.load``, which reads only
-files: ``Function.deserialize`` does not read the file format).
+``Function.save`` writes CasADi's serialisation (hex-nibble text that gzip compresses
+9-12x), and CasADi's C generator writes C of the same Functions (5-8x); CasADi renders both
+from the spec, which is reviewed as the spec file and our own C.  So
+``generated/<model>/casadi/`` holds one deterministic ``<model>_functions.casadi.tar.gz``
+with every ``<model>_<f>_ca.casadi`` and ``<model>_casadi.c`` / ``<model>_casadi.h``
+(with their provenance header).  CMake's configure step expands the archive into
+``<build>/casadi/<model>/`` and writes the archive's sha256 there (``archive.sha256``); the
+build compiles CasADi's C from there, and the servo loop's "casadi" backend reads the
+Functions there.  Python reads them too when the stamp matches the archive, and otherwise
+the archive itself (each member extracted to a temporary file for
+``casadi.Function.load``, which reads only files: ``Function.deserialize`` does not read
+the file format).
 """
 from __future__ import annotations
 
@@ -126,8 +129,9 @@ def load_function(model: str, function: str, build_dir: Path = BUILD,
 
 
 def extract(model: str, dest: Path, generated: Path = GENERATED) -> list[Path]:
-    """Write every member of ``model``'s archive into ``dest`` as loose ``.casadi`` files
-    (e.g. to start a ``backend.casadi_dir`` of one's own); return their paths."""
+    """Write every member of ``model``'s archive into ``dest`` as loose files (the
+    ``.casadi`` Functions, e.g. to start a ``backend.casadi_dir`` of one's own, and
+    CasADi's C); return their paths."""
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     paths = []

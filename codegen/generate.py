@@ -25,7 +25,7 @@ from pathlib import Path
 
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
-from hapgen.derivations.spec import ModelSpec, canonical_json, sha256_text
+from hapgen.derivations.spec import ModelSpec, canonical_json, readable_json, sha256_text
 
 from hapgen.codegen import (GENERATOR, __version__, c_backend, casadi_archive, casadi_backend,
                             models)
@@ -56,7 +56,7 @@ def provenance(spec_file: str, spec_hash: str, comment=("/*", " *", " */")) -> s
 def spec_document(spec: ModelSpec) -> str:
     """The spec file: provenance fields beside the spec itself (only the latter is hashed)."""
     d = spec.to_dict()
-    return canonical_json({
+    return readable_json({
         "generated_by": f"{GENERATOR} {__version__}",
         "note": "GENERATED FILE - DO NOT EDIT. Written by `hapgen regenerate` from the "
                 "derivation; the C and CasADi code is rendered from the 'spec' field.",
@@ -115,6 +115,8 @@ def _emit_model(entry: models.ModelEntry, out: Path, verify: bool) -> ModelRepor
         (mdir / fname).parent.mkdir(parents=True, exist_ok=True)
         (mdir / fname).write_text(text)
 
+    # CasADi's artefacts (the saved Functions and CasADi's C of them) go into one archive:
+    # both are rendered by CasADi from the spec above, and compress 5-12x
     cadir = mdir / "casadi"
     cadir.mkdir()
     functions = casadi_backend.build_functions(spec)
@@ -123,12 +125,12 @@ def _emit_model(entry: models.ModelEntry, out: Path, verify: bool) -> ModelRepor
         for fn in functions:           # Function.save writes only files
             fn.save(str(Path(tmp) / f"{fn.name()}.casadi"))
             saved[f"{fn.name()}.casadi"] = (Path(tmp) / f"{fn.name()}.casadi").read_bytes()
-        casadi_archive.write_archive(casadi_archive.archive_path(entry.name, out), saved)
         base = f"{entry.name}_casadi"
         casadi_backend.generate_c(functions, base, tmp)
         for ext in ("c", "h"):
             body = (Path(tmp) / f"{base}.{ext}").read_text()
-            (cadir / f"{base}.{ext}").write_text(provenance(spec_rel, h) + body)
+            saved[f"{base}.{ext}"] = (provenance(spec_rel, h) + body).encode()
+        casadi_archive.write_archive(casadi_archive.archive_path(entry.name, out), saved)
     files = sorted(str(p.relative_to(out)) for p in mdir.rglob("*") if p.is_file())
     members = {n: hashlib.sha256(b).hexdigest() for n, b in sorted(saved.items())}
     return ModelReport(entry.name, h, time.perf_counter() - t0, files, members)

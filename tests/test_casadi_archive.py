@@ -1,7 +1,8 @@
-"""The saved CasADi Functions' archive (codegen/casadi_archive.py): plain CMake expands it
-into the build directory, and again when it changes; Python reads the expansion when it
-was made from the archive in generated/ now, the archive itself otherwise; the Functions
-read either way agree with our generated C."""
+"""CasADi's archive of a model (codegen/casadi_archive.py: the saved Functions and CasADi's
+C): plain CMake expands it into the build directory, and again when it changes, and builds
+CasADi's C from there; Python reads the expansion when it was made from the archive in
+generated/ now, the archive itself otherwise; the Functions read either way agree with our
+generated C."""
 import hashlib
 import shutil
 import subprocess
@@ -24,6 +25,11 @@ def _torus_position(fn, c_torus):
         c_torus.call("position", THETA)[0]
 
 
+def _expanded_files(d):
+    """Every file of an expansion but its stamp: name -> bytes."""
+    return {p.name: p.read_bytes() for p in d.iterdir() if p.name != casadi_archive.STAMP}
+
+
 def test_python_reads_the_archive_without_a_build(tmp_path, c_torus):
     """An empty build directory: the Function comes out of the archive, and agrees with
     our C to round-off."""
@@ -40,8 +46,7 @@ def test_the_build_expansion_is_every_archive(build_dir):
     for model in models.MODELS:
         expanded = casadi_archive.current_expansion(model, build_dir)
         assert expanded == build_dir / "casadi" / model, model
-        files = {p.name: p.read_bytes() for p in expanded.glob("*.casadi")}
-        assert files == casadi_archive.read_members(casadi_archive.archive_path(model)), model
+        assert _expanded_files(expanded) == casadi_archive.read_members(casadi_archive.archive_path(model)), model
 
 
 def test_a_current_expansion_is_read_and_a_stale_one_is_not(tmp_path, build_dir, c_torus):
@@ -80,8 +85,7 @@ def test_plain_cmake_expands_the_archive_and_again_when_it_changes(tmp_path):
 
     def expansion():
         d = build / "casadi" / "torus"
-        return ({p.name: p.read_bytes() for p in d.glob("*.casadi")},
-                (d / casadi_archive.STAMP).read_text())
+        return _expanded_files(d), (d / casadi_archive.STAMP).read_text()
 
     r = subprocess.run(["cmake", "-S", str(src), "-B", str(build), "-DCMAKE_BUILD_TYPE=Debug",
                         "-DHAPGEN_WITH_CASADI=OFF", "-DHAPGEN_BUILD_EXAMPLES=OFF"],
@@ -92,8 +96,13 @@ def test_plain_cmake_expands_the_archive_and_again_when_it_changes(tmp_path):
 
     del members["torus_frame_ca.casadi"]
     members["torus_position_ca.casadi"] += b"\n"
+    # CasADi's C is built from the expansion: a C that does not compile must fail the build
+    members["torus_casadi.c"] += b"\n#error built from the new expansion\n"
     casadi_archive.write_archive(archive, members)
     r = subprocess.run(["cmake", "--build", str(build), "--target", "hapgen_torus"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     assert expansion() == (members, hashlib.sha256(archive.read_bytes()).hexdigest())
+    r = subprocess.run(["cmake", "--build", str(build), "--target", "hapgen_torus_casadi"],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "built from the new expansion" in r.stdout + r.stderr

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import sympy as sp
 
-from hapgen.codegen import generate
+from hapgen.codegen import casadi_archive, generate
 from hapgen.codegen.paths import GENERATED, ROOT
 from hapgen.derivations.spec import ModelSpec, _parse_expr, _srepr
 
@@ -115,8 +115,8 @@ def test_regeneration_is_deterministic_across_hash_seeds(project, tmp_path):
     fresh = {f: b for f, b in _tree(out).items() if f.split("/")[0] in SEED_MODELS}
     committed = {f: b for f, b in _tree(project / "generated").items()
                  if f.split("/")[0] in SEED_MODELS}
-    # per model: spec, C and header, bench, CasADi's C and header, the Functions' archive
-    assert fresh.keys() == committed.keys() and len(fresh) == 7 * len(SEED_MODELS)
+    # per model: spec, C and header, bench, the archive of CasADi's C and Functions
+    assert fresh.keys() == committed.keys() and len(fresh) == 5 * len(SEED_MODELS)
     assert not _differing(out, project / "generated", SEED_MODELS)
 
 
@@ -132,14 +132,19 @@ def test_every_generated_file_carries_provenance():
         elif path.suffix == ".json":
             doc = json.loads(path.read_text())
             assert doc["spec_sha256"] == spec_hash and "GENERATED" in doc["note"]
-        else:  # the CasADi Functions' archive: provenance in the manifest
+        else:  # CasADi's archive: its C carries the header, its Functions the manifest's
             assert path.name == "torus_functions.casadi.tar.gz", f
+            members = casadi_archive.read_members(path)
+            for name in ("torus_casadi.c", "torus_casadi.h"):
+                head = members[name].decode()[:400]
+                assert "GENERATED FILE - DO NOT EDIT" in head and spec_hash in head, name
     assert "GENERATED FILE" in (GENERATED / "models.cmake").read_text()
 
 
 def test_archive_holds_one_function_per_spec_function_as_the_manifest_records():
     """The archive's members are the spec's functions (one saved Function each, named
-    <model>_<f>_ca.casadi) and hash to what the manifest records; no loose .casadi left."""
+    <model>_<f>_ca.casadi) and CasADi's C of them, and hash to what the manifest records;
+    no loose .casadi or CasADi C left."""
     import hashlib
     import tarfile
     manifest = json.loads((GENERATED / "MANIFEST.json").read_text())
@@ -150,11 +155,13 @@ def test_archive_holds_one_function_per_spec_function_as_the_manifest_records():
             members = {i.name: tar.extractfile(i).read() for i in tar.getmembers()}
             assert all(i.uid == i.gid == 0 and i.mtime == 0 and not i.uname and not i.gname
                        for i in tar.getmembers())
-        assert sorted(members) == sorted(f"{model}_{f['name']}_ca.casadi"
-                                         for f in spec["functions"])
+        assert sorted(members) == sorted([f"{model}_{f['name']}_ca.casadi"
+                                          for f in spec["functions"]]
+                                         + [f"{model}_casadi.c", f"{model}_casadi.h"])
         assert {n: hashlib.sha256(b).hexdigest() for n, b in members.items()} == \
             m["casadi_archive_members"]
         assert not list((GENERATED / model).rglob("*.casadi"))
+        assert not list((GENERATED / model).rglob("*_casadi.[ch]"))
 
 
 def test_archive_bytes_depend_only_on_the_members(tmp_path):

@@ -1,7 +1,7 @@
 // The dumbbell's functions for the hybrid module (runtime/hybrid: the table dbh_model that
 // dbh_config.backend points to) on the backend the config key backend.dumbbell names:
 //   "c"         our generated C (the module's own table, dbh_our_model());
-//   "casadi_c"  CasADi's generated C (generated/dumbbell/casadi/dumbbell_casadi.c);
+//   "casadi_c"  CasADi's generated C (dumbbell_casadi.c, from the model's archive in generated/);
 //   "casadi"    the saved .casadi Functions through CasADi's C++ API (backend.casadi_dir).
 // The same contract as backends.hpp: row-major arrays, our status codes (the CasADi guard
 // output mapped to them), nothing written on a non-zero status, every work array
