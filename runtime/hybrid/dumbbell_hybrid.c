@@ -415,7 +415,8 @@ static int penetrating(const dbh_config *cfg, const dbh_state *s, int *status)
  * unbounded friction); the contact is then kept, which is workless, instead of chattering
  * between impact and release. */
 static int release_pulling(const dbh_config *cfg, dbh_state *s, const double *force,
-                           const double *moment, dbh_info *info)
+                           const double *moment, dbh_info *info, double *cf_kept,
+                           int *kept)
 {
     int pass;
     for (pass = 0; pass < 2 && s->contacts; pass++) {
@@ -431,7 +432,14 @@ static int release_pulling(const dbh_config *cfg, dbh_state *s, const double *fo
             if ((s->contacts & (1 << k)) && cf[3 * k + 2] < -cfg->release_force &&
                 (worst < 0 || cf[3 * k + 2] < cf[3 * worst + 2]))
                 worst = k;
-        if (worst < 0) return DBH_OK;
+        if (worst < 0) {
+            /* the contact forces of the state as it stays (finish_info reports them) */
+            if (cf_kept) {
+                memcpy(cf_kept, cf, sizeof cf);
+                *kept = 1;
+            }
+            return DBH_OK;
+        }
         mr = &MODES[dbh_mode(cfg, s->contacts & ~(1 << worst))];
         st = mode_project(cfg, mr, rot, s->u, v, up);
         if (!st) st = mode_rhs(cfg, mr, rot, v, force, moment, vd, ud_r, cf_r);
@@ -458,14 +466,20 @@ static int impact(const dbh_config *cfg, dbh_state *s, int new_contacts, dbh_inf
     return st;
 }
 
+/* The mode and the contact forces of the final state: none without contacts, those
+ * release_pulling computed for this very state if it did (cf_known), else evaluated. */
 static void finish_info(const dbh_config *cfg, const dbh_state *s, const double *force,
-                        const double *moment, dbh_info *info)
+                        const double *moment, const double *cf_known, dbh_info *info)
 {
     const mode_entry *m = &MODES[dbh_mode(cfg, s->contacts)];
     double rot[9], v[MAX_DOF], vd[MAX_DOF], ud[8];
     info->mode = dbh_mode(cfg, s->contacts);
-    if (dbh_rotation(cfg, s, rot) || mode_project(cfg, m, rot, s->u, v, ud) ||
-        mode_rhs(cfg, m, rot, v, force, moment, vd, ud, info->contact_force))
+    if (!m->contacts)
+        memset(info->contact_force, 0, sizeof info->contact_force);
+    else if (cf_known)
+        memcpy(info->contact_force, cf_known, sizeof info->contact_force);
+    else if (dbh_rotation(cfg, s, rot) || mode_project(cfg, m, rot, s->u, v, ud) ||
+             mode_rhs(cfg, m, rot, v, force, moment, vd, ud, info->contact_force))
         memset(info->contact_force, 0, sizeof info->contact_force);
     if (heights(cfg, s, info->gap)) info->gap[0] = info->gap[1] = NAN;
 }
@@ -494,9 +508,9 @@ int dbh_settle(const dbh_config *cfg, dbh_state *s, dbh_info *info)
     s->contacts = touching;
     st = impact(cfg, s, touching, info);
     info->impacts = touching ? 1 : 0;
-    if (!st) st = release_pulling(cfg, s, zero, zero, info);
+    if (!st) st = release_pulling(cfg, s, zero, zero, info, NULL, NULL);
     if (st) { *s = saved; return st; }
-    finish_info(cfg, s, zero, zero, info);
+    finish_info(cfg, s, zero, zero, NULL, info);
     return DBH_OK;
 }
 
@@ -504,8 +518,8 @@ int dbh_step(const dbh_config *cfg, dbh_state *s, const double force[3],
              const double moment[3], double h, dbh_info *info)
 {
     dbh_state saved = *s;
-    double remaining = h;
-    int st = dbh_check_config(cfg, NULL), events = 0;
+    double remaining = h, cf_final[6];
+    int st = dbh_check_config(cfg, NULL), events = 0, cf_known = 0;
     clear_info(info);
     if (st) return st;
     if (!all_finite(force, 3) || !all_finite(moment, 3) || !(h > 0.0) || !isfinite(h))
@@ -564,7 +578,7 @@ int dbh_step(const dbh_config *cfg, dbh_state *s, const double force[3],
                     touching |= 1 << k;
             if (!touching) touching = hits;   /* bisection hit its floor: take the step's */
             st = impact(cfg, s, touching, info);
-            if (!st) st = release_pulling(cfg, s, force, moment, info);
+            if (!st) st = release_pulling(cfg, s, force, moment, info, NULL, NULL);
             if (st) break;
         }
         remaining -= lo;
@@ -573,12 +587,13 @@ int dbh_step(const dbh_config *cfg, dbh_state *s, const double force[3],
             break;
         }
     }
-    if (!st && !cfg->bilateral) st = release_pulling(cfg, s, force, moment, info);
+    if (!st && !cfg->bilateral)
+        st = release_pulling(cfg, s, force, moment, info, cf_final, &cf_known);
     if (st || !state_ok(s)) {
         *s = saved;
         return st ? st : DBH_BAD_STATE;
     }
     s->t = saved.t + h;
-    finish_info(cfg, s, force, moment, info);
+    finish_info(cfg, s, force, moment, cf_known ? cf_final : NULL, info);
     return DBH_OK;
 }

@@ -359,7 +359,7 @@ double friction_comp_velocity(const Config &cfg)
 // -- the simulated user ---------------------------------------------------------------------
 
 SimulatedUser::SimulatedUser(const Config &cfg, const torus_params &torus)
-    : torus_model_(make_torus_model(cfg)), mode_(cfg.str("user.mode")), path_(cfg.str("user.path")), k_(cfg.num("user.hand_k")),
+    : torus_model_(make_torus_model(cfg)), k_(cfg.num("user.hand_k")),
       d_(cfg.num("user.hand_d")), normal_push_(cfg.num("user.normal_push")),
       k_rot_(cfg.num("user.hand_k_rot")), d_rot_(cfg.num("user.hand_d_rot")),
       period_(cfg.num("user.circle_period")), waypoints_(cfg.list("user.waypoints")),
@@ -369,10 +369,15 @@ SimulatedUser::SimulatedUser(const Config &cfg, const torus_params &torus)
     const auto c = cfg.vec("user.circle_center", 2), r = cfg.vec("user.circle_radius", 2);
     centre_ = {c[0], c[1]};
     radius_ = {r[0], r[1]};
-    if (mode_ != "none" && mode_ != "hand" && mode_ != "script" && mode_ != "grip")
-        throw std::runtime_error("config key user.mode must be none, hand, script or grip");
-    if (path_ != "circle" && path_ != "waypoints")
+    const std::string mode = cfg.str("user.mode"), path = cfg.str("user.path");
+    if (mode == "none") mode_ = Mode::none;
+    else if (mode == "hand") mode_ = Mode::hand;
+    else if (mode == "script") mode_ = Mode::script;
+    else if (mode == "grip") mode_ = Mode::grip;
+    else throw std::runtime_error("config key user.mode must be none, hand, script or grip");
+    if (path != "circle" && path != "waypoints")
         throw std::runtime_error("config key user.path must be circle or waypoints");
+    waypoints_path_ = path == "waypoints";
     if (waypoints_.size() % 3) throw std::runtime_error("user.waypoints needs triples");
     if (script_.size() % 4) throw std::runtime_error("user.script needs quadruples");
     if (script_moment_.size() % 4)
@@ -392,7 +397,7 @@ void SimulatedUser::set_grip(const Vec3 &x0, const Mat3 &R0)
 
 Eigen::Vector2d SimulatedUser::target_theta(double t) const
 {
-    if (path_ == "waypoints") return interpolate2(waypoints_, t);
+    if (waypoints_path_) return interpolate2(waypoints_, t);
     const double w = 2.0 * M_PI / period_;
     // starts at the centre: a loop through (c1 + r1 sin wt, c2 + r2 (1 - cos wt)) / 2-ish
     return {centre_[0] + radius_[0] * std::sin(w * t),
@@ -423,17 +428,17 @@ Vec3 SimulatedUser::grip_point(double t) const { return grip_x0_ + profile(grip_
 
 Vec3 SimulatedUser::moment(double t, const Mat3 &R, const Vec3 &w) const
 {
-    if (mode_ == "script") return profile(script_moment_, t);
-    if (mode_ != "grip") return Vec3::Zero();
+    if (mode_ == Mode::script) return profile(script_moment_, t);
+    if (mode_ != Mode::grip) return Vec3::Zero();
     const Eigen::AngleAxisd aa(grip_R0_ * R.transpose());     // rotation from R to R0
     return k_rot_ * aa.angle() * aa.axis() - d_rot_ * w + profile(script_moment_, t);
 }
 
 Vec3 SimulatedUser::force(double t, const Vec3 &x, const Vec3 &v) const
 {
-    if (mode_ == "none") return Vec3::Zero();
-    if (mode_ == "script") return profile(script_, t);
-    if (mode_ == "grip") {
+    if (mode_ == Mode::none) return Vec3::Zero();
+    if (mode_ == Mode::script) return profile(script_, t);
+    if (mode_ == Mode::grip) {
         const double h = 1e-4;
         const Vec3 vg = (grip_point(t + h) - grip_point(t - h)) / (2 * h);
         return k_ * (grip_point(t) - x) + d_ * (vg - v) + profile(script_, t);

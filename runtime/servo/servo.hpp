@@ -172,7 +172,9 @@ public:
 private:
     Eigen::Vector2d target_theta(double t) const;
     std::unique_ptr<TorusModel> torus_model_;     // backend.torus
-    std::string mode_, path_;
+    // user.mode and user.path, read once: the plant asks every step
+    enum class Mode { none, hand, script, grip } mode_;
+    bool waypoints_path_;
     double k_, d_, normal_push_, k_rot_, d_rot_;
     Eigen::Vector2d centre_, radius_;
     double period_;
