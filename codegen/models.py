@@ -55,7 +55,8 @@ MODELS = {
 
 
 _URDF_SOURCES = ("derivations/urdf_robot.py", "derivations/urdf_model.py",
-                 "derivations/dynamics_derivatives.py", "derivations/dh_robot.py",
+                 "derivations/dynamics_derivatives.py", "derivations/rnea_derivatives.py",
+                 "derivations/dh_robot.py",
                  "derivations/dh_recursive.py", "derivations/dh_links.py", "derivations/graph.py")
 
 

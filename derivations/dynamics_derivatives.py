@@ -15,6 +15,7 @@ from __future__ import annotations
 import sympy as sp
 
 from hapgen.derivations import dh_recursive as rec
+from hapgen.derivations import rnea_derivatives
 from hapgen.derivations.graph import Graph
 
 
@@ -79,38 +80,36 @@ def solve(gr: Graph, low, inv, rhs, tag: str = "") -> list:
     return x
 
 
+def forward_mode_partials(b: rec.Builder, ch: rec.Chain, q, qd, qdd, g0, f_r):
+    """The reference for ``rnea_derivatives.partials`` (not emitted): d tau/d q and
+    d tau/d qd of the Newton-Euler torques by forward-mode differentiation of their graph,
+    one sweep per q_k and per qd_k."""
+    n, gr = len(ch.joints), b.gr
+    tau_ne = rec.rnea(b, ch, q, qd, qdd, g0, f_r)
+    _seed_trig(b, q)
+    dq = sp.Matrix(n, n, lambda i, k: gr.diff(sp.sympify(tau_ne[i]), q[k]))
+    dqd = sp.Matrix(n, n, lambda i, k: gr.diff(sp.sympify(tau_ne[i]), qd[k]))
+    return dq, dqd
+
+
 def derivatives(gr: Graph, ch: rec.Chain, q, qd, qdd, tau, f_r, fr, dfr, g0):
     """(dtau_dq, dtau_dqd, dqdd_dq, dqdd_dqd, dqdd_dtau, pivots) as n x n matrices over
     ``gr``; ``fr`` the friction f(qd), ``dfr`` its diagonal derivative."""
     n = len(ch.joints)
     b = rec.Builder(gr)
-    # inverse dynamics: partials of the Newton-Euler graph (friction added after)
-    tau_ne = rec.rnea(b, ch, q, qd, qdd, g0, f_r)
-    _seed_trig(b, q)
-    dtau_dq = sp.Matrix(n, n, lambda i, k: gr.diff(sp.sympify(tau_ne[i]), q[k]))
-    dtau_dqd = sp.Matrix(n, n, lambda i, k: gr.diff(sp.sympify(tau_ne[i]), qd[k])
-                         + (dfr[i] if i == k else 0))
-    # forward dynamics: qdd by LDL^T of H, then the Newton-Euler graph at placeholders
+    friction = sp.diag(*dfr)
+    # inverse dynamics: the analytical partials of Newton-Euler, friction added after
+    dtau_dq, dtau_dqd = rnea_derivatives.partials(b, ch, q, qd, qdd, g0, f_r)
+    dtau_dqd = dtau_dqd + friction
+    # forward dynamics: qdd by LDL^T of H, the same partials at that qdd
     h = rec.crba(b, ch, q)
     low, piv, inv = ldl(gr, h, "_fd")
     bias = sp.Matrix(rec.rnea(b, ch, q, qd, [0] * n, g0, f_r)) + fr
     acc = solve(gr, low, inv, list(b.vec(sp.Matrix(tau) - bias)), "_fd")
-    held = [_sym(f"qdd_held_{i}") for i in range(n)]
-    tau_h = rec.rnea(b, ch, q, qd, held, g0, f_r)
-    _seed_trig(b, q)
-    put = dict(zip(held, acc))
-
-    def at_fd(e):
-        return gr.new(sp.sympify(e).xreplace(put), "_h")
-
-    d_q = [[at_fd(gr.diff(sp.sympify(tau_h[i]), q[k])) for i in range(n)] for k in range(n)]
-    d_qd = [[at_fd(gr.diff(sp.sympify(tau_h[i]), qd[k]) + (dfr[i] if i == k else 0))
-             for i in range(n)] for k in range(n)]
-    # every local that holds a placeholder is rewritten in place (they follow acc)
-    gr.locals = [(s, e.xreplace(put) if e.free_symbols & set(held) else e)
-                 for s, e in gr.locals]
-    cols_q = [solve(gr, low, inv, col, "_dq") for col in d_q]
-    cols_qd = [solve(gr, low, inv, col, "_dqd") for col in d_qd]
+    d_q, d_qd = rnea_derivatives.partials(b, ch, q, qd, acc, g0, f_r)
+    d_qd = d_qd + friction
+    cols_q = [solve(gr, low, inv, list(d_q[:, k]), "_dq") for k in range(n)]
+    cols_qd = [solve(gr, low, inv, list(d_qd[:, k]), "_dqd") for k in range(n)]
     cols_tau = [solve(gr, low, inv, [1 if i == k else 0 for i in range(n)], "_inv")
                 for k in range(n)]
 
