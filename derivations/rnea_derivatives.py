@@ -138,7 +138,8 @@ def partials(b: rec.Builder, ch: rec.Chain, q, qd, qdd, g0, wrench=None):
     if wrench is not None:
         f_r = _join(*reversed(rec._flange_wrench(b, ch, q_true, wrench)))
     for k in reversed(range(n)):
-        m_k, h_k, j_k = rec._about_origin(ch.joints[k])
+        m_k, h_k, j_k = rec._about_origin(ch.joints[k])    # the composites' own locals
+        m_k, h_k, j_k = b.scalar(m_k), b.vec(h_k), b.mat(j_k)
         own = vec(inertia_apply(m_k, h_k, j_k, vel[k]))
         f_k = vec(inertia_apply(m_k, h_k, j_k, acc[k]) + force_cross(vel[k], own))
         if k + 1 < n:
