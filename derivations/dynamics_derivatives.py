@@ -80,6 +80,24 @@ def solve(gr: Graph, low, inv, rhs, tag: str = "") -> list:
     return x
 
 
+def inverse(gr: Graph, low, inv, tag: str = "_inv") -> sp.Matrix:
+    """H^-1 from L D L^T (``inv`` = 1/D): column k on and below the diagonal by forward
+    and back substitution of e_k down to row k only; the rest by symmetry."""
+    n = len(inv)
+    out = sp.zeros(n, n)
+    for k in range(n):
+        y = [0] * n
+        y[k] = 1
+        for i in range(k + 1, n):
+            y[i] = gr.new(-sum(low[i, m] * y[m] for m in range(k, i)), f"_y{tag}")
+        x = [0] * n
+        for i in reversed(range(k, n)):
+            x[i] = gr.new(y[i] * inv[i] - sum(low[m, i] * x[m] for m in range(i + 1, n)),
+                          f"_x{tag}")
+            out[i, k] = out[k, i] = x[i]
+    return out
+
+
 def forward_mode_partials(b: rec.Builder, ch: rec.Chain, q, qd, qdd, g0, f_r):
     """The reference for ``rnea_derivatives.partials`` (not emitted): d tau/d q and
     d tau/d qd of the Newton-Euler torques by forward-mode differentiation of their graph,
@@ -104,19 +122,17 @@ def derivatives(gr: Graph, ch: rec.Chain, q, qd, qdd, tau, f_r, fr, dfr, g0):
     # forward dynamics: qdd by LDL^T of H, the same partials at that qdd
     h = rec.crba(b, ch, q)
     low, piv, inv = ldl(gr, h, "_fd")
-    bias = sp.Matrix(rec.rnea(b, ch, q, qd, [0] * n, g0, f_r)) + fr
+    bias = sp.Matrix(rnea_derivatives.torques(b, ch, q, qd, [0] * n, g0, f_r)) + fr
     acc = solve(gr, low, inv, list(b.vec(sp.Matrix(tau) - bias)), "_fd")
     d_q, d_qd = rnea_derivatives.partials(b, ch, q, qd, acc, g0, f_r)
     d_qd = d_qd + friction
     cols_q = [solve(gr, low, inv, list(d_q[:, k]), "_dq") for k in range(n)]
     cols_qd = [solve(gr, low, inv, list(d_qd[:, k]), "_dqd") for k in range(n)]
-    cols_tau = [solve(gr, low, inv, [1 if i == k else 0 for i in range(n)], "_inv")
-                for k in range(n)]
 
     def mat(cols, sign=1):
         return sp.Matrix(n, n, lambda i, k: sign * cols[k][i])
 
-    return dtau_dq, dtau_dqd, mat(cols_q, -1), mat(cols_qd, -1), mat(cols_tau), piv
+    return dtau_dq, dtau_dqd, mat(cols_q, -1), mat(cols_qd, -1), inverse(gr, low, inv), piv
 
 
 def function_specs(gr: Graph, ch: rec.Chain, args, fr, values: dict):

@@ -32,6 +32,8 @@ subtree once per q_k and per qd_k.
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import sympy as sp
 
 from hapgen.derivations import dh_recursive as rec
@@ -106,33 +108,26 @@ class _Frames:
         return _join(b.to_child(jt, qk, w), b.to_child(jt, qk, u))
 
 
-def partials(b: rec.Builder, ch: rec.Chain, q, qd, qdd, g0, wrench=None):
-    """(dtau_dq, dtau_dqd) of the Newton-Euler torques (armature in, friction not; F_r
-    held) as n x n matrices over the Builder's graph, at the given qdd."""
+def _recursion(b: rec.Builder, ch: rec.Chain, q_true, qd, qdd, g0, wrench):
+    """Per joint frame: V, A, V x S, A x S, the subtree's wrench F and momentum Mom, and
+    the flange wrench F_r in frame n (None without it).  Velocity terms are locals of their
+    own, so that two calls at different qdd share them."""
     n = len(ch.joints)
-    q_true, q = q, rec._unturned(ch, q)
+    q = rec._unturned(ch, q_true)
     fr = _Frames(b, ch, q)
     vec = b.vec
     s_ax = [axis(jt) for jt in ch.joints]
-
-    # forward: spatial velocity and acceleration of each joint frame
     v_prev, a_prev = sp.zeros(6, 1), _join([0, 0, 0], [0, 0, g0])
     vel, acc, vxs, axs = [], [], [], []
     for k in range(n):
         v = vec(fr.motion_to_child(k, v_prev) + s_ax[k] * qd[k])
         vs = vec(motion_cross(v, s_ax[k]))
-        a = vec(fr.motion_to_child(k, a_prev) + s_ax[k] * qdd[k] + vs * qd[k])
+        a = vec(fr.motion_to_child(k, a_prev) + s_ax[k] * qdd[k] + vec(vs * qd[k]))
         vel.append(v)
         acc.append(a)
         vxs.append(vs)
         axs.append(vec(motion_cross(a, s_ax[k])))
         v_prev, a_prev = v, a
-
-    # backward: the subtree's wrench and momentum; composite inertia and its rate
-    mass, first, inert = rec.composites(b, ch, q)
-    rates = {s: r for s, r in zip(q_true, qd) if isinstance(s, sp.Symbol)}
-    d_first = [rec.time_derivative(b, h, rates) for h in first]
-    d_inert = [rec.time_derivative(b, j, rates) for j in inert]
     force, mom = [None] * n, [None] * n
     f_r = None
     if wrench is not None:
@@ -141,13 +136,40 @@ def partials(b: rec.Builder, ch: rec.Chain, q, qd, qdd, g0, wrench=None):
         m_k, h_k, j_k = rec._about_origin(ch.joints[k])    # the composites' own locals
         m_k, h_k, j_k = b.scalar(m_k), b.vec(h_k), b.mat(j_k)
         own = vec(inertia_apply(m_k, h_k, j_k, vel[k]))
-        f_k = vec(inertia_apply(m_k, h_k, j_k, acc[k]) + force_cross(vel[k], own))
+        gyro = vec(force_cross(vel[k], own))
+        f_k = vec(inertia_apply(m_k, h_k, j_k, acc[k]) + gyro)
         if k + 1 < n:
             f_k = f_k + fr.force_to_parent(k + 1, force[k + 1])
             own = own + fr.force_to_parent(k + 1, mom[k + 1])
         elif f_r is not None:
             f_k = f_k + f_r
         force[k], mom[k] = vec(f_k), vec(own)
+    return SimpleNamespace(q=q, frames=fr, axes=s_ax, vel=vel, acc=acc, vxs=vxs, axs=axs,
+                           force=force, mom=mom, f_r=f_r)
+
+
+def torques(b: rec.Builder, ch: rec.Chain, q, qd, qdd, g0, wrench=None) -> list:
+    """The Newton-Euler torques S_k . F_k + armature qdd_k of the spatial recursion (the
+    forward dynamics' bias at qdd = 0, sharing its velocity terms with ``partials``)."""
+    r = _recursion(b, ch, q, qd, qdd, g0, wrench)
+    return [b.scalar(dot(f, s) + jt.armature * a)
+            for f, s, jt, a in zip(r.force, r.axes, ch.joints, qdd)]
+
+
+def partials(b: rec.Builder, ch: rec.Chain, q, qd, qdd, g0, wrench=None):
+    """(dtau_dq, dtau_dqd) of the Newton-Euler torques (armature in, friction not; F_r
+    held) as n x n matrices over the Builder's graph, at the given qdd."""
+    n = len(ch.joints)
+    q_true = q
+    r = _recursion(b, ch, q_true, qd, qdd, g0, wrench)
+    q, fr, s_ax, vel, vxs, axs = r.q, r.frames, r.axes, r.vel, r.vxs, r.axs
+    force, mom, f_r = r.force, r.mom, r.f_r
+    vec = b.vec
+    # the composite inertias and the rates of their components in their own frames
+    mass, first, inert = rec.composites(b, ch, q)
+    rates = {s: v for s, v in zip(q_true, qd) if isinstance(s, sp.Symbol)}
+    d_first = [rec.time_derivative(b, h, rates) for h in first]
+    d_inert = [rec.time_derivative(b, j, rates) for j in inert]
 
     def y(k, x):
         return vec(inertia_apply(mass[k], first[k], inert[k], x))
