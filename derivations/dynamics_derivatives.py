@@ -1,14 +1,16 @@
-"""Partial derivatives of the inverse and forward dynamics, by forward-mode differentiation
-of the recursion graph (``Graph.diff``: each local's derivative is a local).
+"""Partial derivatives of the inverse and forward dynamics on the recursion graph.
 
-* d tau / d q and d tau / d qd of tau = RNEA(q, qd, qdd, F_r) + f(qd): the Newton-Euler
-  graph differentiated joint by joint, qdd and F_r held; the friction's derivative is
-  written out (its Max/Min steps as sign(): the value at qd = 0 is the mean of the sides).
+* d tau / d q and d tau / d qd of tau = RNEA(q, qd, qdd, F_r) + f(qd): the analytical
+  derivatives of recursive Newton-Euler (Carpentier & Mansard 2018) in joint-local frames,
+  ``rnea_derivatives.partials``, qdd and F_r held; the friction's derivative is written
+  out (its Max/Min steps as sign(): the value at qd = 0 is the mean of the sides).
+  ``forward_mode_partials`` (forward-mode differentiation of the Newton-Euler graph, one
+  sweep per q_k and qd_k) is the reference they are tested equal to; it is not emitted.
 * d qdd / d q = -H^-1 dtau/dq, d qdd / d qd = -H^-1 dtau/dqd, both at qdd = FD(q, qd, tau,
-  F_r), and d qdd / d tau = H^-1 (Carpentier & Mansard 2018, eq. 9): the Newton-Euler graph
-  is rebuilt with qdd as placeholder atoms, differentiated (so qdd is held), and the
-  placeholders replaced by the forward dynamics' locals; H is factorised once (LDL^T) for
-  the forward dynamics and the 3n solves.
+  F_r), and d qdd / d tau = H^-1 (Carpentier & Mansard 2018, eq. 9): qdd by one LDL^T of
+  the composite-rigid-body H with the spatial recursion's bias, the same analytical
+  partials at that qdd, 2n solves with the factors, and H^-1 from them (its lower
+  triangle, by symmetry).
 """
 from __future__ import annotations
 
@@ -153,15 +155,17 @@ def function_specs(gr: Graph, ch: rec.Chain, args, fr, values: dict):
 
     functions = [
         FunctionSpec("inverse_dynamics_derivatives", "Partial derivatives of the inverse "
-                     "dynamics tau(q, qd, qdd, F_r) by forward-mode differentiation of the "
-                     "Newton-Euler graph (dtau/dqdd = H).", "(3.5)",
+                     "dynamics tau(q, qd, qdd, F_r) by the analytical derivatives of "
+                     "recursive Newton-Euler (Carpentier & Mansard 2018) in joint-local "
+                     "frames (dtau/dqdd = H).", "(3.5)",
                      [q_arg, qd_arg, qdd_arg, f_arg],
                      [Output.from_matrix("dtau_dq", dq, "N m/rad", "nxn, [i, k] = dtau_i/dq_k"),
                       Output.from_matrix("dtau_dqd", dqd, "N m s/rad", "nxn")],
                      locals=uses(dq, dqd)),
         FunctionSpec("forward_dynamics_derivatives", "Partial derivatives of the forward "
                      "dynamics qdd(q, qd, tau, F_r): -H^-1 dtau/dq and -H^-1 dtau/dqd at "
-                     "qdd = FD, and H^-1 (LDL^T of the composite-rigid-body H).", "(3.5)",
+                     "qdd = FD (analytical RNEA derivatives), and H^-1 (one LDL^T of the "
+                     "composite-rigid-body H).", "(3.5)",
                      [q_arg, qd_arg, tau_arg, f_arg],
                      [Output.from_matrix("dqdd_dq", fq, "1/s^2", "nxn, [i, k] = dqdd_i/dq_k"),
                       Output.from_matrix("dqdd_dqd", fqd, "1/s", "nxn"),
