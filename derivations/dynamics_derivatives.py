@@ -1,20 +1,23 @@
-"""Partial derivatives of the inverse and forward dynamics, by forward-mode differentiation
-of the recursion graph (``Graph.diff``: each local's derivative is a local).
+"""Partial derivatives of the inverse and forward dynamics on the recursion graph.
 
-* d tau / d q and d tau / d qd of tau = RNEA(q, qd, qdd, F_r) + f(qd): the Newton-Euler
-  graph differentiated joint by joint, qdd and F_r held; the friction's derivative is
-  written out (its Max/Min steps as sign(): the value at qd = 0 is the mean of the sides).
+* d tau / d q and d tau / d qd of tau = RNEA(q, qd, qdd, F_r) + f(qd): the analytical
+  derivatives of recursive Newton-Euler (Carpentier & Mansard 2018) in joint-local frames,
+  ``rnea_derivatives.partials``, qdd and F_r held; the friction's derivative is written
+  out (its Max/Min steps as sign(): the value at qd = 0 is the mean of the sides).
+  ``forward_mode_partials`` (forward-mode differentiation of the Newton-Euler graph, one
+  sweep per q_k and qd_k) is the reference they are tested equal to; it is not emitted.
 * d qdd / d q = -H^-1 dtau/dq, d qdd / d qd = -H^-1 dtau/dqd, both at qdd = FD(q, qd, tau,
-  F_r), and d qdd / d tau = H^-1 (Carpentier & Mansard 2018, eq. 9): the Newton-Euler graph
-  is rebuilt with qdd as placeholder atoms, differentiated (so qdd is held), and the
-  placeholders replaced by the forward dynamics' locals; H is factorised once (LDL^T) for
-  the forward dynamics and the 3n solves.
+  F_r), and d qdd / d tau = H^-1 (Carpentier & Mansard 2018, eq. 9): qdd by one LDL^T of
+  the composite-rigid-body H with the spatial recursion's bias, the same analytical
+  partials at that qdd, 2n solves with the factors, and H^-1 from them (its lower
+  triangle, by symmetry).
 """
 from __future__ import annotations
 
 import sympy as sp
 
 from hapgen.derivations import dh_recursive as rec
+from hapgen.derivations import rnea_derivatives
 from hapgen.derivations.graph import Graph
 
 
@@ -79,45 +82,59 @@ def solve(gr: Graph, low, inv, rhs, tag: str = "") -> list:
     return x
 
 
+def inverse(gr: Graph, low, inv, tag: str = "_inv") -> sp.Matrix:
+    """H^-1 from L D L^T (``inv`` = 1/D): column k on and below the diagonal by forward
+    and back substitution of e_k down to row k only; the rest by symmetry."""
+    n = len(inv)
+    out = sp.zeros(n, n)
+    for k in range(n):
+        y = [0] * n
+        y[k] = 1
+        for i in range(k + 1, n):
+            y[i] = gr.new(-sum(low[i, m] * y[m] for m in range(k, i)), f"_y{tag}")
+        x = [0] * n
+        for i in reversed(range(k, n)):
+            x[i] = gr.new(y[i] * inv[i] - sum(low[m, i] * x[m] for m in range(i + 1, n)),
+                          f"_x{tag}")
+            out[i, k] = out[k, i] = x[i]
+    return out
+
+
+def forward_mode_partials(b: rec.Builder, ch: rec.Chain, q, qd, qdd, g0, f_r):
+    """The reference for ``rnea_derivatives.partials`` (not emitted): d tau/d q and
+    d tau/d qd of the Newton-Euler torques by forward-mode differentiation of their graph,
+    one sweep per q_k and per qd_k."""
+    n, gr = len(ch.joints), b.gr
+    tau_ne = rec.rnea(b, ch, q, qd, qdd, g0, f_r)
+    _seed_trig(b, q)
+    dq = sp.Matrix(n, n, lambda i, k: gr.diff(sp.sympify(tau_ne[i]), q[k]))
+    dqd = sp.Matrix(n, n, lambda i, k: gr.diff(sp.sympify(tau_ne[i]), qd[k]))
+    return dq, dqd
+
+
 def derivatives(gr: Graph, ch: rec.Chain, q, qd, qdd, tau, f_r, fr, dfr, g0):
     """(dtau_dq, dtau_dqd, dqdd_dq, dqdd_dqd, dqdd_dtau, pivots) as n x n matrices over
     ``gr``; ``fr`` the friction f(qd), ``dfr`` its diagonal derivative."""
     n = len(ch.joints)
     b = rec.Builder(gr)
-    # inverse dynamics: partials of the Newton-Euler graph (friction added after)
-    tau_ne = rec.rnea(b, ch, q, qd, qdd, g0, f_r)
-    _seed_trig(b, q)
-    dtau_dq = sp.Matrix(n, n, lambda i, k: gr.diff(sp.sympify(tau_ne[i]), q[k]))
-    dtau_dqd = sp.Matrix(n, n, lambda i, k: gr.diff(sp.sympify(tau_ne[i]), qd[k])
-                         + (dfr[i] if i == k else 0))
-    # forward dynamics: qdd by LDL^T of H, then the Newton-Euler graph at placeholders
+    friction = sp.diag(*dfr)
+    # inverse dynamics: the analytical partials of Newton-Euler, friction added after
+    dtau_dq, dtau_dqd = rnea_derivatives.partials(b, ch, q, qd, qdd, g0, f_r)
+    dtau_dqd = dtau_dqd + friction
+    # forward dynamics: qdd by LDL^T of H, the same partials at that qdd
     h = rec.crba(b, ch, q)
     low, piv, inv = ldl(gr, h, "_fd")
-    bias = sp.Matrix(rec.rnea(b, ch, q, qd, [0] * n, g0, f_r)) + fr
+    bias = sp.Matrix(rnea_derivatives.torques(b, ch, q, qd, [0] * n, g0, f_r)) + fr
     acc = solve(gr, low, inv, list(b.vec(sp.Matrix(tau) - bias)), "_fd")
-    held = [_sym(f"qdd_held_{i}") for i in range(n)]
-    tau_h = rec.rnea(b, ch, q, qd, held, g0, f_r)
-    _seed_trig(b, q)
-    put = dict(zip(held, acc))
-
-    def at_fd(e):
-        return gr.new(sp.sympify(e).xreplace(put), "_h")
-
-    d_q = [[at_fd(gr.diff(sp.sympify(tau_h[i]), q[k])) for i in range(n)] for k in range(n)]
-    d_qd = [[at_fd(gr.diff(sp.sympify(tau_h[i]), qd[k]) + (dfr[i] if i == k else 0))
-             for i in range(n)] for k in range(n)]
-    # every local that holds a placeholder is rewritten in place (they follow acc)
-    gr.locals = [(s, e.xreplace(put) if e.free_symbols & set(held) else e)
-                 for s, e in gr.locals]
-    cols_q = [solve(gr, low, inv, col, "_dq") for col in d_q]
-    cols_qd = [solve(gr, low, inv, col, "_dqd") for col in d_qd]
-    cols_tau = [solve(gr, low, inv, [1 if i == k else 0 for i in range(n)], "_inv")
-                for k in range(n)]
+    d_q, d_qd = rnea_derivatives.partials(b, ch, q, qd, acc, g0, f_r)
+    d_qd = d_qd + friction
+    cols_q = [solve(gr, low, inv, list(d_q[:, k]), "_dq") for k in range(n)]
+    cols_qd = [solve(gr, low, inv, list(d_qd[:, k]), "_dqd") for k in range(n)]
 
     def mat(cols, sign=1):
         return sp.Matrix(n, n, lambda i, k: sign * cols[k][i])
 
-    return dtau_dq, dtau_dqd, mat(cols_q, -1), mat(cols_qd, -1), mat(cols_tau), piv
+    return dtau_dq, dtau_dqd, mat(cols_q, -1), mat(cols_qd, -1), inverse(gr, low, inv), piv
 
 
 def function_specs(gr: Graph, ch: rec.Chain, args, fr, values: dict):
@@ -138,15 +155,17 @@ def function_specs(gr: Graph, ch: rec.Chain, args, fr, values: dict):
 
     functions = [
         FunctionSpec("inverse_dynamics_derivatives", "Partial derivatives of the inverse "
-                     "dynamics tau(q, qd, qdd, F_r) by forward-mode differentiation of the "
-                     "Newton-Euler graph (dtau/dqdd = H).", "(3.5)",
+                     "dynamics tau(q, qd, qdd, F_r) by the analytical derivatives of "
+                     "recursive Newton-Euler (Carpentier & Mansard 2018) in joint-local "
+                     "frames (dtau/dqdd = H).", "(3.5)",
                      [q_arg, qd_arg, qdd_arg, f_arg],
                      [Output.from_matrix("dtau_dq", dq, "N m/rad", "nxn, [i, k] = dtau_i/dq_k"),
                       Output.from_matrix("dtau_dqd", dqd, "N m s/rad", "nxn")],
                      locals=uses(dq, dqd)),
         FunctionSpec("forward_dynamics_derivatives", "Partial derivatives of the forward "
                      "dynamics qdd(q, qd, tau, F_r): -H^-1 dtau/dq and -H^-1 dtau/dqd at "
-                     "qdd = FD, and H^-1 (LDL^T of the composite-rigid-body H).", "(3.5)",
+                     "qdd = FD (analytical RNEA derivatives), and H^-1 (one LDL^T of the "
+                     "composite-rigid-body H).", "(3.5)",
                      [q_arg, qd_arg, tau_arg, f_arg],
                      [Output.from_matrix("dqdd_dq", fq, "1/s^2", "nxn, [i, k] = dqdd_i/dq_k"),
                       Output.from_matrix("dqdd_dqd", fqd, "1/s", "nxn"),
