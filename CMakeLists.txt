@@ -39,6 +39,10 @@ function(hapgen_expand_casadi_archive model archive)
   if(NOT expanded STREQUAL digest)
     file(REMOVE_RECURSE ${dest})
     file(ARCHIVE_EXTRACT INPUT ${archive} DESTINATION ${dest})
+    # the members carry mtime 0 (a deterministic archive): stamp them now, or the build
+    # would keep objects compiled from an older expansion
+    file(GLOB expanded_files ${dest}/*)
+    file(TOUCH ${expanded_files})
     file(WRITE ${dest}/archive.sha256 ${digest})
   endif()
 endfunction()

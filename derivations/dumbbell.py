@@ -392,7 +392,8 @@ def _speed_args(mode: Mode) -> Argument:
 
 
 def _mode_functions(mode: Mode, rot_s, free: ModeEquations) -> list[FunctionSpec]:
-    """mass_matrix, forcing, speeds, rhs, project and (contacts) constraints of a mode."""
+    """mass_matrix, forcing, speeds, rhs, accel, project and (contacts) constraints of a
+    mode."""
     v_arg = _speed_args(mode)
     n = len(mode.speeds)
     eq = mode_equations(mode, rot_s, FORCE.symbols, MOMENT.symbols)
@@ -433,6 +434,15 @@ def _mode_functions(mode: Mode, rot_s, free: ModeEquations) -> list[FunctionSpec
             "contact_force", forces, "N", "2x3: force of the plane on W1 (row 0) and on W2 "
             "(row 1), F components (zero for a wheel not in contact); the normal (z) "
             "component must stay >= 0 for the contact to hold"))
+    # accel: dv/dt alone, the same graph's solve (what an integrator's stages need; the
+    # eight rates and the contact forces of rhs are most of its cost in the contact modes)
+    accel_out = outputs[:1]
+    accel = FunctionSpec(
+        f"{name}_accel", f"Mode {name}: {mode.doc}. dv/dt alone: Kane's equations M dv/dt = "
+        "f solved by the unrolled LDL^T factorisation of rhs (the same operations, so the "
+        "same bits as rhs's v_dot).", mode.equations, [ROT, v_arg, FORCE, MOMENT],
+        accel_out, base + [_pivot_guard(pivots, "mode mass matrix"), _result_guard(accel_out)],
+        gr.needed([e for o in accel_out for e in o.exprs] + [sp.Min(*pivots)]))
     rhs_guards = base + [_pivot_guard(pivots, "mode mass matrix"), _result_guard(outputs)]
     rhs = FunctionSpec(
         f"{name}_rhs", f"Mode {name}: {mode.doc}. Kane's equations M dv/dt = f solved by an "
@@ -478,7 +488,7 @@ def _mode_functions(mode: Mode, rot_s, free: ModeEquations) -> list[FunctionSpec
                      mode.equations, [ROT, v_arg],
                      [Output.from_matrix("u", u_of_v, "rad/s, m/s", "8")],
                      [_not_finite_guard(ROT, v_arg)] + ([_axle_guard(rot_s)] if contact else [])),
-        rhs, project]
+        rhs, accel, project]
     if contact:
         a = constraint_matrix(mode, rot_s, U.symbols)
         gaps = sp.Matrix([contact_height(rot_s, POS.symbols, k) for k in mode.contacts])

@@ -93,10 +93,14 @@ def test_plain_cmake_expands_the_archive_and_again_when_it_changes(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     members = casadi_archive.read_members(archive)
     assert expansion() == (members, hashlib.sha256(archive.read_bytes()).hexdigest())
+    r = subprocess.run(["cmake", "--build", str(build), "--target", "hapgen_torus_casadi"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
 
     del members["torus_frame_ca.casadi"]
     members["torus_position_ca.casadi"] += b"\n"
-    # CasADi's C is built from the expansion: a C that does not compile must fail the build
+    # CasADi's C is rebuilt from the new expansion (its members carry mtime 0, older than
+    # the object built above): a C that does not compile must fail the build
     members["torus_casadi.c"] += b"\n#error built from the new expansion\n"
     casadi_archive.write_archive(archive, members)
     r = subprocess.run(["cmake", "--build", str(build), "--target", "hapgen_torus"],

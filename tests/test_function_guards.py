@@ -400,7 +400,7 @@ SMALL = {"m_D": 1e-4, "m_w1": 1e-5, "m_w2": 3e-5, "r": 1e-3}       # the hard ca
     ({"m_D": 500.0, "m_w1": 100.0, "m_w2": 50.0, "L": 3.0, "R": 0.5, "r": 0.1}, 1e-9)],
     ids=["default", "0.1g", "heavy"])
 def test_dumbbell_guards_accept_valid_states_and_match_newton_euler(libs, params, tol):
-    """Every one of the 60 functions returns OK at valid states; the rhs, energy, momentum
+    """Every one of the 69 functions returns OK at valid states; the rhs, energy, momentum
     and contact heights agree with the independent Newton-Euler model (to ``tol``: the
     numpy reference's own error grows with the condition of its multiplier system, 1e-11
     kg m^2 inertias against 20 N loads for the 0.1 g dumbbell)."""
@@ -413,8 +413,11 @@ def test_dumbbell_guards_accept_valid_states_and_match_newton_euler(libs, params
         v = rng.uniform(-3, 3, len(MODES[mode].speeds))
         force, moment = rng.uniform(-20, 20, 3), rng.uniform(-2, 2, 3)
         u, = ev.call(f"{mode}_speeds", rot, v, params=prm)
-        _, du, *cf = ev.call(f"{mode}_rhs", rot, v, force, moment, params=prm)
+        vd, du, *cf = ev.call(f"{mode}_rhs", rot, v, force, moment, params=prm)
         du_ref, cf_ref = ref.accelerations(mode, prm, rot, p, u, force, moment)
+        # accel (what the hybrid's integrator stages call) runs rhs's very solve: same bits
+        vd_accel, = ev.call(f"{mode}_accel", rot, v, force, moment, params=prm)
+        assert np.array_equal(vd_accel, vd), mode
         assert np.abs(du - du_ref).max() <= tol * (np.abs(du_ref).max() + 1), mode
         if cf:
             assert np.abs(cf[0].reshape(2, 3) - cf_ref).max() <= tol * (np.abs(cf_ref).max() + 1)
@@ -424,7 +427,7 @@ def test_dumbbell_guards_accept_valid_states_and_match_newton_euler(libs, params
             if name in {f.name for f in ev.spec.functions}:
                 assert all(np.isfinite(o).all() for o in ev.call(name, *args, params=prm)), name
                 called.add(name)
-        called |= {f"{mode}_speeds", f"{mode}_rhs"}
+        called |= {f"{mode}_speeds", f"{mode}_rhs", f"{mode}_accel"}
     rot, p, u = di.random_rotation(rng), rng.uniform(-1, 1, 3), rng.uniform(-3, 3, 8)
     t, vpot = ev.call("energy", rot, p, u, params=prm)
     assert abs(t[0] - ref.kinetic_energy(prm, rot, u)) <= 1e-12 * (abs(t[0]) + 1e-300) + 1e-300

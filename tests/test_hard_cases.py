@@ -1084,7 +1084,7 @@ def _dumbbell_bad_calls(spec, inputs):
 
 def test_dumbbell_refuses_non_finite_pose_and_speeds(db):
     """Case: NaN, +Inf, -Inf or 1e200 in a pose, speed, attitude or rate input of any of the
-    60 dumbbell functions.  Expected (clear error): INPUT_NOT_FINITE (1), "NaN or infinite",
+    69 dumbbell functions.  Expected (clear error): INPUT_NOT_FINITE (1), "NaN or infinite",
     outputs untouched.  Why: the guard is what turns garbage into a status, not into NaN
     accelerations."""
     n = 0

@@ -58,6 +58,20 @@ static int mode_project(const dbh_config *cfg, const mode_entry *m, const double
     return DBH_BAD_STATE;
 }
 
+/* The mode's dv/dt alone (an integrator stage needs no more). */
+static int mode_accel(const dbh_config *cfg, const mode_entry *m, const double *rot,
+                      const double *v, const double *force, const double *moment, double *vd)
+{
+    const dbh_model *f = fns(cfg);
+    switch (m - MODES) {
+#define ACCEL(M, n)                                                                          \
+    case DBH_MODE_##M: return f->n##_accel(f->ctx, &cfg->model, rot, v, force, moment, vd);
+    EACH_MODE(ACCEL)
+#undef ACCEL
+    }
+    return DBH_BAD_STATE;
+}
+
 /* The mode's right-hand side; the contact-free modes have no contact force: all zero. */
 static int mode_rhs(const dbh_config *cfg, const mode_entry *m, const double *rot,
                     const double *v, const double *force, const double *moment, double *vd,
@@ -211,14 +225,14 @@ int dbh_energy(const dbh_config *cfg, const dbh_state *s, double *T, double *V)
 
 /* y = [pos(3), quat(4), phi(2), v(dof)] */
 static int derivative(const dbh_config *cfg, const mode_entry *m, const double *y,
-                      const double *force, const double *moment, double *dy, double *cf)
+                      const double *force, const double *moment, double *dy)
 {
-    double rot[9], u[8], ud[8];
+    double rot[9], u[8];
     const double *v = y + 9;
     const dbh_model *f = fns(cfg);
     int i, st = f->rotation_quaternion(f->ctx, &cfg->model, y + 3, rot);
     if (!st) st = mode_speeds(cfg, m, rot, v, u);
-    if (!st) st = mode_rhs(cfg, m, rot, v, force, moment, dy + 9, ud, cf);
+    if (!st) st = mode_accel(cfg, m, rot, v, force, moment, dy + 9);
     if (!st) st = f->quaternion_rates(f->ctx, &cfg->model, y + 3, u, dy + 3);
     if (st) return st;
     for (i = 0; i < 3; i++) dy[i] = u[3 + i];
@@ -231,38 +245,38 @@ static int derivative(const dbh_config *cfg, const mode_entry *m, const double *
 static int integrate(const dbh_config *cfg, const mode_entry *m, double *y,
                      const double *force, const double *moment, double h)
 {
-    double k[4][STATE_MAX], tmp[STATE_MAX], cf[6];
+    double k[4][STATE_MAX], tmp[STATE_MAX];
     const double c[4] = {0.0, 0.5, 0.5, 1.0};
     int n = 9 + m->dof, i, j, st;
     switch (cfg->integrator) {
     case DBH_EULER:
-        st = derivative(cfg, m, y, force, moment, k[0], cf);
+        st = derivative(cfg, m, y, force, moment, k[0]);
         if (st) return st;
         for (i = 0; i < n; i++) y[i] += h * k[0][i];
         break;
     case DBH_SEMI_IMPLICIT_EULER:
         /* speeds first; then the pose moves with the rates of the new speeds */
-        st = derivative(cfg, m, y, force, moment, k[0], cf);
+        st = derivative(cfg, m, y, force, moment, k[0]);
         if (st) return st;
         memcpy(tmp, y, (size_t)n * sizeof(double));
         for (i = 9; i < n; i++) tmp[i] += h * k[0][i];
-        st = derivative(cfg, m, tmp, force, moment, k[1], cf);
+        st = derivative(cfg, m, tmp, force, moment, k[1]);
         if (st) return st;
         for (i = 0; i < 9; i++) tmp[i] += h * k[1][i];
         memcpy(y, tmp, (size_t)n * sizeof(double));
         break;
     case DBH_MIDPOINT:
-        st = derivative(cfg, m, y, force, moment, k[0], cf);
+        st = derivative(cfg, m, y, force, moment, k[0]);
         if (st) return st;
         for (i = 0; i < n; i++) tmp[i] = y[i] + 0.5 * h * k[0][i];
-        st = derivative(cfg, m, tmp, force, moment, k[1], cf);
+        st = derivative(cfg, m, tmp, force, moment, k[1]);
         if (st) return st;
         for (i = 0; i < n; i++) y[i] += h * k[1][i];
         break;
     default:
         for (j = 0; j < 4; j++) {
             for (i = 0; i < n; i++) tmp[i] = j ? y[i] + c[j] * h * k[j - 1][i] : y[i];
-            st = derivative(cfg, m, tmp, force, moment, k[j], cf);
+            st = derivative(cfg, m, tmp, force, moment, k[j]);
             if (st) return st;
         }
         for (i = 0; i < n; i++)

@@ -64,7 +64,10 @@ enum {
     int (*m##_speeds)(void *ctx, const dumbbell_params *p, const double rot[9],              \
                       const double v[nv], double u[8]);                                      \
     int (*m##_project)(void *ctx, const dumbbell_params *p, const double rot[9],             \
-                       const double u[8], double v[nv], double u_plus[8]);
+                       const double u[8], double v[nv], double u_plus[8]);                   \
+    int (*m##_accel)(void *ctx, const dumbbell_params *p, const double rot[9],               \
+                     const double v[nv], const double force[3], const double moment[3],      \
+                     double v_dot[nv]);
 #define DBH_FREE_MODE_FUNCTIONS(m, nv)                                                       \
     DBH_MODE_FUNCTIONS(m, nv)                                                                \
     int (*m##_rhs)(void *ctx, const dumbbell_params *p, const double rot[9],                 \

@@ -17,6 +17,13 @@
     {                                                                                        \
         (void)ctx;                                                                           \
         return dumbbell_##m##_project(p, rot, u, v, u_plus);                                 \
+    }                                                                                        \
+    static int our_##m##_accel(void *ctx, const dumbbell_params *p, const double *rot,       \
+                               const double *v, const double *f, const double *mo,           \
+                               double *vd)                                                   \
+    {                                                                                        \
+        (void)ctx;                                                                           \
+        return dumbbell_##m##_accel(p, rot, v, f, mo, vd);                                   \
     }
 #define OUR_FREE_MODE(m)                                                                     \
     OUR_MODE(m)                                                                              \
@@ -85,7 +92,7 @@ static int our_quaternion_rates(void *ctx, const dumbbell_params *p, const doubl
     return dumbbell_quaternion_rates(p, quat, omega, quat_dot);
 }
 
-#define OUR_ENTRIES(m) our_##m##_speeds, our_##m##_project, our_##m##_rhs
+#define OUR_ENTRIES(m) our_##m##_speeds, our_##m##_project, our_##m##_accel, our_##m##_rhs
 static const dbh_model OURS = {
     NULL,
     OUR_ENTRIES(free), OUR_ENTRIES(rigid), OUR_ENTRIES(locked),

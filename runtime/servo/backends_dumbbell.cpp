@@ -29,13 +29,15 @@ public:
     const dbh_model *table() const override { return dbh_our_model(); }
 };
 
-// One constraint mode's speeds, project and rhs (nv independent speeds; the contact modes'
-// rhs has the contact force output too).
+// One constraint mode's speeds, project, accel and rhs (nv independent speeds; the contact
+// modes' rhs has the contact force output too).
 struct ModeFunctions {
     ModeFunctions(const KernelSource &k, const std::string &mode, long nv, bool contact)
         : speeds(k(mode + "_speeds"), "dumbbell_" + mode + "_speeds", {ROT, nv}, {8}, PARAMS),
           project(k(mode + "_project"), "dumbbell_" + mode + "_project", {ROT, 8}, {nv, 8},
                   PARAMS),
+          accel(k(mode + "_accel"), "dumbbell_" + mode + "_accel", {ROT, nv, 3, 3}, {nv},
+                PARAMS),
           rhs(make_rhs(k, mode, nv, contact))
     {
     }
@@ -46,7 +48,7 @@ struct ModeFunctions {
         if (contact) return ModelFunction(k(f), spec, {ROT, nv, 3, 3}, {nv, 8, 6}, PARAMS);
         return ModelFunction(k(f), spec, {ROT, nv, 3, 3}, {nv, 8}, PARAMS);
     }
-    ModelFunction speeds, project, rhs;
+    ModelFunction speeds, project, accel, rhs;
 };
 
 class CasadiDumbbell final : public DumbbellModel {
@@ -73,10 +75,10 @@ public:
         table_.ctx = this;
 #define HAPGEN_FREE_MODE(M, n)                                                               \
     table_.n##_speeds = speeds<DBH_MODE_##M>, table_.n##_project = project<DBH_MODE_##M>,    \
-    table_.n##_rhs = free_rhs<DBH_MODE_##M>;
+    table_.n##_accel = accel<DBH_MODE_##M>, table_.n##_rhs = free_rhs<DBH_MODE_##M>;
 #define HAPGEN_CONTACT_MODE(M, n)                                                            \
     table_.n##_speeds = speeds<DBH_MODE_##M>, table_.n##_project = project<DBH_MODE_##M>,    \
-    table_.n##_rhs = contact_rhs<DBH_MODE_##M>;
+    table_.n##_accel = accel<DBH_MODE_##M>, table_.n##_rhs = contact_rhs<DBH_MODE_##M>;
         HAPGEN_FREE_MODE(FREE, free)
         HAPGEN_FREE_MODE(RIGID, rigid)
         HAPGEN_FREE_MODE(LOCKED, locked)
@@ -111,6 +113,12 @@ private:
                        double *v, double *u_plus)
     {
         return self(ctx).modes_[M]->project({rot, u}, p, {v, u_plus});
+    }
+    template <int M>
+    static int accel(void *ctx, const dumbbell_params *p, const double *rot, const double *v,
+                     const double *f, const double *mo, double *vd)
+    {
+        return self(ctx).modes_[M]->accel({rot, v, f, mo}, p, {vd});
     }
     template <int M>
     static int free_rhs(void *ctx, const dumbbell_params *p, const double *rot, const double *v,
@@ -166,7 +174,7 @@ private:
 
 #define HAPGEN_MODE_ENTRIES(m)                                                               \
     HAPGEN_GENERATED(dumbbell_##m##_speeds_ca), HAPGEN_GENERATED(dumbbell_##m##_project_ca), \
-        HAPGEN_GENERATED(dumbbell_##m##_rhs_ca)
+        HAPGEN_GENERATED(dumbbell_##m##_accel_ca), HAPGEN_GENERATED(dumbbell_##m##_rhs_ca)
 
 }  // namespace
 
