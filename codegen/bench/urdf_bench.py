@@ -5,7 +5,10 @@ CasADi's AD of RNEA and ABA for the derivatives) and Pinocchio C++
 computeABADerivatives), same flags (``cc -O3 -DNDEBUG``), same machine, same input.
 
 Ours and the SX peer are timed by one harness, interleaved batch by batch (15 batches of
-REPS calls; median, fastest, slowest); Pinocchio by its own binary at the same point.
+REPS calls; median, fastest, slowest); Pinocchio by its own binary at the same point.  The
+two binaries run alternately ROUNDS times per function and each figure is the fastest of
+its rounds' medians: on a shared machine a slow spell then slows one round of one binary,
+not the ratio.
 Errors: the worst over seeded states of max|y - y_ref| / max|y_ref| against Pinocchio's
 Python bindings on the same URDF (``urdf_peers.PinocchioURDF``).
 """
@@ -22,6 +25,8 @@ import numpy as np
 from hapgen.codegen.bench import peers, peers_bench, urdf_peers
 from hapgen.codegen.paths import GENERATED
 from hapgen.codegen.reports import markdown_table, write_json
+
+ROUNDS = 3          # alternating runs of our harness and Pinocchio's, per function
 
 # function: (spec inputs after the parameters, output sizes in units of n)
 CASES = {
@@ -216,7 +221,7 @@ def bench_rows(model: str, build_dir: Path, reps: int, n_err: int = 50) -> list[
     rows = []
     for fname, (inputs, _) in CASES.items():
         packed = [peers_bench.pack(n, [x[a] for a in inputs]) for x in pts]
-        h = peers_bench.harness_run(exe, [(fname, packed[0])], reps)[0]
+        h, t_pin = _timed_rounds(exe, pin_exe, model_file, n, fname, packed[0], reps)
         err_o = err_s = err_p = 0.0
         pin_rows = (_pin_run(pin_exe, model_file, n,
                                                    [(fname, x) for x in packed], 1)
@@ -233,8 +238,6 @@ def bench_rows(model: str, build_dir: Path, reps: int, n_err: int = 50) -> list[
             if pin_rows:
                 p_out = _pin_outputs(pin_rows[k]["out"], fname, n)
                 err_p = max(err_p, *(peers_bench_rel(a, b) for a, b in zip(p_out, y)))
-        t_pin = (_pin_run(pin_exe, model_file, n, [(fname, packed[0])],
-                                                reps)[0] if pin_exe else None)
         rows.append({
             "model": model, "function": fname, "status": h["status"],
             "ours_ns": h["ours_ns"], "ours_ns_min": h["ours_ns_min"],
@@ -245,6 +248,24 @@ def bench_rows(model: str, build_dir: Path, reps: int, n_err: int = 50) -> list[
             "ours_err": err_o, "peer_err": err_s, "pin_err": err_p if pin_exe else float("nan"),
             "pin_note": reason})
     return rows
+
+
+def _timed_rounds(exe, pin_exe, model_file, n, fname, point, reps):
+    """Our harness (ours and the SX peer) and Pinocchio's, run alternately ROUNDS times at
+    ``point``: each figure the fastest of its rounds (the harness's row with the fastest
+    median of ours, the SX peer's fastest median beside it)."""
+    rounds, pins = [], []
+    for _ in range(ROUNDS):
+        rounds.append(peers_bench.harness_run(exe, [(fname, point)], reps)[0])
+        if pin_exe:
+            pins.append(_pin_run(pin_exe, model_file, n, [(fname, point)], reps)[0])
+    h = dict(min(rounds, key=lambda r: r["ours_ns"]))
+    for key in ("peer_ns", "peer_ns_min", "ours_ns_min"):
+        h[key] = min(r[key] for r in rounds)
+    t_pin = None
+    if pins:
+        t_pin = {"ns": min(p["ns"] for p in pins), "ns_min": min(p["ns_min"] for p in pins)}
+    return h, t_pin
 
 
 def peers_bench_rel(a, b) -> float:
