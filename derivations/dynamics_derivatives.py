@@ -8,9 +8,9 @@
   sweep per q_k and qd_k) is the reference they are tested equal to; it is not emitted.
 * d qdd / d q = -H^-1 dtau/dq, d qdd / d qd = -H^-1 dtau/dqd, both at qdd = FD(q, qd, tau,
   F_r), and d qdd / d tau = H^-1 (Carpentier & Mansard 2018, eq. 9): qdd by one LDL^T of
-  the composite-rigid-body H with the spatial recursion's bias, the same analytical
-  partials at that qdd, 2n solves with the factors, and H^-1 from them (its lower
-  triangle, by symmetry).
+  the composite-rigid-body H with the spatial recursion's bias, H^-1 from the factors (its
+  lower triangle, by symmetry), the same analytical partials at that qdd (with the joint
+  components of the wrenches known: tau - f - J_a qdd), and their products with -H^-1.
 """
 from __future__ import annotations
 
@@ -56,16 +56,19 @@ def friction_derivative(n: int, qd, numbers: dict) -> list:
 
 def ldl(gr: Graph, a: sp.Matrix, tag: str = ""):
     """L (unit lower, as a matrix of locals), the pivots D of a = L D L^T and their
-    reciprocals (one division per pivot: the 3n + 1 solves then only multiply)."""
+    reciprocals (one division per pivot: the solves then only multiply).  The products
+    L_ij D_j are locals of their own, so that each term of the later sums is one product."""
     n = a.rows
-    low = sp.zeros(n, n)
+    low, ld = sp.zeros(n, n), sp.zeros(n, n)
     d, inv = [None] * n, [None] * n
     for j in range(n):
-        d[j] = gr.new(a[j, j] - sum(low[j, k] ** 2 * d[k] for k in range(j)), f"_D{tag}")
+        d[j] = gr.new(a[j, j] - sum(low[j, k] * ld[j, k] for k in range(j)), f"_D{tag}")
         inv[j] = gr.new(1 / d[j], f"_iD{tag}")
         for i in range(j + 1, n):
-            s = a[i, j] - sum(low[i, k] * low[j, k] * d[k] for k in range(j))
-            low[i, j] = 0 if s == 0 else gr.new(s * inv[j], f"_L{tag}")
+            s = a[i, j] - sum(low[i, k] * ld[j, k] for k in range(j))
+            if s != 0:
+                ld[i, j] = gr.new(s, f"_LD{tag}")
+                low[i, j] = gr.new(ld[i, j] * inv[j], f"_L{tag}")
     return low, d, inv
 
 
@@ -126,15 +129,19 @@ def derivatives(gr: Graph, ch: rec.Chain, q, qd, qdd, tau, f_r, fr, dfr, g0):
     low, piv, inv = ldl(gr, h, "_fd")
     bias = sp.Matrix(rnea_derivatives.torques(b, ch, q, qd, [0] * n, g0, f_r)) + fr
     acc = solve(gr, low, inv, list(b.vec(sp.Matrix(tau) - bias)), "_fd")
-    d_q, d_qd = rnea_derivatives.partials(b, ch, q, qd, acc, g0, f_r)
-    d_qd = d_qd + friction
-    cols_q = [solve(gr, low, inv, list(d_q[:, k]), "_dq") for k in range(n)]
-    cols_qd = [solve(gr, low, inv, list(d_qd[:, k]), "_dqd") for k in range(n)]
+    # at qdd = FD the joint components S_k . F_k of the wrenches are known: tau - f - J_a qdd
+    along = [b.scalar(t - f - jt.armature * a) for t, f, jt, a in zip(tau, fr, ch.joints, acc)]
+    d_q, d_qd = rnea_derivatives.partials(b, ch, q, qd, acc, g0, f_r, along=along)
+    d_qd = (d_qd + friction).applyfunc(b.scalar)
+    # -H^-1 times the partials with the H^-1 that is an output anyway, negated once: as
+    # many operations as 2n solves with the factors less the negations, and independent
+    h_inv = inverse(gr, low, inv)
+    minus_inv = -h_inv
 
-    def mat(cols, sign=1):
-        return sp.Matrix(n, n, lambda i, k: sign * cols[k][i])
+    def times(m):
+        return (minus_inv * m).applyfunc(b.scalar)
 
-    return dtau_dq, dtau_dqd, mat(cols_q, -1), mat(cols_qd, -1), inverse(gr, low, inv), piv
+    return dtau_dq, dtau_dqd, times(d_q), times(d_qd), h_inv, piv
 
 
 def function_specs(gr: Graph, ch: rec.Chain, args, fr, values: dict):

@@ -108,10 +108,12 @@ class _Frames:
         return _join(b.to_child(jt, qk, w), b.to_child(jt, qk, u))
 
 
-def _recursion(b: rec.Builder, ch: rec.Chain, q_true, qd, qdd, g0, wrench):
+def _recursion(b: rec.Builder, ch: rec.Chain, q_true, qd, qdd, g0, wrench, along=None):
     """Per joint frame: V, A, V x S, A x S, the subtree's wrench F and momentum Mom, and
     the flange wrench F_r in frame n (None without it).  Velocity terms are locals of their
-    own, so that two calls at different qdd share them."""
+    own, so that two calls at different qdd share them.  ``along``, where given, are the
+    joint components S_k . F_k already known (at qdd = FD: tau - f - armature qdd); they
+    replace the sums for that component."""
     n = len(ch.joints)
     q = rec._unturned(ch, q_true)
     fr = _Frames(b, ch, q)
@@ -143,6 +145,9 @@ def _recursion(b: rec.Builder, ch: rec.Chain, q_true, qd, qdd, g0, wrench):
             own = own + fr.force_to_parent(k + 1, mom[k + 1])
         elif f_r is not None:
             f_k = f_k + f_r
+        if along is not None:
+            f_k = sp.Matrix(f_k)
+            f_k[5 if rec._prismatic(ch.joints[k]) else 2] = along[k]
         force[k], mom[k] = vec(f_k), vec(own)
     return SimpleNamespace(q=q, frames=fr, axes=s_ax, vel=vel, acc=acc, vxs=vxs, axs=axs,
                            force=force, mom=mom, f_r=f_r)
@@ -156,12 +161,13 @@ def torques(b: rec.Builder, ch: rec.Chain, q, qd, qdd, g0, wrench=None) -> list:
             for f, s, jt, a in zip(r.force, r.axes, ch.joints, qdd)]
 
 
-def partials(b: rec.Builder, ch: rec.Chain, q, qd, qdd, g0, wrench=None):
+def partials(b: rec.Builder, ch: rec.Chain, q, qd, qdd, g0, wrench=None, along=None):
     """(dtau_dq, dtau_dqd) of the Newton-Euler torques (armature in, friction not; F_r
-    held) as n x n matrices over the Builder's graph, at the given qdd."""
+    held) as n x n matrices over the Builder's graph, at the given qdd (``along``: see
+    ``_recursion``)."""
     n = len(ch.joints)
     q_true = q
-    r = _recursion(b, ch, q_true, qd, qdd, g0, wrench)
+    r = _recursion(b, ch, q_true, qd, qdd, g0, wrench, along)
     q, fr, s_ax, vel, vxs, axs = r.q, r.frames, r.axes, r.vel, r.vxs, r.axs
     force, mom, f_r = r.force, r.mom, r.f_r
     vec = b.vec
