@@ -8,9 +8,11 @@
   sweep per q_k and qd_k) is the reference they are tested equal to; it is not emitted.
 * d qdd / d q = -H^-1 dtau/dq, d qdd / d qd = -H^-1 dtau/dqd, both at qdd = FD(q, qd, tau,
   F_r), and d qdd / d tau = H^-1 (Carpentier & Mansard 2018, eq. 9): qdd by one LDL^T of
-  the composite-rigid-body H with the spatial recursion's bias, H^-1 from the factors (its
-  lower triangle, by symmetry), the same analytical partials at that qdd (with the joint
-  components of the wrenches known: tau - f - J_a qdd), and their products with -H^-1.
+  the composite-rigid-body H with the spatial recursion's bias, the same analytical
+  partials at that qdd (with the joint components of the wrenches known there: tau - f -
+  J_a qdd), 2n solves with the factors, and H^-1 from them (its lower triangle, by
+  symmetry).  Products with the H^-1 output instead of the solves take ~100 operations
+  fewer and measured slower (interleaved A/B on the Panda and the UR5).
 """
 from __future__ import annotations
 
@@ -132,16 +134,14 @@ def derivatives(gr: Graph, ch: rec.Chain, q, qd, qdd, tau, f_r, fr, dfr, g0):
     # at qdd = FD the joint components S_k . F_k of the wrenches are known: tau - f - J_a qdd
     along = [b.scalar(t - f - jt.armature * a) for t, f, jt, a in zip(tau, fr, ch.joints, acc)]
     d_q, d_qd = rnea_derivatives.partials(b, ch, q, qd, acc, g0, f_r, along=along)
-    d_qd = (d_qd + friction).applyfunc(b.scalar)
-    # -H^-1 times the partials with the H^-1 that is an output anyway, negated once: as
-    # many operations as 2n solves with the factors less the negations, and independent
-    h_inv = inverse(gr, low, inv)
-    minus_inv = -h_inv
+    d_qd = d_qd + friction
+    cols_q = [solve(gr, low, inv, list(d_q[:, k]), "_dq") for k in range(n)]
+    cols_qd = [solve(gr, low, inv, list(d_qd[:, k]), "_dqd") for k in range(n)]
 
-    def times(m):
-        return (minus_inv * m).applyfunc(b.scalar)
+    def mat(cols, sign=1):
+        return sp.Matrix(n, n, lambda i, k: sign * cols[k][i])
 
-    return dtau_dq, dtau_dqd, times(d_q), times(d_qd), h_inv, piv
+    return dtau_dq, dtau_dqd, mat(cols_q, -1), mat(cols_qd, -1), inverse(gr, low, inv), piv
 
 
 def function_specs(gr: Graph, ch: rec.Chain, args, fr, values: dict):

@@ -108,3 +108,86 @@ def test_analytical_partials_equal_forward_mode_exactly(model, tmp_path):
             assert a == b, [(k, float(x), float(y)) for k, (x, y) in enumerate(zip(a, b))
                             if x != y][:3]
         assert any(x != 0 for x in a)
+
+
+def _outputs(gr, outs):
+    fn = SimpleNamespace(locals=gr.needed(outs), outputs=[SimpleNamespace(exprs=outs)])
+    return ExactEvaluator(SimpleNamespace(function=lambda name: fn))
+
+
+def _solve_exact(a, b):
+    """x with a x = b, a square (lists of Fractions), by Gauss-Jordan elimination."""
+    n = len(b)
+    m = [list(row) + [b[i]] for i, row in enumerate(a)]
+    for c in range(n):
+        p = next(r for r in range(c, n) if m[r][c] != 0)
+        m[c], m[p] = m[p], m[c]
+        for r in range(n):
+            if r != c and m[r][c] != 0:
+                f = m[r][c] / m[c][c]
+                m[r] = [x - f * y for x, y in zip(m[r], m[c])]
+    return [m[i][n] / m[i][i] for i in range(n)]
+
+
+@pytest.mark.parametrize("model", ["ur5", "panda_folded"])
+def test_forward_derivatives_equal_minus_h_inverse_of_forward_mode_exactly(model, tmp_path):
+    """dqdd/dq, dqdd/dqd and H^-1 as emitted (one LDL^T, the analytical partials at qdd = FD
+    with the joint components of the wrenches taken from tau, 2n solves) against
+    H, the Newton-Euler bias of dh_recursive and forward-mode partials at the exact
+    rational FD solution: H dqdd/dq = -dtau/dq, H dqdd/dqd = -dtau/dqd, H H^-1 = I."""
+    ch, _ = _urdf_chain(model.removesuffix("_folded"), model.endswith("_folded"), tmp_path)
+    ch = _exact(ch)
+    n = len(ch.joints)
+
+    def vec(p, k):
+        return [sp.Symbol(f"{p}_{i}", real=True) for i in range(k)]
+
+    q, qd, qdd, tau, f_r = vec("q", n), vec("qd", n), vec("qdd", n), vec("tau", n), vec("F", 6)
+    g0 = sp.Symbol("g0", real=True)
+    gr = Graph("w")
+    zero = [0] * n                                      # friction: not the point here
+    _, _, fq, fqd, finv, _ = dynamics_derivatives.derivatives(
+        gr, ch, q, qd, qdd, tau, f_r, sp.Matrix(zero), zero, g0)
+    new = _outputs(gr, list(fq) + list(fqd) + list(finv))
+    ref_gr = Graph("r")
+    b = rec.Builder(ref_gr)
+    h = rec.crba(b, ch, q)
+    bias = rec.rnea(b, ch, q, qd, zero, g0, f_r)
+    ref_h = _outputs(ref_gr, list(h) + [sp.sympify(x) for x in bias])
+    pgr = Graph("p")
+    dq, dqd = dynamics_derivatives.forward_mode_partials(rec.Builder(pgr), ch, q, qd, qdd, g0,
+                                                         f_r)
+    forward = _outputs(pgr, list(dq) + list(dqd))
+    graphs = (gr, ref_gr, pgr)
+    free = {s for g in graphs for _, e in g.locals for s in e.free_symbols}
+    free -= {s for g in graphs for s, _ in g.locals}
+    params = sorted(free - set(q + qd + qdd + tau + f_r) - {g0}, key=str)
+    rng = random.Random(17)
+    for _ in range(2):
+        values = {s: _rational(rng, -2, 2) for s in q + qd}
+        values.update({s: _rational(rng, 0.01, 1) for s in params})
+        values.update({s: _rational(rng, -5, 5) for s in tau})
+        values.update({s: _rational(rng, -20, 20) for s in f_r})
+        values[g0] = _rational(rng, 9, 10)
+        trig = {}
+        for qi in q:
+            t = _rational(rng, -3, 3)
+            trig[(sp.cos, qi)] = (1 - t * t) / (1 + t * t)
+            trig[(sp.sin, qi)] = 2 * t / (1 + t * t)
+        out = new.call("", values, trig)
+        got_q, got_qd, got_inv = (out[i * n * n:(i + 1) * n * n] for i in range(3))
+        hb = ref_h.call("", values, trig)
+        hm, bias_v = [hb[i * n:(i + 1) * n] for i in range(n)], hb[n * n:]
+        acc = _solve_exact(hm, [values[t] - c for t, c in zip(tau, bias_v)])
+        at_acc = {**values, **dict(zip(qdd, acc))}
+        ref = forward.call("", at_acc, trig)
+        ref_q, ref_qd = ref[:n * n], ref[n * n:]
+
+        def times_h(m):                                # H m, m row-major n x n
+            return [sum(hm[i][j] * m[j * n + k] for j in range(n))
+                    for i in range(n) for k in range(n)]
+
+        assert times_h(got_q) == [-x for x in ref_q]
+        assert times_h(got_qd) == [-x for x in ref_qd]
+        assert times_h(got_inv) == [Fraction(int(i == k)) for i in range(n) for k in range(n)]
+        assert any(x != 0 for x in got_q) and any(x != 0 for x in got_qd)
