@@ -439,8 +439,8 @@ def _mode_functions(mode: Mode, rot_s, free: ModeEquations) -> list[FunctionSpec
     accel_out = outputs[:1]
     accel = FunctionSpec(
         f"{name}_accel", f"Mode {name}: {mode.doc}. dv/dt alone: Kane's equations M dv/dt = "
-        "f solved by the unrolled LDL^T factorisation of rhs (the same operations, so the "
-        "same bits as rhs's v_dot).", mode.equations, [ROT, v_arg, FORCE, MOMENT],
+        "f solved by the unrolled LDL^T factorisation of rhs (the same operations as rhs's "
+        "v_dot).", mode.equations, [ROT, v_arg, FORCE, MOMENT],
         accel_out, base + [_pivot_guard(pivots, "mode mass matrix"), _result_guard(accel_out)],
         gr.needed([e for o in accel_out for e in o.exprs] + [sp.Min(*pivots)]))
     rhs_guards = base + [_pivot_guard(pivots, "mode mass matrix"), _result_guard(outputs)]

@@ -415,9 +415,11 @@ def test_dumbbell_guards_accept_valid_states_and_match_newton_euler(libs, params
         u, = ev.call(f"{mode}_speeds", rot, v, params=prm)
         vd, du, *cf = ev.call(f"{mode}_rhs", rot, v, force, moment, params=prm)
         du_ref, cf_ref = ref.accelerations(mode, prm, rot, p, u, force, moment)
-        # accel (what the hybrid's integrator stages call) runs rhs's very solve: same bits
+        # accel (what the hybrid's integrator stages call) runs rhs's very solve: equal to
+        # round-off (bitwise here; a compiler that fuses multiply-adds differently in the
+        # two functions may differ in the last bits)
         vd_accel, = ev.call(f"{mode}_accel", rot, v, force, moment, params=prm)
-        assert np.array_equal(vd_accel, vd), mode
+        assert np.abs(vd_accel - vd).max() <= 1e-14 * (np.abs(vd).max() + 1e-300), mode
         assert np.abs(du - du_ref).max() <= tol * (np.abs(du_ref).max() + 1), mode
         if cf:
             assert np.abs(cf[0].reshape(2, 3) - cf_ref).max() <= tol * (np.abs(cf_ref).max() + 1)
