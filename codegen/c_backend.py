@@ -16,6 +16,7 @@ from __future__ import annotations
 import sympy as sp
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from sympy.printing.c import C99CodePrinter
+from sympy.printing.precedence import precedence
 
 from hapgen.derivations.spec import ModelSpec
 
@@ -31,11 +32,39 @@ class _Printer(C99CodePrinter):
     every function's guards refuse NaN inputs and check its outputs."""
 
     def _minmax(self, expr, fn):
-        args = [self._print(a) for a in expr.args]
-        out = args[0]
-        for a in args[1:]:
-            out = f"{fn}({out}, {a})"          # static inline, in model.c.j2
-        return out
+        def tree(args):                         # balanced, as sums are (_print_Add)
+            if len(args) == 1:
+                return args[0]
+            half = len(args) // 2
+            return f"{fn}({tree(args[:half])}, {tree(args[half:])})"   # static inline, in model.c.j2
+        return tree([self._print(a) for a in expr.args])
+
+    def _print_Add(self, expr, order=None):
+        # A sum of n terms as a balanced tree, depth log2(n): C evaluates "a + b + c + d"
+        # left to right (a chain of n - 1 dependent additions, and -O3 may not reassociate
+        # it), which put the longest sums, and the guards' sums of squares, on the critical
+        # path of a call.
+        terms = self._as_ordered_terms(expr, order=order)
+        if len(terms) < 4:
+            return super()._print_Add(expr, order=order)
+        prec = precedence(expr)
+        leaves = []
+        for term in terms:
+            t = self._print(term)
+            neg = t.startswith("-") and not term.is_Add
+            if neg:
+                t = t[1:]
+            if precedence(term) < prec or term.is_Add:
+                t = f"({t})"
+            leaves.append((neg, t))
+        neg, text = _balanced(leaves)
+        return f"-{text}" if neg else text[1:-1]
+
+    def _print_sin(self, expr):
+        return f"hg_sin({self._print(expr.args[0])})"      # static inline, in model.c.j2
+
+    def _print_cos(self, expr):
+        return f"hg_cos({self._print(expr.args[0])})"
 
     def _print_Max(self, expr):
         return self._minmax(expr, "hg_max")
@@ -56,6 +85,20 @@ class _Printer(C99CodePrinter):
         if exp == -sp.Rational(1, 2):
             return f"(1.0/sqrt({self._print(base)}))"
         return super()._print_Pow(expr)
+
+
+def _balanced(leaves):
+    """(negated, text) of the sum of signed terms [(negated, text), ...] as a balanced tree;
+    a compound text is parenthesised."""
+    if len(leaves) == 1:
+        return leaves[0]
+    half = len(leaves) // 2
+    (ln, lt), (rn, rt) = _balanced(leaves[:half]), _balanced(leaves[half:])
+    if not ln:
+        return False, f"({lt} {'-' if rn else '+'} {rt})"
+    if not rn:
+        return False, f"({rt} - {lt})"
+    return True, f"({lt} + {rt})"
 
 
 def _symbol_map(spec: ModelSpec, function) -> dict:

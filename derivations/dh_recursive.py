@@ -213,17 +213,24 @@ class Builder:
         return self.vec(joint.rot * u)
 
     def inertia_to_parent(self, joint: Joint, q, j):
-        """R J R^T of a symmetric 3x3 J, by the double angle of q."""
+        """R J R^T of a symmetric 3x3 J, through cos^2 q and cos q sin q: with
+        d = J_xx - J_yy, (R J R^T)_xx = J_yy + d c^2 - 2 c s J_xy, _yy = J_xx - d c^2 +
+        2 c s J_xy, _xy = d c s + (c^2 - s^2) J_xy (5 operations when J_xy = 0, where the
+        half-sum and half-difference of the double-angle form took 10)."""
         if _prismatic(joint):
             return self.mat(joint.rot * j * joint.rot.T)
         c, s = self.cos_sin(q)
-        c2 = self.scalar(c * c - s * s, "_c2")       # cos 2q
-        s2 = self.scalar(2 * c * s, "_s2")           # sin 2q
-        mean = self.scalar((j[0, 0] + j[1, 1]) / 2)
-        half = self.scalar((j[0, 0] - j[1, 1]) / 2)
-        xx = self.scalar(mean + half * c2 - j[0, 1] * s2)
-        yy = self.scalar(mean - half * c2 + j[0, 1] * s2)
-        xy = self.scalar(half * s2 + j[0, 1] * c2)
+        cc = self.scalar(c * c, "_cc")
+        cs = self.scalar(c * s, "_cs")
+        d = self.scalar(j[0, 0] - j[1, 1])
+        dcc = self.scalar(d * cc)
+        xx, yy, xy = j[1, 1] + dcc, j[0, 0] - dcc, d * cs
+        if j[0, 1] != 0:
+            s2 = self.scalar(2 * cs, "_s2")            # sin 2q
+            c2 = self.scalar(2 * cc - 1, "_c2")        # cos 2q
+            off = self.scalar(j[0, 1] * s2)
+            xx, yy, xy = xx - off, yy + off, xy + j[0, 1] * c2
+        xx, yy, xy = self.scalar(xx), self.scalar(yy), self.scalar(xy)
         xz = self.scalar(c * j[0, 2] - s * j[1, 2])
         yz = self.scalar(s * j[0, 2] + c * j[1, 2])
         turned = sp.Matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, j[2, 2]]])

@@ -11,6 +11,53 @@
 static inline double hg_max(double a, double b) { return a > b ? a : b; }
 static inline double hg_min(double a, double b) { return a < b ? a : b; }
 
+/* sin and cos inline, where libm's are calls that cannot overlap (~11 ns a sincos pair
+ * here, 5-7 pairs per dynamics call).  x = k pi/2 + r by Cody and Waite's reduction with
+ * pi/2 in three parts (exact products for |k| < 2^17), then fdlibm's minimax polynomials
+ * on |r| <= pi/4 (k_sin.c, k_cos.c).  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py,
+ * against mpmath); libm beyond, and for NaN and Inf.  The compiler shares the reduction
+ * and both polynomials when sin and cos of one angle are both taken. */
+static inline double hg_kernel_sin(double r)
+{
+    const double z = r * r;
+    const double p = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * (2.75573137070700676789e-06
+                     + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+    return r == 0.0 ? r : r + z * r * (-1.66666666666666324348e-01 + z * p);   /* keeps sin(-0) = -0 */
+}
+static inline double hg_kernel_cos(double r)
+{
+    const double z = r * r, w = z * z;
+    const double q = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))
+                     + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
+    const double hz = 0.5 * z, one_hz = 1.0 - hz;
+    return one_hz + (((1.0 - one_hz) - hz) + z * q);   /* 1 - z/2 + z q without losing 1 - z/2's rounding */
+}
+static inline int hg_reduce(double x, double *r)
+{
+    const int k = (int)(x * 6.36619772367581382433e-01 + (x < 0.0 ? -0.5 : 0.5));   /* round(x 2/pi) */
+    const double kd = (double)k;
+    *r = ((x - kd * 1.57079632673412561417e+00) - kd * 6.07710050630396597660e-11) - kd * 2.02226624879595063154e-21;
+    return k;
+}
+static inline double hg_sin(double x)
+{
+    if (!(fabs(x) < 1e5)) return sin(x);
+    double r;
+    const int k = hg_reduce(x, &r);
+    const double s = hg_kernel_sin(r), c = hg_kernel_cos(r);
+    const double a = (k & 1) ? c : s;
+    return (k & 2) ? -a : a;
+}
+static inline double hg_cos(double x)
+{
+    if (!(fabs(x) < 1e5)) return cos(x);
+    double r;
+    const int k = hg_reduce(x, &r);
+    const double s = hg_kernel_sin(r), c = hg_kernel_cos(r);
+    const double b = (k & 1) ? s : c;
+    return ((k + 1) & 2) ? -b : b;
+}
+
 const char *torus_spec_sha256(void) { return TORUS_SPEC_SHA256; }
 
 const char *torus_status_message(int status)
@@ -30,16 +77,16 @@ const char *torus_status_message(int status)
 /* torus_position: End point E of the virtual manipulator in frame F. (3.115); 30 operations after CSE. */
 int torus_position(const torus_params *p, const double theta[2], double E[3])
 {
-    const double t0 = sin(theta[0]);
-    const double t1 = p->L2*cos(theta[1]);
-    const double t2 = cos(theta[0]);
-    if (!(1.0e+100 - (p->L1*p->L1) - (p->L2*p->L2) - (p->x_C*p->x_C) - (p->y_C*p->y_C) - (p->z_C*p->z_C) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
+    const double t0 = hg_sin(theta[0]);
+    const double t1 = p->L2*hg_cos(theta[1]);
+    const double t2 = hg_cos(theta[0]);
+    if (!((1.0e+100 - ((p->L1*p->L1) + (p->L2*p->L2))) - ((p->x_C*p->x_C) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
     if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
     if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     /* E [m], 3: E in frame F */
     E[0] = p->x_C + p->L1*t0 + t0*t1;
-    E[1] = p->y_C - p->L2*sin(theta[1]);
+    E[1] = p->y_C - p->L2*hg_sin(theta[1]);
     E[2] = p->z_C + p->L1*t2 + t1*t2;
     (void)p;
     return TORUS_OK;
@@ -48,10 +95,10 @@ int torus_position(const torus_params *p, const double theta[2], double E[3])
 /* torus_frame: Orientation of the end-point frame D: F-coordinates = R_v D-coordinates. (3.118)-(3.121); 14 operations after CSE. */
 int torus_frame(const torus_params *p, const double theta[2], double R_v[9])
 {
-    const double t0 = cos(theta[0]);
-    const double t1 = sin(theta[0]);
-    const double t2 = sin(theta[1]);
-    const double t3 = cos(theta[1]);
+    const double t0 = hg_cos(theta[0]);
+    const double t1 = hg_sin(theta[0]);
+    const double t2 = hg_sin(theta[1]);
+    const double t3 = hg_cos(theta[1]);
     if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     /* R_v [1], 3x3: rotation F<-D, columns i2 j2 k2 */
     R_v[0] = t0;
@@ -71,7 +118,7 @@ int torus_frame(const torus_params *p, const double theta[2], double R_v[9])
 int torus_jacobian(const torus_params *p, const double theta[2], double J_v[12])
 {
     const double t0 = -p->L2;
-    const double t1 = cos(theta[1]);
+    const double t1 = hg_cos(theta[1]);
     if (!(1.0e+100 - (p->L1*p->L1) - (p->L2*p->L2) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
     if (!(p->L1 + t0 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
@@ -87,7 +134,7 @@ int torus_jacobian(const torus_params *p, const double theta[2], double J_v[12])
     J_v[7] = 1;
     J_v[8] = t1;
     J_v[9] = 0;
-    J_v[10] = -sin(theta[1]);
+    J_v[10] = -hg_sin(theta[1]);
     J_v[11] = 0;
     (void)p;
     return TORUS_OK;
@@ -98,13 +145,13 @@ int torus_null_space_filter(const torus_params *p, const double theta[2], double
 {
     const double t0 = (p->L1*p->L1);
     const double t1 = (p->L2*p->L2);
-    const double t2 = cos(theta[1]);
+    const double t2 = hg_cos(theta[1]);
     const double t3 = p->L1*t2;
     const double t4 = (t2*t2);
-    const double t5 = 1 + t0 + t1*t4 + 2*p->L2*t3;
+    const double t5 = (1 + t0) + (t1*t4 + 2*p->L2*t3);
     const double t6 = (1.0/t5);
     const double t7 = t6*(-t3 - p->L2*t4);
-    const double t8 = sin(theta[1]);
+    const double t8 = hg_sin(theta[1]);
     const double t9 = t2*t8;
     const double t10 = t6*(p->L1*t8 + p->L2*t9);
     const double t11 = (1.0/(1 + t1));
@@ -166,10 +213,10 @@ int torus_closest_point(const torus_params *p, const double x_r[3], double theta
     const double t5 = 1.0e-100 + t0;
     const double t6 = p->y_C - x_r[1];
     const double t7 = sqrt(t2 + t4) - p->L1;
-    if (!(1.0e+100 - t0 - (p->L1*p->L1) - (p->L2*p->L2) - (p->x_C*p->x_C) - (p->y_C*p->y_C) - (p->z_C*p->z_C) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
+    if (!((1.0e+100 - (t0 + (p->L1*p->L1))) - (((p->L2*p->L2) + (p->x_C*p->x_C)) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
     if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
-    if (!(1.0e+100 - (x_r[0]*x_r[0]) - (x_r[1]*x_r[1]) - (x_r[2]*x_r[2]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
+    if (!((1.0e+100 - (x_r[0]*x_r[0])) - ((x_r[1]*x_r[1]) + (x_r[2]*x_r[2])) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     if (!(t2 + t4 - t5 > 0.0)) return TORUS_ON_TORUS_AXIS;  /* x_r is on the torus axis (within eps, or 1e-50 m): every theta1 is a nearest point */
     if (!((t6*t6) + (t7*t7) - t5 > 0.0)) return TORUS_ON_CENTRE_CIRCLE;  /* x_r is on the centre circle of the tube (within eps, or 1e-50 m): every theta2 is a nearest point */
     /* theta [rad], 2: theta1 in (-pi, pi], theta2 in (-pi, pi] */
@@ -196,10 +243,10 @@ int torus_closest_point_jacobian(const torus_params *p, const double x_r[3], dou
     const double t11 = p->L1 - t10;
     const double t12 = (1.0/(t7 + (t11*t11)));
     const double t13 = t12*t6/t10;
-    if (!(1.0e+100 - t0 - (p->L1*p->L1) - (p->L2*p->L2) - (p->x_C*p->x_C) - (p->y_C*p->y_C) - (p->z_C*p->z_C) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
+    if (!((1.0e+100 - (t0 + (p->L1*p->L1))) - (((p->L2*p->L2) + (p->x_C*p->x_C)) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
     if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
-    if (!(1.0e+100 - (x_r[0]*x_r[0]) - (x_r[1]*x_r[1]) - (x_r[2]*x_r[2]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
+    if (!((1.0e+100 - (x_r[0]*x_r[0])) - ((x_r[1]*x_r[1]) + (x_r[2]*x_r[2])) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     if (!(t2 + t4 - t5 > 0.0)) return TORUS_ON_TORUS_AXIS;  /* x_r is on the torus axis (within eps, or 1e-50 m): every theta1 is a nearest point */
     if (!(t7 + ((sqrt(t2 + t4) - p->L1)*(sqrt(t2 + t4) - p->L1)) - t5 > 0.0)) return TORUS_ON_CENTRE_CIRCLE;  /* x_r is on the centre circle of the tube (within eps, or 1e-50 m): every theta2 is a nearest point */
     /* J_vr [rad/m], 2x3: 2x3, d theta_i / d x_r_j */
@@ -263,10 +310,10 @@ int torus_error_jacobian(const torus_params *p, const double x_r[3], double J_e[
     const double t44 = t24*t43 + t27*t43;
     const double t45 = t12*t42;
     const double t46 = t42*(t7*t7);
-    if (!(1.0e+100 - t0 - (p->L1*p->L1) - (p->L2*p->L2) - (p->x_C*p->x_C) - (p->y_C*p->y_C) - (p->z_C*p->z_C) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
+    if (!((1.0e+100 - (t0 + (p->L1*p->L1))) - (((p->L2*p->L2) + (p->x_C*p->x_C)) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
     if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
-    if (!(1.0e+100 - (x_r[0]*x_r[0]) - (x_r[1]*x_r[1]) - (x_r[2]*x_r[2]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
+    if (!((1.0e+100 - (x_r[0]*x_r[0])) - ((x_r[1]*x_r[1]) + (x_r[2]*x_r[2])) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     if (!(t3 + t5 - t6 > 0.0)) return TORUS_ON_TORUS_AXIS;  /* x_r is on the torus axis (within eps, or 1e-50 m): every theta1 is a nearest point */
     if (!(t12 + t9 - t6 > 0.0)) return TORUS_ON_CENTRE_CIRCLE;  /* x_r is on the centre circle of the tube (within eps, or 1e-50 m): every theta2 is a nearest point */
     /* J_e [1], 6x6: 6x6, D-frame velocity error per D-frame twist of R */
@@ -277,7 +324,7 @@ int torus_error_jacobian(const torus_params *p, const double x_r[3], double J_e[
     J_e[4] = 0;
     J_e[5] = 0;
     J_e[6] = p->L2*t34 + p->L2*t35;
-    J_e[7] = -1 - p->L2*t38 - t19*t36 + p->L2*t1*t13*t17*t2*t31*t32*t7*t8;
+    J_e[7] = (p->L2*t1*t13*t17*t2*t31*t32*t7*t8 - t19*t36) - (1 + p->L2*t38);
     J_e[8] = p->L2*t39 + t19*t40 - t19*t37;
     J_e[9] = 0;
     J_e[10] = 0;
@@ -345,7 +392,7 @@ int torus_impedance_terms(const torus_params *p, const double x_r[3], double the
     const double t29 = p->L1*t19;
     const double t30 = (1.0/t17);
     const double t31 = t14*t30;
-    const double t32 = 1 + t0 + t1*t31 + 2*p->L2*t29;
+    const double t32 = (1 + t0) + (t1*t31 + 2*p->L2*t29);
     const double t33 = (1.0/t32);
     const double t34 = t33*(-t29 - p->L2*t31);
     const double t35 = t13*t30*t9;
@@ -378,10 +425,10 @@ int torus_impedance_terms(const torus_params *p, const double x_r[3], double the
     const double t62 = t52*t61 + t54*t61;
     const double t63 = t31*t42;
     const double t64 = t40*t42;
-    if (!(1.0e+100 - t0 - t1 - t2 - (p->x_C*p->x_C) - (p->y_C*p->y_C) - (p->z_C*p->z_C) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
+    if (!((1.0e+100 - (t0 + t1)) - ((t2 + (p->x_C*p->x_C)) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
     if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
-    if (!(1.0e+100 - (x_r[0]*x_r[0]) - (x_r[1]*x_r[1]) - (x_r[2]*x_r[2]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
+    if (!((1.0e+100 - (x_r[0]*x_r[0])) - ((x_r[1]*x_r[1]) + (x_r[2]*x_r[2])) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     if (!(t5 + t7 - t8 > 0.0)) return TORUS_ON_TORUS_AXIS;  /* x_r is on the torus axis (within eps, or 1e-50 m): every theta1 is a nearest point */
     if (!(t11 + t14 - t8 > 0.0)) return TORUS_ON_CENTRE_CIRCLE;  /* x_r is on the centre circle of the tube (within eps, or 1e-50 m): every theta2 is a nearest point */
     /* theta [rad], 2: closest-point joint angles */
@@ -446,7 +493,7 @@ int torus_impedance_terms(const torus_params *p, const double x_r[3], double the
     J_e[4] = 0;
     J_e[5] = 0;
     J_e[6] = p->L2*t53 + p->L2*t55;
-    J_e[7] = -1 - t20*t56 - t23*t58 + p->L2*t10*t15*t18*t3*t4*t49*t50*t9;
+    J_e[7] = (p->L2*t10*t15*t18*t3*t4*t49*t50*t9 - t23*t58) - (1 + t20*t56);
     J_e[8] = t21*t59 + t23*t56 - t20*t58;
     J_e[9] = 0;
     J_e[10] = 0;

@@ -1,0 +1,92 @@
+"""The generated C's inline sin and cos (``hg_sin``, ``hg_cos`` in codegen/templates/model.c.j2)
+against mpmath at 40 digits: within 2 ulp for |x| < 1e5, where they reduce by pi/2 themselves,
+and within libm's 1 ulp beyond, where they call it; NaN and Inf give NaN; the sign of -0.0
+survives.  The points stress the reduction: near every multiple of pi/2 up to 1e5, on both
+sides of the +-pi/4 boundaries between quadrants, tiny and subnormal angles."""
+import ctypes
+import subprocess
+
+import mpmath
+import numpy as np
+import pytest
+
+from hapgen.codegen.paths import GENERATED
+
+WRAPPER = """
+#include "{source}"
+void trig_eval(int n, const double *x, double *s, double *c)
+{{
+    for (int i = 0; i < n; ++i) {{ s[i] = hg_sin(x[i]); c[i] = hg_cos(x[i]); }}
+}}
+"""
+
+
+@pytest.fixture(scope="module")
+def trig(tmp_path_factory):
+    """hg_sin and hg_cos of the torus model's C (the smallest; every model has the same
+    helpers), compiled with the CMake Release flags."""
+    tmp = tmp_path_factory.mktemp("trig")
+    src = tmp / "trig.c"
+    src.write_text(WRAPPER.format(source=GENERATED / "torus" / "torus.c"))
+    lib = tmp / "libtrig.so"
+    subprocess.run(["cc", "-O3", "-DNDEBUG", "-std=gnu99", "-shared", "-fPIC",
+                    f"-I{GENERATED / 'torus'}", "-o", str(lib), str(src), "-lm"], check=True)
+    dll = ctypes.CDLL(str(lib))
+    dll.trig_eval.argtypes = [ctypes.c_int] + [np.ctypeslib.ndpointer(np.float64)] * 3
+
+    def evaluate(x):
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        s, c = np.empty_like(x), np.empty_like(x)
+        dll.trig_eval(x.size, x, s, c)
+        return s, c
+    return evaluate
+
+
+def _points():
+    rng = np.random.default_rng(2026)
+    k = np.arange(-63659, 63660, 97, dtype=float)           # multiples of pi/2 up to 1e5
+    near = np.concatenate([k * (np.pi / 2) + d for d in (0.0, 1e-13, -1e-9, 3e-5)])
+    edges = np.concatenate([k[::7] * (np.pi / 2) + e for e in
+                            (np.pi / 4, -np.pi / 4, np.nextafter(np.pi / 4, 1), np.pi / 4 * (1 - 1e-16))])
+    return np.concatenate([rng.uniform(-2 * np.pi, 2 * np.pi, 20000),
+                           rng.uniform(-1e5, 1e5, 5000),
+                           10.0 ** rng.uniform(-310, 0, 2000) * rng.choice([-1, 1], 2000),
+                           near, edges, [0.0, 5e-324, np.pi, -np.pi, 99999.9]])
+
+
+def _ulps(value, exact):
+    """|value - exact| in units in the last place of the exact value (as a double)."""
+    exact_d = np.array([float(e) for e in exact])
+    err = np.array([abs(mpmath.mpf(float(v)) - e) for v, e in zip(value, exact)], dtype=float)
+    return err / np.spacing(np.abs(exact_d))
+
+
+def test_within_two_ulp_where_reduced(trig):
+    mpmath.mp.dps = 40
+    x = _points()
+    assert np.all(np.abs(x) < 1e5)
+    s, c = trig(x)
+    exact_s = [mpmath.sin(mpmath.mpf(float(v))) for v in x]
+    exact_c = [mpmath.cos(mpmath.mpf(float(v))) for v in x]
+    # a zero result (only sin(+-0)) has no ulp; it must be exact
+    nz = x != 0.0
+    assert _ulps(s[nz], [e for e, n in zip(exact_s, nz) if n]).max() <= 2.0
+    assert _ulps(c, exact_c).max() <= 2.0
+    assert s[x == 0.0].tolist() == [0.0]
+
+
+def test_libm_beyond_the_reduction_and_for_non_finite(trig):
+    mpmath.mp.dps = 40
+    x = np.array([1e5, -1e5, 1.5e5, 1e22, -3e300])
+    s, c = trig(x)
+    for v, sv, cv in zip(x, s, c):
+        for got, exact in ((sv, mpmath.sin(mpmath.mpf(float(v)))), (cv, mpmath.cos(mpmath.mpf(float(v))))):
+            assert abs(mpmath.mpf(float(got)) - exact) <= np.spacing(abs(float(exact)))
+    s, c = trig(np.array([np.nan, np.inf, -np.inf]))
+    assert np.isnan(s).all() and np.isnan(c).all()
+
+
+def test_sign_of_zero(trig):
+    s, c = trig(np.array([-0.0, 0.0]))
+    assert np.signbit(s[0]) and not np.signbit(s[1])
+    assert c.tolist() == [1.0, 1.0]
