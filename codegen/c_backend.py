@@ -60,12 +60,6 @@ class _Printer(C99CodePrinter):
         neg, text = _balanced(leaves)
         return f"-{text}" if neg else text[1:-1]
 
-    def _print_sin(self, expr):
-        return f"hg_sin({self._print(expr.args[0])})"      # static inline, in model.c.j2
-
-    def _print_cos(self, expr):
-        return f"hg_cos({self._print(expr.args[0])})"
-
     def _print_Max(self, expr):
         return self._minmax(expr, "hg_max")
 
@@ -101,6 +95,33 @@ def _balanced(leaves):
     return True, f"({lt} + {rt})"
 
 
+def _sincos_pairs(function, exprs) -> tuple[list, dict]:
+    """The sines and cosines of the function's inputs (joint angles) that ``exprs`` take,
+    two angles to a ``hg_sincos2`` call (model.c.j2), each angle's both.  Returns the calls
+    and {sin(x) or cos(x): the symbol the call writes}; other sines and cosines stay libm's."""
+    where = {s: (a.name, i) for a in function.inputs for i, s in enumerate(a.symbols)}
+    angles = []
+    for e in exprs:
+        for node in sp.preorder_traversal(sp.sympify(e)):
+            if isinstance(node, (sp.sin, sp.cos)) and node.args[0] in where \
+                    and node.args[0] not in angles:
+                angles.append(node.args[0])
+    trig, calls = {}, []
+    for k in range(0, len(angles), 2):
+        pair = angles[k:k + 2]
+        names = []
+        for x in pair:
+            arg, i = where[x]
+            s, c = sp.Symbol(f"s_{arg}{i}"), sp.Symbol(f"c_{arg}{i}")
+            trig[sp.sin(x)], trig[sp.cos(x)] = s, c
+            names.append((f"{arg}[{i}]", str(s), str(c)))
+        if len(names) == 1:                    # an odd one out: its angle twice
+            names.append((names[0][0], "s_unused", "c_unused"))
+        (x0, s0, c0), (x1, s1, c1) = names
+        calls.append({"x0": x0, "x1": x1, "s0": s0, "c0": c0, "s1": s1, "c1": c1})
+    return calls, trig
+
+
 def _symbol_map(spec: ModelSpec, function) -> dict:
     names = {p.symbol: sp.Symbol(f"p->{p.name}") for p in spec.params}
     names.update({name: sp.Symbol(str(name)) for name, _ in function.locals})
@@ -116,13 +137,14 @@ def _function_context(spec: ModelSpec, function, printed_locals: dict) -> dict:
     # Locals arrive already shared (an expression graph); they are printed in order and
     # CSE runs over what comes after them, with the locals as atoms.  Functions of a
     # model share locals, so each is printed once.
+    exprs = [g.expr for g in function.guards] + [e for o in function.outputs for e in o.exprs]
+    sincos, trig = _sincos_pairs(function, [e for _, e in function.locals] + exprs)
     local_lines = []
     for n, e in function.locals:
         if (n, e) not in printed_locals:
-            printed_locals[(n, e)] = printer.doprint(sp.sympify(e).xreplace(names))
+            printed_locals[(n, e)] = printer.doprint(sp.sympify(e).xreplace(trig).xreplace(names))
         local_lines.append({"name": str(n), "rhs": printed_locals[(n, e)]})
-    exprs = [g.expr for g in function.guards] + [e for o in function.outputs for e in o.exprs]
-    exprs = [sp.sympify(e).xreplace(names) for e in exprs]
+    exprs = [sp.sympify(e).xreplace(trig).xreplace(names) for e in exprs]
     temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
     n_guards = len(function.guards)
     guard_exprs, output_exprs = reduced[:n_guards], reduced[n_guards:]
@@ -150,8 +172,10 @@ def _function_context(spec: ModelSpec, function, printed_locals: dict) -> dict:
         "temps": [{"name": str(t), "rhs": printer.doprint(e)} for t, e in temps],
         "guards": [{"status": f"{spec.name.upper()}_{g.name}", "expr": printer.doprint(ge),
                     "message": g.message} for g, ge in zip(function.guards, guard_exprs)],
+        "sincos": sincos,
         "n_ops": int(sum(sp.count_ops(e) for e in reduced) + sum(sp.count_ops(e) for _, e in temps)
-                     + sum(sp.count_ops(e) for _, e in function.locals)),
+                     + sum(sp.count_ops(sp.sympify(e).xreplace(trig)) for _, e in function.locals)
+                     + len(trig)),                        # a sin or cos: one operation
     }
 
 

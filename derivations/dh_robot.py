@@ -462,6 +462,14 @@ def chain_functions(gr: Graph, form: str, args, t06, j0, jrr, jdot_qd, hr, c_mat
                      [q_arg, qd_arg, tau_arg, f_arg],
                      [Output.from_matrix("qdd", qdd_fd, "rad/s^2", "n")],
                      locals=uses(qdd_fd, pivots)),
+        FunctionSpec("dynamics_terms", "H(q), C(q, qd) qd and g(q) in one call, what a "
+                     "computed-torque controller takes each sample: one sine and cosine per "
+                     "joint and one copy of the locals the three recursions share.", "(3.5)",
+                     [q_arg, qd_arg],
+                     [Output.from_matrix("H", hr, "kg m^2", "nxn, symmetric positive definite"),
+                      Output.from_matrix("Cqd", cq, "N m", "n"),
+                      Output.from_matrix("g", g, "N m", "n")],
+                     locals=uses(hr, cq, g)),
     ]
     if pose is not None:       # after the Jacobians: what a Cartesian controller calls
         functions.insert(3, FunctionSpec(

@@ -100,6 +100,32 @@ def test_every_backend_against_50_digits(model, build_dir):
     assert not bad, bad
 
 
+@pytest.mark.parametrize("model", ["puma560", "ur5_folded"])
+def test_dynamics_terms_are_h_cqd_and_g(model, build_dir):
+    """The one-call dynamics_terms equals the three separate functions: in 50 digits, its
+    spec's H, C qd and g round to the doubles of inertia, coriolis_vector and gravity (at 20
+    seeded states); on every backend, at 300 states, its outputs are theirs to round-off
+    (one association of the same sums may differ; <= 1e-14 relative each)."""
+    evs = handle.evaluators(model, build_dir, rebuild=False)[1:]
+    ref = Mpmath50(evs[0].spec)
+    states = _states(300, seed=17)
+    for q, qd, *_ in states[:20]:
+        separate = (ref.call("inertia", q)[0], ref.call("coriolis_vector", q, qd)[0],
+                    ref.call("gravity", q)[0])
+        for got, exp in zip(ref.call("dynamics_terms", q, qd), separate):
+            assert rel_error(got, exp) == 0.0          # doubles of the same 50-digit values
+    worst = {}
+    for q, qd, *_ in states:
+        for ev in evs:
+            separate = (ev.call("inertia", q)[0], ev.call("coriolis_vector", q, qd)[0],
+                        ev.call("gravity", q)[0])
+            for name, got, exp in zip(("H", "Cqd", "g"), ev.call("dynamics_terms", q, qd), separate):
+                worst[ev.name, name] = max(worst.get((ev.name, name), 0.0), rel_error(got, exp))
+    assert len(worst) == 3 * len(evs)
+    bad = {k: f"{v:.1e}" for k, v in worst.items() if not v <= 1e-14}
+    assert not bad, bad
+
+
 def test_against_50_digit_lagrange_directly(forms, build_dir):
     """The Lagrange spec itself in 50 digits (slow: ~0.1 s a state) at 20 states."""
     _, lag = forms

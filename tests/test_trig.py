@@ -1,7 +1,8 @@
-"""The generated C's inline sin and cos (``hg_sin``, ``hg_cos`` in codegen/templates/model.c.j2)
-against mpmath at 40 digits: within 2 ulp for |x| < 1e5, where they reduce by pi/2 themselves,
-and within libm's 1 ulp beyond, where they call it; NaN and Inf give NaN; the sign of -0.0
-survives.  The points stress the reduction: near every multiple of pi/2 up to 1e5, on both
+"""The generated C's sin and cos of two angles at once (``hg_sincos2`` in
+codegen/templates/model.c.j2) against mpmath at 40 digits: within 2 ulp for |x| < 1e5, where
+it reduces by pi/2 itself, in both lanes, and within libm's 1 ulp beyond, where it calls libm
+for both (also when only one lane is large); NaN and Inf give NaN; the sign of -0.0 survives;
+under -ffast-math it is libm's.  The points stress the reduction: near every multiple of pi/2 up to 1e5, on both
 sides of the +-pi/4 boundaries between quadrants, tiny and subnormal angles."""
 import ctypes
 import subprocess
@@ -16,20 +17,20 @@ WRAPPER = """
 #include "{source}"
 void trig_eval(int n, const double *x, double *s, double *c)
 {{
-    for (int i = 0; i < n; ++i) {{ s[i] = hg_sin(x[i]); c[i] = hg_cos(x[i]); }}
+    for (int i = 0; i + 1 < n; i += 2) hg_sincos2(x[i], x[i + 1], &s[i], &c[i], &s[i + 1], &c[i + 1]);
+    if (n % 2) {{ double s1, c1; hg_sincos2(x[n - 1], 0.5, &s[n - 1], &c[n - 1], &s1, &c1); }}
 }}
 """
 
 
-@pytest.fixture(scope="module")
-def trig(tmp_path_factory):
-    """hg_sin and hg_cos of the torus model's C (the smallest; every model has the same
-    helpers), compiled with the CMake Release flags."""
+def _compile(tmp_path_factory, *flags):
+    """hg_sincos2 of the torus model's C (the smallest; every model has the same helper),
+    compiled with the CMake Release flags (and ``flags``)."""
     tmp = tmp_path_factory.mktemp("trig")
     src = tmp / "trig.c"
     src.write_text(WRAPPER.format(source=GENERATED / "torus" / "torus.c"))
     lib = tmp / "libtrig.so"
-    subprocess.run(["cc", "-O3", "-DNDEBUG", "-std=gnu99", "-shared", "-fPIC",
+    subprocess.run(["cc", "-O3", "-DNDEBUG", "-std=gnu99", *flags, "-shared", "-fPIC",
                     f"-I{GENERATED / 'torus'}", "-o", str(lib), str(src), "-lm"], check=True)
     dll = ctypes.CDLL(str(lib))
     dll.trig_eval.argtypes = [ctypes.c_int] + [np.ctypeslib.ndpointer(np.float64)] * 3
@@ -40,6 +41,11 @@ def trig(tmp_path_factory):
         dll.trig_eval(x.size, x, s, c)
         return s, c
     return evaluate
+
+
+@pytest.fixture(scope="module")
+def trig(tmp_path_factory):
+    return _compile(tmp_path_factory)
 
 
 def _points():
@@ -75,9 +81,11 @@ def test_within_two_ulp_where_reduced(trig):
     assert s[x == 0.0].tolist() == [0.0]
 
 
-def test_libm_beyond_the_reduction_and_for_non_finite(trig):
+@pytest.mark.parametrize("flags", [(), ("-ffast-math",)], ids=["release", "fast-math"])
+def test_libm_beyond_the_reduction_and_for_non_finite(tmp_path_factory, flags):
     mpmath.mp.dps = 40
-    x = np.array([1e5, -1e5, 1.5e5, 1e22, -3e300])
+    trig = _compile(tmp_path_factory, *flags)
+    x = np.array([1e5, -1e5, 1.5e5, 0.7, 1e22, -3e300, -2.5, 1e6, 0.1, 0.2])
     s, c = trig(x)
     for v, sv, cv in zip(x, s, c):
         for got, exact in ((sv, mpmath.sin(mpmath.mpf(float(v)))), (cv, mpmath.cos(mpmath.mpf(float(v))))):

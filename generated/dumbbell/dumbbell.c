@@ -11,52 +11,50 @@
 static inline double hg_max(double a, double b) { return a > b ? a : b; }
 static inline double hg_min(double a, double b) { return a < b ? a : b; }
 
-/* sin and cos inline, where libm's are calls that cannot overlap (~11 ns a sincos pair
- * here, 5-7 pairs per dynamics call).  x = k pi/2 + r by Cody and Waite's reduction with
- * pi/2 in three parts (exact products for |k| < 2^17), then fdlibm's minimax polynomials
- * on |r| <= pi/4 (k_sin.c, k_cos.c).  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py,
- * against mpmath); libm beyond, and for NaN and Inf.  The compiler shares the reduction
- * and both polynomials when sin and cos of one angle are both taken. */
-static inline double hg_kernel_sin(double r)
+/* sin and cos of two angles at once, where libm's are calls that cannot overlap (about
+ * 11 ns a sincos here, and a dynamics function takes five to seven).  x = k pi/2 + r by
+ * Cody and Waite's reduction with pi/2 in three parts (exact products for |k| < 2^17),
+ * then fdlibm's minimax polynomials on |r| <= pi/4 (k_sin.c, k_cos.c), both lanes in one
+ * SSE2/NEON register (GCC and Clang vector extensions); the quadrant picks and signs the
+ * results by bit masks.  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py, against
+ * mpmath); libm beyond, for NaN and Inf, under -ffast-math (which would undo the rounding
+ * of k) and with other compilers. */
+#if defined(__GNUC__) && !defined(__FAST_MATH__)
+typedef double hg_v2d __attribute__((vector_size(16)));
+typedef unsigned long long hg_v2u __attribute__((vector_size(16)));
+static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    const double z = r * r;
-    const double p = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * (2.75573137070700676789e-06
+    if (!(fabs(x0) < 1e5 && fabs(x1) < 1e5)) {
+        *s0 = sin(x0); *c0 = cos(x0); *s1 = sin(x1); *c1 = cos(x1);
+        return;
+    }
+    const hg_v2d x = {x0, x1}, shift = {0x1.8p52, 0x1.8p52}, zero = {0.0, 0.0};
+    const hg_v2u none = {0, 0};
+    const hg_v2d t = x * 6.36619772367581382433e-01 + shift;   /* round(x 2/pi) + 1.5 2^52 */
+    const hg_v2d k = t - shift;
+    const hg_v2u kb = (hg_v2u)t;                                /* k mod 4 in the low bits */
+    const hg_v2d r = ((x - k * 1.57079632673412561417e+00) - k * 6.07710050630396597660e-11)
+                     - k * 2.02226624879595063154e-21;
+    const hg_v2d z = r * r, w = z * z;
+    const hg_v2d p = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * (2.75573137070700676789e-06
                      + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
-    return r == 0.0 ? r : r + z * r * (-1.66666666666666324348e-01 + z * p);   /* keeps sin(-0) = -0 */
-}
-static inline double hg_kernel_cos(double r)
-{
-    const double z = r * r, w = z * z;
-    const double q = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))
+    const hg_v2u r0 = (hg_v2u)(r == zero);                     /* sin(-0) = -0 */
+    const hg_v2u sr = ((hg_v2u)r & r0) | ((hg_v2u)(r + z * r * (-1.66666666666666324348e-01 + z * p)) & ~r0);
+    const hg_v2d q = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))
                      + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
-    const double hz = 0.5 * z, one_hz = 1.0 - hz;
-    return one_hz + (((1.0 - one_hz) - hz) + z * q);   /* 1 - z/2 + z q without losing 1 - z/2's rounding */
+    const hg_v2d hz = 0.5 * z, one_hz = 1.0 - hz;
+    const hg_v2u cr = (hg_v2u)(one_hz + (((1.0 - one_hz) - hz) + z * q));  /* 1 - z/2 + z q, 1 - z/2's rounding kept */
+    const hg_v2u odd = none - (kb & 1);                          /* all ones in odd quadrants */
+    const hg_v2d s = (hg_v2d)(((sr & ~odd) | (cr & odd)) ^ ((kb & 2) << 62));
+    const hg_v2d c = (hg_v2d)(((cr & ~odd) | (sr & odd)) ^ (((kb + 1) & 2) << 62));
+    *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];
 }
-static inline int hg_reduce(double x, double *r)
+#else
+static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    const int k = (int)(x * 6.36619772367581382433e-01 + (x < 0.0 ? -0.5 : 0.5));   /* round(x 2/pi) */
-    const double kd = (double)k;
-    *r = ((x - kd * 1.57079632673412561417e+00) - kd * 6.07710050630396597660e-11) - kd * 2.02226624879595063154e-21;
-    return k;
+    *s0 = sin(x0); *c0 = cos(x0); *s1 = sin(x1); *c1 = cos(x1);
 }
-static inline double hg_sin(double x)
-{
-    if (!(fabs(x) < 1e5)) return sin(x);
-    double r;
-    const int k = hg_reduce(x, &r);
-    const double s = hg_kernel_sin(r), c = hg_kernel_cos(r);
-    const double a = (k & 1) ? c : s;
-    return (k & 2) ? -a : a;
-}
-static inline double hg_cos(double x)
-{
-    if (!(fabs(x) < 1e5)) return cos(x);
-    double r;
-    const int k = hg_reduce(x, &r);
-    const double s = hg_kernel_sin(r), c = hg_kernel_cos(r);
-    const double b = (k & 1) ? s : c;
-    return ((k + 1) & 2) ? -b : b;
-}
+#endif
 
 const char *dumbbell_spec_sha256(void) { return DUMBBELL_SPEC_SHA256; }
 
@@ -4647,47 +4645,44 @@ int dumbbell_wheel_centres(const dumbbell_params *p, const double rot[9], const 
 /* dumbbell_rotation_euler: ^F R^D from ZYX Euler angles: Rz(alpha) Ry(beta) Rx(gamma). (3.6)-(3.8); 30 operations after CSE. */
 int dumbbell_rotation_euler(const dumbbell_params *p, const double euler[3], double rot[9])
 {
-    const double t0 = hg_cos(euler[0]);
-    const double t1 = hg_cos(euler[1]);
-    const double t2 = hg_sin(euler[0]);
-    const double t3 = hg_cos(euler[2]);
-    const double t4 = t2*t3;
-    const double t5 = hg_sin(euler[1]);
-    const double t6 = hg_sin(euler[2]);
-    const double t7 = t2*t6;
-    const double t8 = t0*t3;
+    double s_euler0, c_euler0, s_euler1, c_euler1;
+    hg_sincos2(euler[0], euler[1], &s_euler0, &c_euler0, &s_euler1, &c_euler1);
+    double s_euler2, c_euler2, s_unused, c_unused;
+    hg_sincos2(euler[2], euler[2], &s_euler2, &c_euler2, &s_unused, &c_unused);
+    const double t0 = c_euler0*s_euler2;
+    const double t1 = s_euler0*s_euler2;
+    const double t2 = c_euler0*c_euler2;
     if (!((9.9999999999999995e+59 - (euler[0]*euler[0])) - ((euler[1]*euler[1]) + (euler[2]*euler[2])) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     /* rot [1], 3x3: 3x3 */
-    rot[0] = t0*t1;
-    rot[1] = -t4 + t0*t5*t6;
-    rot[2] = t7 + t5*t8;
-    rot[3] = t1*t2;
-    rot[4] = t8 + t5*t7;
-    rot[5] = t4*t5 - t0*t6;
-    rot[6] = -t5;
-    rot[7] = t1*t6;
-    rot[8] = t1*t3;
+    rot[0] = c_euler0*c_euler1;
+    rot[1] = s_euler1*t0 - c_euler2*s_euler0;
+    rot[2] = t1 + s_euler1*t2;
+    rot[3] = c_euler1*s_euler0;
+    rot[4] = t2 + s_euler1*t1;
+    rot[5] = -t0 + c_euler2*s_euler0*s_euler1;
+    rot[6] = -s_euler1;
+    rot[7] = c_euler1*s_euler2;
+    rot[8] = c_euler1*c_euler2;
     (void)p;
     return DUMBBELL_OK;
 }
 
-/* dumbbell_euler_rates: ZYX Euler angle rates from the body angular velocity; singular at cos(beta) = 0. (3.43)-(3.44); 31 operations after CSE. */
+/* dumbbell_euler_rates: ZYX Euler angle rates from the body angular velocity; singular at cos(beta) = 0. (3.43)-(3.44); 32 operations after CSE. */
 int dumbbell_euler_rates(const dumbbell_params *p, const double euler[3], const double omega[3], double euler_dot[3])
 {
+    double s_euler1, c_euler1, s_euler2, c_euler2;
+    hg_sincos2(euler[1], euler[2], &s_euler1, &c_euler1, &s_euler2, &c_euler2);
     const double t0 = (p->eps*p->eps);
-    const double t1 = hg_cos(euler[1]);
-    const double t2 = hg_sin(euler[2]);
-    const double t3 = omega[1]*t2;
-    const double t4 = hg_cos(euler[2]);
-    const double t5 = omega[2]*t4;
-    const double t6 = tan(euler[1]);
+    const double t1 = c_euler2*omega[2];
+    const double t2 = omega[1]*s_euler2;
+    const double t3 = tan(euler[1]);
     if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
     if (!((9.9999999999999995e+59 - ((euler[0]*euler[0]) + (euler[1]*euler[1]))) - (((euler[2]*euler[2]) + (omega[0]*omega[0])) + ((omega[1]*omega[1]) + (omega[2]*omega[2]))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((t1*t1) - t0 > 0.0)) return DUMBBELL_COS_BETA_ZERO;  /* cos(beta) = 0 (within eps): the ZYX Euler kinematics (3.44) are singular */
+    if (!((c_euler1*c_euler1) - t0 > 0.0)) return DUMBBELL_COS_BETA_ZERO;  /* cos(beta) = 0 (within eps): the ZYX Euler kinematics (3.44) are singular */
     /* euler_dot [rad/s], 3: [alpha', beta', gamma'] */
-    euler_dot[0] = (t3 + t5)/t1;
-    euler_dot[1] = omega[1]*t4 - omega[2]*t2;
-    euler_dot[2] = omega[0] + t3*t6 + t5*t6;
+    euler_dot[0] = (t1 + t2)/c_euler1;
+    euler_dot[1] = c_euler2*omega[1] - omega[2]*s_euler2;
+    euler_dot[2] = omega[0] + t1*t3 + t2*t3;
     (void)p;
     return DUMBBELL_OK;
 }

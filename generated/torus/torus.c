@@ -11,52 +11,50 @@
 static inline double hg_max(double a, double b) { return a > b ? a : b; }
 static inline double hg_min(double a, double b) { return a < b ? a : b; }
 
-/* sin and cos inline, where libm's are calls that cannot overlap (~11 ns a sincos pair
- * here, 5-7 pairs per dynamics call).  x = k pi/2 + r by Cody and Waite's reduction with
- * pi/2 in three parts (exact products for |k| < 2^17), then fdlibm's minimax polynomials
- * on |r| <= pi/4 (k_sin.c, k_cos.c).  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py,
- * against mpmath); libm beyond, and for NaN and Inf.  The compiler shares the reduction
- * and both polynomials when sin and cos of one angle are both taken. */
-static inline double hg_kernel_sin(double r)
+/* sin and cos of two angles at once, where libm's are calls that cannot overlap (about
+ * 11 ns a sincos here, and a dynamics function takes five to seven).  x = k pi/2 + r by
+ * Cody and Waite's reduction with pi/2 in three parts (exact products for |k| < 2^17),
+ * then fdlibm's minimax polynomials on |r| <= pi/4 (k_sin.c, k_cos.c), both lanes in one
+ * SSE2/NEON register (GCC and Clang vector extensions); the quadrant picks and signs the
+ * results by bit masks.  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py, against
+ * mpmath); libm beyond, for NaN and Inf, under -ffast-math (which would undo the rounding
+ * of k) and with other compilers. */
+#if defined(__GNUC__) && !defined(__FAST_MATH__)
+typedef double hg_v2d __attribute__((vector_size(16)));
+typedef unsigned long long hg_v2u __attribute__((vector_size(16)));
+static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    const double z = r * r;
-    const double p = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * (2.75573137070700676789e-06
+    if (!(fabs(x0) < 1e5 && fabs(x1) < 1e5)) {
+        *s0 = sin(x0); *c0 = cos(x0); *s1 = sin(x1); *c1 = cos(x1);
+        return;
+    }
+    const hg_v2d x = {x0, x1}, shift = {0x1.8p52, 0x1.8p52}, zero = {0.0, 0.0};
+    const hg_v2u none = {0, 0};
+    const hg_v2d t = x * 6.36619772367581382433e-01 + shift;   /* round(x 2/pi) + 1.5 2^52 */
+    const hg_v2d k = t - shift;
+    const hg_v2u kb = (hg_v2u)t;                                /* k mod 4 in the low bits */
+    const hg_v2d r = ((x - k * 1.57079632673412561417e+00) - k * 6.07710050630396597660e-11)
+                     - k * 2.02226624879595063154e-21;
+    const hg_v2d z = r * r, w = z * z;
+    const hg_v2d p = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * (2.75573137070700676789e-06
                      + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
-    return r == 0.0 ? r : r + z * r * (-1.66666666666666324348e-01 + z * p);   /* keeps sin(-0) = -0 */
-}
-static inline double hg_kernel_cos(double r)
-{
-    const double z = r * r, w = z * z;
-    const double q = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))
+    const hg_v2u r0 = (hg_v2u)(r == zero);                     /* sin(-0) = -0 */
+    const hg_v2u sr = ((hg_v2u)r & r0) | ((hg_v2u)(r + z * r * (-1.66666666666666324348e-01 + z * p)) & ~r0);
+    const hg_v2d q = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))
                      + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
-    const double hz = 0.5 * z, one_hz = 1.0 - hz;
-    return one_hz + (((1.0 - one_hz) - hz) + z * q);   /* 1 - z/2 + z q without losing 1 - z/2's rounding */
+    const hg_v2d hz = 0.5 * z, one_hz = 1.0 - hz;
+    const hg_v2u cr = (hg_v2u)(one_hz + (((1.0 - one_hz) - hz) + z * q));  /* 1 - z/2 + z q, 1 - z/2's rounding kept */
+    const hg_v2u odd = none - (kb & 1);                          /* all ones in odd quadrants */
+    const hg_v2d s = (hg_v2d)(((sr & ~odd) | (cr & odd)) ^ ((kb & 2) << 62));
+    const hg_v2d c = (hg_v2d)(((cr & ~odd) | (sr & odd)) ^ (((kb + 1) & 2) << 62));
+    *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];
 }
-static inline int hg_reduce(double x, double *r)
+#else
+static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    const int k = (int)(x * 6.36619772367581382433e-01 + (x < 0.0 ? -0.5 : 0.5));   /* round(x 2/pi) */
-    const double kd = (double)k;
-    *r = ((x - kd * 1.57079632673412561417e+00) - kd * 6.07710050630396597660e-11) - kd * 2.02226624879595063154e-21;
-    return k;
+    *s0 = sin(x0); *c0 = cos(x0); *s1 = sin(x1); *c1 = cos(x1);
 }
-static inline double hg_sin(double x)
-{
-    if (!(fabs(x) < 1e5)) return sin(x);
-    double r;
-    const int k = hg_reduce(x, &r);
-    const double s = hg_kernel_sin(r), c = hg_kernel_cos(r);
-    const double a = (k & 1) ? c : s;
-    return (k & 2) ? -a : a;
-}
-static inline double hg_cos(double x)
-{
-    if (!(fabs(x) < 1e5)) return cos(x);
-    double r;
-    const int k = hg_reduce(x, &r);
-    const double s = hg_kernel_sin(r), c = hg_kernel_cos(r);
-    const double b = (k & 1) ? s : c;
-    return ((k + 1) & 2) ? -b : b;
-}
+#endif
 
 const char *torus_spec_sha256(void) { return TORUS_SPEC_SHA256; }
 
@@ -77,17 +75,17 @@ const char *torus_status_message(int status)
 /* torus_position: End point E of the virtual manipulator in frame F. (3.115); 30 operations after CSE. */
 int torus_position(const torus_params *p, const double theta[2], double E[3])
 {
-    const double t0 = hg_sin(theta[0]);
-    const double t1 = p->L2*hg_cos(theta[1]);
-    const double t2 = hg_cos(theta[0]);
+    double s_theta0, c_theta0, s_theta1, c_theta1;
+    hg_sincos2(theta[0], theta[1], &s_theta0, &c_theta0, &s_theta1, &c_theta1);
+    const double t0 = c_theta1*p->L2;
     if (!((1.0e+100 - ((p->L1*p->L1) + (p->L2*p->L2))) - ((p->x_C*p->x_C) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
     if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
     if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     /* E [m], 3: E in frame F */
-    E[0] = p->x_C + p->L1*t0 + t0*t1;
-    E[1] = p->y_C - p->L2*hg_sin(theta[1]);
-    E[2] = p->z_C + p->L1*t2 + t1*t2;
+    E[0] = p->x_C + p->L1*s_theta0 + s_theta0*t0;
+    E[1] = p->y_C - p->L2*s_theta1;
+    E[2] = p->z_C + c_theta0*p->L1 + c_theta0*t0;
     (void)p;
     return TORUS_OK;
 }
@@ -95,21 +93,19 @@ int torus_position(const torus_params *p, const double theta[2], double E[3])
 /* torus_frame: Orientation of the end-point frame D: F-coordinates = R_v D-coordinates. (3.118)-(3.121); 14 operations after CSE. */
 int torus_frame(const torus_params *p, const double theta[2], double R_v[9])
 {
-    const double t0 = hg_cos(theta[0]);
-    const double t1 = hg_sin(theta[0]);
-    const double t2 = hg_sin(theta[1]);
-    const double t3 = hg_cos(theta[1]);
+    double s_theta0, c_theta0, s_theta1, c_theta1;
+    hg_sincos2(theta[0], theta[1], &s_theta0, &c_theta0, &s_theta1, &c_theta1);
     if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     /* R_v [1], 3x3: rotation F<-D, columns i2 j2 k2 */
-    R_v[0] = t0;
-    R_v[1] = t1*t2;
-    R_v[2] = t1*t3;
+    R_v[0] = c_theta0;
+    R_v[1] = s_theta0*s_theta1;
+    R_v[2] = c_theta1*s_theta0;
     R_v[3] = 0;
-    R_v[4] = t3;
-    R_v[5] = -t2;
-    R_v[6] = -t1;
-    R_v[7] = t0*t2;
-    R_v[8] = t0*t3;
+    R_v[4] = c_theta1;
+    R_v[5] = -s_theta1;
+    R_v[6] = -s_theta0;
+    R_v[7] = c_theta0*s_theta1;
+    R_v[8] = c_theta0*c_theta1;
     (void)p;
     return TORUS_OK;
 }
@@ -117,14 +113,15 @@ int torus_frame(const torus_params *p, const double theta[2], double R_v[9])
 /* torus_jacobian: Jacobian J_v: D-frame twist of the end point = J_v theta_dot. (3.122)-(3.129); 15 operations after CSE. */
 int torus_jacobian(const torus_params *p, const double theta[2], double J_v[12])
 {
+    double s_theta1, c_theta1, s_unused, c_unused;
+    hg_sincos2(theta[1], theta[1], &s_theta1, &c_theta1, &s_unused, &c_unused);
     const double t0 = -p->L2;
-    const double t1 = hg_cos(theta[1]);
     if (!(1.0e+100 - (p->L1*p->L1) - (p->L2*p->L2) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
     if (!(p->L1 + t0 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
     if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     /* J_v [m/rad (rows 1-3), 1 (rows 4-6)], 6x2: 6x2, rows [v_x v_y v_z w_x w_y w_z] in frame D */
-    J_v[0] = p->L1 + p->L2*t1;
+    J_v[0] = p->L1 + c_theta1*p->L2;
     J_v[1] = 0;
     J_v[2] = 0;
     J_v[3] = t0;
@@ -132,9 +129,9 @@ int torus_jacobian(const torus_params *p, const double theta[2], double J_v[12])
     J_v[5] = 0;
     J_v[6] = 0;
     J_v[7] = 1;
-    J_v[8] = t1;
+    J_v[8] = c_theta1;
     J_v[9] = 0;
-    J_v[10] = -hg_sin(theta[1]);
+    J_v[10] = -s_theta1;
     J_v[11] = 0;
     (void)p;
     return TORUS_OK;
@@ -143,35 +140,35 @@ int torus_jacobian(const torus_params *p, const double theta[2], double J_v[12])
 /* torus_null_space_filter: Null-space filter S = I - J_v (J_v^T J_v)^-1 J_v^T. (5.6); 39 operations after CSE. */
 int torus_null_space_filter(const torus_params *p, const double theta[2], double S[36])
 {
+    double s_theta1, c_theta1, s_unused, c_unused;
+    hg_sincos2(theta[1], theta[1], &s_theta1, &c_theta1, &s_unused, &c_unused);
     const double t0 = (p->L1*p->L1);
     const double t1 = (p->L2*p->L2);
-    const double t2 = hg_cos(theta[1]);
-    const double t3 = p->L1*t2;
-    const double t4 = (t2*t2);
-    const double t5 = (1 + t0) + (t1*t4 + 2*p->L2*t3);
-    const double t6 = (1.0/t5);
-    const double t7 = t6*(-t3 - p->L2*t4);
-    const double t8 = hg_sin(theta[1]);
-    const double t9 = t2*t8;
-    const double t10 = t6*(p->L1*t8 + p->L2*t9);
-    const double t11 = (1.0/(1 + t1));
-    const double t12 = p->L2*t11;
-    const double t13 = t6*t9;
+    const double t2 = c_theta1*p->L1;
+    const double t3 = (c_theta1*c_theta1);
+    const double t4 = (1 + t0) + (t1*t3 + 2*p->L2*t2);
+    const double t5 = (1.0/t4);
+    const double t6 = t5*(-t2 - p->L2*t3);
+    const double t7 = c_theta1*s_theta1;
+    const double t8 = t5*(p->L1*s_theta1 + p->L2*t7);
+    const double t9 = (1.0/(1 + t1));
+    const double t10 = p->L2*t9;
+    const double t11 = t5*t7;
     if (!(1.0e+100 - t0 - t1 > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
     if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
     if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     /* S [1], 6x6: 6x6 orthogonal projector onto null(J_v^T) */
-    S[0] = t6;
+    S[0] = t5;
     S[1] = 0;
     S[2] = 0;
     S[3] = 0;
-    S[4] = t7;
-    S[5] = t10;
+    S[4] = t6;
+    S[5] = t8;
     S[6] = 0;
-    S[7] = t11;
+    S[7] = t9;
     S[8] = 0;
-    S[9] = t12;
+    S[9] = t10;
     S[10] = 0;
     S[11] = 0;
     S[12] = 0;
@@ -181,23 +178,23 @@ int torus_null_space_filter(const torus_params *p, const double theta[2], double
     S[16] = 0;
     S[17] = 0;
     S[18] = 0;
-    S[19] = t12;
+    S[19] = t10;
     S[20] = 0;
-    S[21] = t1*t11;
+    S[21] = t1*t9;
     S[22] = 0;
     S[23] = 0;
-    S[24] = t7;
+    S[24] = t6;
     S[25] = 0;
     S[26] = 0;
     S[27] = 0;
-    S[28] = t6*(t5 - t4);
-    S[29] = t13;
-    S[30] = t10;
+    S[28] = t5*(t4 - t3);
+    S[29] = t11;
+    S[30] = t8;
     S[31] = 0;
     S[32] = 0;
     S[33] = 0;
-    S[34] = t13;
-    S[35] = t6*(t5 - (t8*t8));
+    S[34] = t11;
+    S[35] = t5*(t4 - (s_theta1*s_theta1));
     (void)p;
     return TORUS_OK;
 }

@@ -423,10 +423,8 @@ void AdmittanceController::step(const SensorReading &in, double dt, AdmittanceOu
 
     // -- computed torque with PD (4.7), cancelling the user's wrench (F_r = -ft) --
     double H[36], cq[6], g[6];
-    check(puma_->inertia(&pp_, q.data(), H), "puma560_inertia", puma560_status_message);
-    check(puma_->coriolis_vector(&pp_, q.data(), qd_est_.data(), cq), "puma560_coriolis_vector",
-          puma560_status_message);
-    check(puma_->gravity(&pp_, q.data(), g), "puma560_gravity", puma560_status_message);
+    check(puma_->dynamics_terms(&pp_, q.data(), qd_est_.data(), H, cq, g),
+          "puma560_dynamics_terms", puma560_status_message);
     const Vec6 a = qdd_d + kp_ * (q_d_ - q) + kv_ * (qd_d_ - qd_est_);
     const Vec6 tau_pd = Eigen::Map<const RowMat6>(H) * a;     // the direction it pushes
     Vec6 tau = tau_pd + Eigen::Map<const Vec6>(cq) + friction_.torque(qd_est_, tau_pd) +

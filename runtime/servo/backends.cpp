@@ -82,6 +82,11 @@ public:
     {
         return puma560_coriolis_vector(p, q, qd, c);
     }
+    int dynamics_terms(const puma560_params *p, const double q[6], const double qd[6],
+                       double H[36], double c[6], double g[6]) override
+    {
+        return puma560_dynamics_terms(p, q, qd, H, c, g);
+    }
 };
 
 class OurTorus final : public TorusModel {
@@ -119,7 +124,8 @@ public:
           inertia_(k("inertia"), "puma560_inertia", {6}, {36}, PUMA_PARAMS),
           gravity_(k("gravity"), "puma560_gravity", {6}, {6}, PUMA_PARAMS),
           friction_(k("friction"), "puma560_friction", {6}, {6}, PUMA_PARAMS),
-          cqd_(k("coriolis_vector"), "puma560_coriolis_vector", {6, 6}, {6}, PUMA_PARAMS)
+          cqd_(k("coriolis_vector"), "puma560_coriolis_vector", {6, 6}, {6}, PUMA_PARAMS),
+          terms_(k("dynamics_terms"), "puma560_dynamics_terms", {6, 6}, {36, 6, 6}, PUMA_PARAMS)
     {
     }
     const char *backend() const override { return backend_.c_str(); }
@@ -153,10 +159,15 @@ public:
     {
         return cqd_({q, qd}, p, {c});
     }
+    int dynamics_terms(const puma560_params *p, const double q[6], const double qd[6],
+                       double H[36], double c[6], double g[6]) override
+    {
+        return terms_({q, qd}, p, {H, c, g});
+    }
 
 private:
     std::string backend_;
-    ModelFunction pose_, fkine_, fd_, inertia_, gravity_, friction_, cqd_;
+    ModelFunction pose_, fkine_, fd_, inertia_, gravity_, friction_, cqd_, terms_;
 };
 
 class CasadiTorus final : public TorusModel {
@@ -223,7 +234,8 @@ std::unique_ptr<PumaModel> make_puma_model(const Config &cfg)
                           HAPGEN_GENERATED(puma560_inertia_ca),
                           HAPGEN_GENERATED(puma560_gravity_ca),
                           HAPGEN_GENERATED(puma560_friction_ca),
-                          HAPGEN_GENERATED(puma560_coriolis_vector_ca)});
+                          HAPGEN_GENERATED(puma560_coriolis_vector_ca),
+                          HAPGEN_GENERATED(puma560_dynamics_terms_ca)});
     return std::make_unique<CasadiPuma>(k, b);
 }
 

@@ -44,6 +44,9 @@ public:
     virtual int friction(const puma560_params *p, const double qd[6], double f[6]) = 0;
     virtual int coriolis_vector(const puma560_params *p, const double q[6], const double qd[6],
                                 double Cqd[6]) = 0;
+    // H, C qd and g in one call (puma560_dynamics_terms): what computed torque needs
+    virtual int dynamics_terms(const puma560_params *p, const double q[6], const double qd[6],
+                               double H[36], double Cqd[6], double g[6]) = 0;
 };
 
 // The torus functions the loop uses (generated/torus/torus.h).

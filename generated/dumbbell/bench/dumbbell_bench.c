@@ -3126,7 +3126,7 @@ int main(int argc, char **argv)
         printf("{\"function\": \"euler_rates\", \"status\": %d, \"ours_ns\": %.1f, "
                "\"ours_ns_min\": %.1f, \"ours_ns_max\": %.1f, \"casadi_ns\": %.1f, "
                "\"casadi_ns_min\": %.1f, \"casadi_ns_max\": %.1f, \"max_abs_diff\": %s, "
-               "\"max_abs_output\": %.3e, \"ours_ops\": 31}\n", status,
+               "\"max_abs_output\": %.3e, \"ours_ops\": 32}\n", status,
                m_ours, t_ours[0], t_ours[BATCHES - 1], m_ca, t_ca[0], t_ca[BATCHES - 1],
                diff_text, scale);
     }
