@@ -173,6 +173,8 @@ def _function_context(spec: ModelSpec, function, printed_locals: dict) -> dict:
         "guards": [{"status": f"{spec.name.upper()}_{g.name}", "expr": printer.doprint(ge),
                     "message": g.message} for g, ge in zip(function.guards, guard_exprs)],
         "sincos": sincos,
+        "sincos_small": " && ".join(dict.fromkeys(f"fabs({x}) < 1e5" for t in sincos
+                                                  for x in (t["x0"], t["x1"]))),
         "n_ops": int(sum(sp.count_ops(e) for e in reduced) + sum(sp.count_ops(e) for _, e in temps)
                      + sum(sp.count_ops(sp.sympify(e).xreplace(trig)) for _, e in function.locals)
                      + len(trig)),                        # a sin or cos: one operation

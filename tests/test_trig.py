@@ -17,8 +17,18 @@ WRAPPER = """
 #include "{source}"
 void trig_eval(int n, const double *x, double *s, double *c)
 {{
-    for (int i = 0; i + 1 < n; i += 2) hg_sincos2(x[i], x[i + 1], &s[i], &c[i], &s[i + 1], &c[i + 1]);
-    if (n % 2) {{ double s1, c1; hg_sincos2(x[n - 1], 0.5, &s[n - 1], &c[n - 1], &s1, &c1); }}
+    /* as a generated function does: the pair, then libm's where an angle is not < 1e5 */
+    for (int i = 0; i + 1 < n; i += 2) {{
+        hg_sincos2(x[i], x[i + 1], &s[i], &c[i], &s[i + 1], &c[i + 1]);
+        if (!(fabs(x[i]) < 1e5 && fabs(x[i + 1]) < 1e5)) {{
+            s[i] = sin(x[i]); c[i] = cos(x[i]); s[i + 1] = sin(x[i + 1]); c[i + 1] = cos(x[i + 1]);
+        }}
+    }}
+    if (n % 2) {{
+        double s1, c1;
+        hg_sincos2(x[n - 1], 0.5, &s[n - 1], &c[n - 1], &s1, &c1);
+        if (!(fabs(x[n - 1]) < 1e5)) {{ s[n - 1] = sin(x[n - 1]); c[n - 1] = cos(x[n - 1]); }}
+    }}
 }}
 """
 
@@ -98,3 +108,14 @@ def test_sign_of_zero(trig):
     s, c = trig(np.array([-0.0, 0.0]))
     assert np.signbit(s[0]) and not np.signbit(s[1])
     assert c.tolist() == [1.0, 1.0]
+
+
+def test_a_generated_function_takes_libm_for_large_angles(build_dir):
+    """The PUMA's 0_6T (our C) at joint angles of 1e5 rad and more, alone and beside small
+    ones in one pair, against the numpy backend (libm): to round-off."""
+    from hapgen.codegen import handle
+    numpy_ev, c = handle.evaluators("puma560", build_dir, rebuild=False)[:2]
+    for q in ([1e5, 0.3, -2.0, 1.5e5, 0.1, 4e6], [0.2, -1e5, 3e7, 0.4, -0.5, 2.0],
+              [123456.7, 98765.4, 1e5, 1e5 + 1, -1e5 - 1, 7.0]):
+        got, exp = c.call("fkine", np.array(q))[0], numpy_ev.call("fkine", np.array(q))[0]
+        assert np.abs(got - exp).max() <= 1e-12, (q, np.abs(got - exp).max())

@@ -17,17 +17,15 @@ static inline double hg_min(double a, double b) { return a < b ? a : b; }
  * then fdlibm's minimax polynomials on |r| <= pi/4 (k_sin.c, k_cos.c), both lanes in one
  * SSE2/NEON register (GCC and Clang vector extensions); the quadrant picks and signs the
  * results by bit masks.  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py, against
- * mpmath); libm beyond, for NaN and Inf, under -ffast-math (which would undo the rounding
- * of k) and with other compilers. */
+ * mpmath).  Each function checks its angles once and takes libm's beyond 1e5 and for NaN
+ * and Inf (one test up front, where a test in here cost spills around the libm calls);
+ * libm throughout under -ffast-math (which would undo the rounding of k) and with
+ * compilers without the vector extensions. */
 #if defined(__GNUC__) && !defined(__FAST_MATH__)
 typedef double hg_v2d __attribute__((vector_size(16)));
 typedef unsigned long long hg_v2u __attribute__((vector_size(16)));
 static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    if (!(fabs(x0) < 1e5 && fabs(x1) < 1e5)) {
-        *s0 = sin(x0); *c0 = cos(x0); *s1 = sin(x1); *c1 = cos(x1);
-        return;
-    }
     const hg_v2d x = {x0, x1}, shift = {0x1.8p52, 0x1.8p52}, zero = {0.0, 0.0};
     const hg_v2u none = {0, 0};
     const hg_v2d t = x * 6.36619772367581382433e-01 + shift;   /* round(x 2/pi) + 1.5 2^52 */
@@ -4649,6 +4647,10 @@ int dumbbell_rotation_euler(const dumbbell_params *p, const double euler[3], dou
     hg_sincos2(euler[0], euler[1], &s_euler0, &c_euler0, &s_euler1, &c_euler1);
     double s_euler2, c_euler2, s_unused, c_unused;
     hg_sincos2(euler[2], euler[2], &s_euler2, &c_euler2, &s_unused, &c_unused);
+    if (!(fabs(euler[0]) < 1e5 && fabs(euler[1]) < 1e5 && fabs(euler[2]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_euler0 = sin(euler[0]); c_euler0 = cos(euler[0]); s_euler1 = sin(euler[1]); c_euler1 = cos(euler[1]);
+        s_euler2 = sin(euler[2]); c_euler2 = cos(euler[2]); s_unused = sin(euler[2]); c_unused = cos(euler[2]);
+    }
     const double t0 = c_euler0*s_euler2;
     const double t1 = s_euler0*s_euler2;
     const double t2 = c_euler0*c_euler2;
@@ -4672,6 +4674,9 @@ int dumbbell_euler_rates(const dumbbell_params *p, const double euler[3], const 
 {
     double s_euler1, c_euler1, s_euler2, c_euler2;
     hg_sincos2(euler[1], euler[2], &s_euler1, &c_euler1, &s_euler2, &c_euler2);
+    if (!(fabs(euler[1]) < 1e5 && fabs(euler[2]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_euler1 = sin(euler[1]); c_euler1 = cos(euler[1]); s_euler2 = sin(euler[2]); c_euler2 = cos(euler[2]);
+    }
     const double t0 = (p->eps*p->eps);
     const double t1 = c_euler2*omega[2];
     const double t2 = omega[1]*s_euler2;

@@ -17,17 +17,15 @@ static inline double hg_min(double a, double b) { return a < b ? a : b; }
  * then fdlibm's minimax polynomials on |r| <= pi/4 (k_sin.c, k_cos.c), both lanes in one
  * SSE2/NEON register (GCC and Clang vector extensions); the quadrant picks and signs the
  * results by bit masks.  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py, against
- * mpmath); libm beyond, for NaN and Inf, under -ffast-math (which would undo the rounding
- * of k) and with other compilers. */
+ * mpmath).  Each function checks its angles once and takes libm's beyond 1e5 and for NaN
+ * and Inf (one test up front, where a test in here cost spills around the libm calls);
+ * libm throughout under -ffast-math (which would undo the rounding of k) and with
+ * compilers without the vector extensions. */
 #if defined(__GNUC__) && !defined(__FAST_MATH__)
 typedef double hg_v2d __attribute__((vector_size(16)));
 typedef unsigned long long hg_v2u __attribute__((vector_size(16)));
 static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    if (!(fabs(x0) < 1e5 && fabs(x1) < 1e5)) {
-        *s0 = sin(x0); *c0 = cos(x0); *s1 = sin(x1); *c1 = cos(x1);
-        return;
-    }
     const hg_v2d x = {x0, x1}, shift = {0x1.8p52, 0x1.8p52}, zero = {0.0, 0.0};
     const hg_v2u none = {0, 0};
     const hg_v2d t = x * 6.36619772367581382433e-01 + shift;   /* round(x 2/pi) + 1.5 2^52 */
@@ -80,6 +78,12 @@ int panda_folded_fkine(const panda_folded_params *p, const double q[7], double T
     hg_sincos2(q[4], q[5], &s_q4, &c_q4, &s_q5, &c_q5);
     double s_q6, c_q6, s_unused, c_unused;
     hg_sincos2(q[6], q[6], &s_q6, &c_q6, &s_unused, &c_unused);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[6]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_unused = sin(q[6]); c_unused = cos(q[6]);
+    }
     const double t0 = c_q2*s_q0;
     const double t1 = c_q0*s_q2;
     const double t2 = -t0 - c_q1*t1;
@@ -167,6 +171,11 @@ int panda_folded_jacobian_base(const panda_folded_params *p, const double q[7], 
     hg_sincos2(q[1], q[3], &s_q1, &c_q1, &s_q3, &c_q3);
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+    }
     const double t0 = s_q0*s_q1;
     const double t1 = c_q0*s_q2;
     const double t2 = c_q2*s_q0;
@@ -293,6 +302,12 @@ int panda_folded_jacobian(const panda_folded_params *p, const double q[7], doubl
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q6, c_q6, s_unused, c_unused;
     hg_sincos2(q[6], q[6], &s_q6, &c_q6, &s_unused, &c_unused);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[6]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_unused = sin(q[6]); c_unused = cos(q[6]);
+    }
     const double w0 = c_q0;
     const double w1 = s_q1;
     const double w2 = w0*w1;
@@ -463,6 +478,12 @@ int panda_folded_pose(const panda_folded_params *p, const double q[7], double T[
     hg_sincos2(q[3], q[6], &s_q3, &c_q3, &s_q6, &c_q6);
     double s_q5, c_q5, s_unused, c_unused;
     hg_sincos2(q[5], q[5], &s_q5, &c_q5, &s_unused, &c_unused);
+    if (!(fabs(q[4]) < 1e5 && fabs(q[0]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[6]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q0 = sin(q[0]); c_q0 = cos(q[0]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q6 = sin(q[6]); c_q6 = cos(q[6]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_unused = sin(q[5]); c_unused = cos(q[5]);
+    }
     const double w111 = c_q4;
     const double w112 = s_q0;
     const double w113 = c_q2;
@@ -650,6 +671,11 @@ int panda_folded_jacobian_dot_qd(const panda_folded_params *p, const double q[7]
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[6]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w224_c = c_q6;
     const double w225_s = s_q6;
     const double w244_c = c_q5;
@@ -794,6 +820,11 @@ int panda_folded_inertia(const panda_folded_params *p, const double q[7], double
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[6]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w224_c = c_q6;
     const double w225_s = s_q6;
     const double w226 = 0.0025736053713382021*w224_c - 0.0020344399586617965*w225_s;
@@ -1059,6 +1090,11 @@ int panda_folded_coriolis(const panda_folded_params *p, const double q[7], const
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[6]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w224_c = c_q6;
     const double w225_s = s_q6;
     const double w226 = 0.0025736053713382021*w224_c - 0.0020344399586617965*w225_s;
@@ -2115,6 +2151,11 @@ int panda_folded_coriolis_vector(const panda_folded_params *p, const double q[7]
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[6]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w224_c = c_q6;
     const double w225_s = s_q6;
     const double w244_c = c_q5;
@@ -2357,6 +2398,11 @@ int panda_folded_inertia_dot(const panda_folded_params *p, const double q[7], co
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[6]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w224_c = c_q6;
     const double w225_s = s_q6;
     const double w226 = 0.0025736053713382021*w224_c - 0.0020344399586617965*w225_s;
@@ -2756,6 +2802,11 @@ int panda_folded_gravity(const panda_folded_params *p, const double q[7], double
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[6]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w224_c = c_q6;
     const double w225_s = s_q6;
     const double w226 = 0.0025736053713382021*w224_c - 0.0020344399586617965*w225_s;
@@ -2836,6 +2887,11 @@ int panda_folded_potential_energy(const panda_folded_params *p, const double q[7
     hg_sincos2(q[2], q[4], &s_q2, &c_q2, &s_q4, &c_q4);
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[6]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+    }
     const double t0 = c_q2*s_q1;
     const double t1 = s_q1*s_q2;
     const double t2 = c_q1*c_q3;
@@ -2892,6 +2948,11 @@ int panda_folded_inverse_dynamics(const panda_folded_params *p, const double q[7
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[6]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w224_c = c_q6;
     const double w225_s = s_q6;
     const double w244_c = c_q5;
@@ -3174,6 +3235,11 @@ int panda_folded_forward_dynamics(const panda_folded_params *p, const double q[7
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[6]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w224_c = c_q6;
     const double w225_s = s_q6;
     const double w226 = 0.0025736053713382021*w224_c - 0.0020344399586617965*w225_s;
@@ -3667,6 +3733,11 @@ int panda_folded_dynamics_terms(const panda_folded_params *p, const double q[7],
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[6]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q6 = sin(q[6]); c_q6 = cos(q[6]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w224_c = c_q6;
     const double w225_s = s_q6;
     const double w226 = 0.0025736053713382021*w224_c - 0.0020344399586617965*w225_s;
@@ -4216,6 +4287,11 @@ int panda_folded_inverse_dynamics_derivatives(const panda_folded_params *p, cons
     hg_sincos2(q[3], q[4], &s_q3, &c_q3, &s_q4, &c_q4);
     double s_q5, c_q5, s_q6, c_q6;
     hg_sincos2(q[5], q[6], &s_q5, &c_q5, &s_q6, &c_q6);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[6]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q6 = sin(q[6]); c_q6 = cos(q[6]);
+    }
     const double w1818_c = c_q1;
     const double w1819_s = s_q1;
     const double w1820 = -qd[0]*w1819_s;
@@ -5550,6 +5626,11 @@ int panda_folded_forward_dynamics_derivatives(const panda_folded_params *p, cons
     hg_sincos2(q[3], q[4], &s_q3, &c_q3, &s_q4, &c_q4);
     double s_q5, c_q5, s_q6, c_q6;
     hg_sincos2(q[5], q[6], &s_q5, &c_q5, &s_q6, &c_q6);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[6]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q6 = sin(q[6]); c_q6 = cos(q[6]);
+    }
     const double w1818_c = c_q1;
     const double w1819_s = s_q1;
     const double w1820 = -qd[0]*w1819_s;

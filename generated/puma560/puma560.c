@@ -17,17 +17,15 @@ static inline double hg_min(double a, double b) { return a < b ? a : b; }
  * then fdlibm's minimax polynomials on |r| <= pi/4 (k_sin.c, k_cos.c), both lanes in one
  * SSE2/NEON register (GCC and Clang vector extensions); the quadrant picks and signs the
  * results by bit masks.  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py, against
- * mpmath); libm beyond, for NaN and Inf, under -ffast-math (which would undo the rounding
- * of k) and with other compilers. */
+ * mpmath).  Each function checks its angles once and takes libm's beyond 1e5 and for NaN
+ * and Inf (one test up front, where a test in here cost spills around the libm calls);
+ * libm throughout under -ffast-math (which would undo the rounding of k) and with
+ * compilers without the vector extensions. */
 #if defined(__GNUC__) && !defined(__FAST_MATH__)
 typedef double hg_v2d __attribute__((vector_size(16)));
 typedef unsigned long long hg_v2u __attribute__((vector_size(16)));
 static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    if (!(fabs(x0) < 1e5 && fabs(x1) < 1e5)) {
-        *s0 = sin(x0); *c0 = cos(x0); *s1 = sin(x1); *c1 = cos(x1);
-        return;
-    }
     const hg_v2d x = {x0, x1}, shift = {0x1.8p52, 0x1.8p52}, zero = {0.0, 0.0};
     const hg_v2u none = {0, 0};
     const hg_v2d t = x * 6.36619772367581382433e-01 + shift;   /* round(x 2/pi) + 1.5 2^52 */
@@ -80,6 +78,11 @@ int puma560_fkine(const puma560_params *p, const double q[6], double T[16])
     hg_sincos2(q[2], q[3], &s_q2, &c_q2, &s_q3, &c_q3);
     double s_q4, c_q4, s_q5, c_q5;
     hg_sincos2(q[4], q[5], &s_q4, &c_q4, &s_q5, &c_q5);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+    }
     const double t0 = c_q1*c_q2;
     const double t1 = t0 - s_q1*s_q2;
     const double t2 = c_q1*s_q2;
@@ -155,6 +158,11 @@ int puma560_jacobian_base(const puma560_params *p, const double q[6], double J_0
     hg_sincos2(q[3], q[0], &s_q3, &c_q3, &s_q0, &c_q0);
     double s_q4, c_q4, s_unused, c_unused;
     hg_sincos2(q[4], q[4], &s_q4, &c_q4, &s_unused, &c_unused);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[0]) < 1e5 && fabs(q[4]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q0 = sin(q[0]); c_q0 = cos(q[0]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_unused = sin(q[4]); c_unused = cos(q[4]);
+    }
     const double t0 = c_q1*c_q2;
     const double t1 = s_q1*s_q2;
     const double t2 = t0 - t1;
@@ -250,6 +258,11 @@ int puma560_jacobian(const puma560_params *p, const double q[6], double J_r[36])
     hg_sincos2(q[2], q[5], &s_q2, &c_q2, &s_q5, &c_q5);
     double s_q3, c_q3, s_q4, c_q4;
     hg_sincos2(q[3], q[4], &s_q3, &c_q3, &s_q4, &c_q4);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+    }
     const double w0 = c_q0;
     const double w1 = c_q1;
     const double w2 = p->a_2*w1;
@@ -386,6 +399,11 @@ int puma560_pose(const puma560_params *p, const double q[6], double T[16], doubl
     hg_sincos2(q[3], q[1], &s_q3, &c_q3, &s_q1, &c_q1);
     double s_q2, c_q2, s_q4, c_q4;
     hg_sincos2(q[2], q[4], &s_q2, &c_q2, &s_q4, &c_q4);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[0]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[4]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q0 = sin(q[0]); c_q0 = cos(q[0]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+    }
     const double w66 = s_q5;
     const double w67 = s_q0;
     const double w68 = c_q3;
@@ -539,6 +557,11 @@ int puma560_jacobian_dot_qd(const puma560_params *p, const double q[6], const do
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w156_c = c_q5;
     const double w157_s = s_q5;
     const double w169_c = c_q4;
@@ -665,6 +688,11 @@ int puma560_inertia(const puma560_params *p, const double q[6], double H[36])
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w135 = p->m_3*(p->a_3 + p->r_3_x);
     const double w136 = p->m_3*p->r_3_z;
     const double w137 = p->m_3*(p->d_3 - p->r_3_y);
@@ -883,6 +911,11 @@ int puma560_coriolis(const puma560_params *p, const double q[6], const double qd
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w135 = p->m_3*(p->a_3 + p->r_3_x);
     const double w136 = p->m_3*p->r_3_z;
     const double w137 = p->m_3*(p->d_3 - p->r_3_y);
@@ -1521,6 +1554,11 @@ int puma560_coriolis_vector(const puma560_params *p, const double q[6], const do
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w156_c = c_q5;
     const double w157_s = s_q5;
     const double w169_c = c_q4;
@@ -1729,6 +1767,11 @@ int puma560_inertia_dot(const puma560_params *p, const double q[6], const double
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w135 = p->m_3*(p->a_3 + p->r_3_x);
     const double w136 = p->m_3*p->r_3_z;
     const double w137 = p->m_3*(p->d_3 - p->r_3_y);
@@ -2013,6 +2056,10 @@ int puma560_gravity(const puma560_params *p, const double q[6], double g[6])
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w132 = p->m_2*(p->a_2 + p->r_2_x);
     const double w133 = p->m_2*p->r_2_y;
     const double w135 = p->m_3*(p->a_3 + p->r_3_x);
@@ -2075,6 +2122,10 @@ int puma560_potential_energy(const puma560_params *p, const double q[6], double 
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+    }
     const double t0 = p->a_2*s_q1;
     const double t1 = c_q1*c_q2 - s_q1*s_q2;
     const double t2 = c_q1*s_q2;
@@ -2131,6 +2182,11 @@ int puma560_inverse_dynamics(const puma560_params *p, const double q[6], const d
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w156_c = c_q5;
     const double w157_s = s_q5;
     const double w169_c = c_q4;
@@ -2370,6 +2426,11 @@ int puma560_forward_dynamics(const puma560_params *p, const double q[6], const d
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w135 = p->m_3*(p->a_3 + p->r_3_x);
     const double w136 = p->m_3*p->r_3_z;
     const double w137 = p->m_3*(p->d_3 - p->r_3_y);
@@ -2757,6 +2818,11 @@ int puma560_dynamics_terms(const puma560_params *p, const double q[6], const dou
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w132 = p->m_2*(p->a_2 + p->r_2_x);
     const double w133 = p->m_2*p->r_2_y;
     const double w135 = p->m_3*(p->a_3 + p->r_3_x);

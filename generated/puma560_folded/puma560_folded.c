@@ -17,17 +17,15 @@ static inline double hg_min(double a, double b) { return a < b ? a : b; }
  * then fdlibm's minimax polynomials on |r| <= pi/4 (k_sin.c, k_cos.c), both lanes in one
  * SSE2/NEON register (GCC and Clang vector extensions); the quadrant picks and signs the
  * results by bit masks.  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py, against
- * mpmath); libm beyond, for NaN and Inf, under -ffast-math (which would undo the rounding
- * of k) and with other compilers. */
+ * mpmath).  Each function checks its angles once and takes libm's beyond 1e5 and for NaN
+ * and Inf (one test up front, where a test in here cost spills around the libm calls);
+ * libm throughout under -ffast-math (which would undo the rounding of k) and with
+ * compilers without the vector extensions. */
 #if defined(__GNUC__) && !defined(__FAST_MATH__)
 typedef double hg_v2d __attribute__((vector_size(16)));
 typedef unsigned long long hg_v2u __attribute__((vector_size(16)));
 static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    if (!(fabs(x0) < 1e5 && fabs(x1) < 1e5)) {
-        *s0 = sin(x0); *c0 = cos(x0); *s1 = sin(x1); *c1 = cos(x1);
-        return;
-    }
     const hg_v2d x = {x0, x1}, shift = {0x1.8p52, 0x1.8p52}, zero = {0.0, 0.0};
     const hg_v2u none = {0, 0};
     const hg_v2d t = x * 6.36619772367581382433e-01 + shift;   /* round(x 2/pi) + 1.5 2^52 */
@@ -79,6 +77,11 @@ int puma560_folded_fkine(const puma560_folded_params *p, const double q[6], doub
     hg_sincos2(q[2], q[3], &s_q2, &c_q2, &s_q3, &c_q3);
     double s_q4, c_q4, s_q5, c_q5;
     hg_sincos2(q[4], q[5], &s_q4, &c_q4, &s_q5, &c_q5);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+    }
     const double t0 = c_q1*c_q2;
     const double t1 = c_q0*t0;
     const double t2 = s_q1*s_q2;
@@ -136,6 +139,11 @@ int puma560_folded_jacobian_base(const puma560_folded_params *p, const double q[
     hg_sincos2(q[2], q[3], &s_q2, &c_q2, &s_q3, &c_q3);
     double s_q4, c_q4, s_unused, c_unused;
     hg_sincos2(q[4], q[4], &s_q4, &c_q4, &s_unused, &c_unused);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_unused = sin(q[4]); c_unused = cos(q[4]);
+    }
     const double t0 = 0.43180000000000002*c_q1;
     const double t1 = s_q1*s_q2;
     const double t2 = s_q0*t1;
@@ -220,6 +228,11 @@ int puma560_folded_jacobian(const puma560_folded_params *p, const double q[6], d
     hg_sincos2(q[2], q[5], &s_q2, &c_q2, &s_q5, &c_q5);
     double s_q3, c_q3, s_q4, c_q4;
     hg_sincos2(q[3], q[4], &s_q3, &c_q3, &s_q4, &c_q4);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[5]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+    }
     const double w0 = s_q0;
     const double w1 = c_q0;
     const double w2 = c_q1;
@@ -348,6 +361,11 @@ int puma560_folded_pose(const puma560_folded_params *p, const double q[6], doubl
     hg_sincos2(q[3], q[1], &s_q3, &c_q3, &s_q1, &c_q1);
     double s_q2, c_q2, s_q4, c_q4;
     hg_sincos2(q[2], q[4], &s_q2, &c_q2, &s_q4, &c_q4);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[0]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[4]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q0 = sin(q[0]); c_q0 = cos(q[0]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+    }
     const double w77 = s_q5;
     const double w78 = s_q0;
     const double w79 = c_q3;
@@ -493,6 +511,11 @@ int puma560_folded_jacobian_dot_qd(const puma560_folded_params *p, const double 
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
     double s_q5, c_q5, s_unused, c_unused;
     hg_sincos2(q[5], q[5], &s_q5, &c_q5, &s_unused, &c_unused);
+    if (!(fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_unused = sin(q[5]); c_unused = cos(q[5]);
+    }
     const double w154_c = c_q4;
     const double w155_s = s_q4;
     const double w165_c = c_q3;
@@ -606,6 +629,10 @@ int puma560_folded_inertia(const puma560_folded_params *p, const double q[6], do
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w154_c = c_q4;
     const double w155_s = s_q4;
     const double w156_cc = (w154_c*w154_c);
@@ -754,6 +781,10 @@ int puma560_folded_coriolis(const puma560_folded_params *p, const double q[6], c
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w154_c = c_q4;
     const double w155_s = s_q4;
     const double w156_cc = (w154_c*w154_c);
@@ -1169,6 +1200,10 @@ int puma560_folded_coriolis_vector(const puma560_folded_params *p, const double 
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w154_c = c_q4;
     const double w155_s = s_q4;
     const double w165_c = c_q3;
@@ -1319,6 +1354,10 @@ int puma560_folded_inertia_dot(const puma560_folded_params *p, const double q[6]
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w154_c = c_q4;
     const double w155_s = s_q4;
     const double w156_cc = (w154_c*w154_c);
@@ -1522,6 +1561,10 @@ int puma560_folded_gravity(const puma560_folded_params *p, const double q[6], do
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w154_c = c_q4;
     const double w155_s = s_q4;
     const double w160 = 0.55533000000000001 + 0.00288*w154_c;
@@ -1568,6 +1611,10 @@ int puma560_folded_potential_energy(const puma560_folded_params *p, const double
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+    }
     const double t0 = 0.43180000000000002*s_q1;
     const double t1 = c_q1*c_q2;
     const double t2 = s_q1*s_q2;
@@ -1623,6 +1670,11 @@ int puma560_folded_inverse_dynamics(const puma560_folded_params *p, const double
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
     double s_q5, c_q5, s_unused, c_unused;
     hg_sincos2(q[5], q[5], &s_q5, &c_q5, &s_unused, &c_unused);
+    if (!(fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_unused = sin(q[5]); c_unused = cos(q[5]);
+    }
     const double w154_c = c_q4;
     const double w155_s = s_q4;
     const double w165_c = c_q3;
@@ -1821,6 +1873,11 @@ int puma560_folded_forward_dynamics(const puma560_folded_params *p, const double
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
     double s_q5, c_q5, s_unused, c_unused;
     hg_sincos2(q[5], q[5], &s_q5, &c_q5, &s_unused, &c_unused);
+    if (!(fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_unused = sin(q[5]); c_unused = cos(q[5]);
+    }
     const double w154_c = c_q4;
     const double w155_s = s_q4;
     const double w156_cc = (w154_c*w154_c);
@@ -2118,6 +2175,10 @@ int puma560_folded_dynamics_terms(const puma560_folded_params *p, const double q
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
     hg_sincos2(q[2], q[1], &s_q2, &c_q2, &s_q1, &c_q1);
+    if (!(fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+    }
     const double w154_c = c_q4;
     const double w155_s = s_q4;
     const double w156_cc = (w154_c*w154_c);

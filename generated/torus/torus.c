@@ -17,17 +17,15 @@ static inline double hg_min(double a, double b) { return a < b ? a : b; }
  * then fdlibm's minimax polynomials on |r| <= pi/4 (k_sin.c, k_cos.c), both lanes in one
  * SSE2/NEON register (GCC and Clang vector extensions); the quadrant picks and signs the
  * results by bit masks.  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py, against
- * mpmath); libm beyond, for NaN and Inf, under -ffast-math (which would undo the rounding
- * of k) and with other compilers. */
+ * mpmath).  Each function checks its angles once and takes libm's beyond 1e5 and for NaN
+ * and Inf (one test up front, where a test in here cost spills around the libm calls);
+ * libm throughout under -ffast-math (which would undo the rounding of k) and with
+ * compilers without the vector extensions. */
 #if defined(__GNUC__) && !defined(__FAST_MATH__)
 typedef double hg_v2d __attribute__((vector_size(16)));
 typedef unsigned long long hg_v2u __attribute__((vector_size(16)));
 static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    if (!(fabs(x0) < 1e5 && fabs(x1) < 1e5)) {
-        *s0 = sin(x0); *c0 = cos(x0); *s1 = sin(x1); *c1 = cos(x1);
-        return;
-    }
     const hg_v2d x = {x0, x1}, shift = {0x1.8p52, 0x1.8p52}, zero = {0.0, 0.0};
     const hg_v2u none = {0, 0};
     const hg_v2d t = x * 6.36619772367581382433e-01 + shift;   /* round(x 2/pi) + 1.5 2^52 */
@@ -77,6 +75,9 @@ int torus_position(const torus_params *p, const double theta[2], double E[3])
 {
     double s_theta0, c_theta0, s_theta1, c_theta1;
     hg_sincos2(theta[0], theta[1], &s_theta0, &c_theta0, &s_theta1, &c_theta1);
+    if (!(fabs(theta[0]) < 1e5 && fabs(theta[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_theta0 = sin(theta[0]); c_theta0 = cos(theta[0]); s_theta1 = sin(theta[1]); c_theta1 = cos(theta[1]);
+    }
     const double t0 = c_theta1*p->L2;
     if (!((1.0e+100 - ((p->L1*p->L1) + (p->L2*p->L2))) - ((p->x_C*p->x_C) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
@@ -95,6 +96,9 @@ int torus_frame(const torus_params *p, const double theta[2], double R_v[9])
 {
     double s_theta0, c_theta0, s_theta1, c_theta1;
     hg_sincos2(theta[0], theta[1], &s_theta0, &c_theta0, &s_theta1, &c_theta1);
+    if (!(fabs(theta[0]) < 1e5 && fabs(theta[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_theta0 = sin(theta[0]); c_theta0 = cos(theta[0]); s_theta1 = sin(theta[1]); c_theta1 = cos(theta[1]);
+    }
     if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     /* R_v [1], 3x3: rotation F<-D, columns i2 j2 k2 */
     R_v[0] = c_theta0;
@@ -115,6 +119,9 @@ int torus_jacobian(const torus_params *p, const double theta[2], double J_v[12])
 {
     double s_theta1, c_theta1, s_unused, c_unused;
     hg_sincos2(theta[1], theta[1], &s_theta1, &c_theta1, &s_unused, &c_unused);
+    if (!(fabs(theta[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_theta1 = sin(theta[1]); c_theta1 = cos(theta[1]); s_unused = sin(theta[1]); c_unused = cos(theta[1]);
+    }
     const double t0 = -p->L2;
     if (!(1.0e+100 - (p->L1*p->L1) - (p->L2*p->L2) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
@@ -142,6 +149,9 @@ int torus_null_space_filter(const torus_params *p, const double theta[2], double
 {
     double s_theta1, c_theta1, s_unused, c_unused;
     hg_sincos2(theta[1], theta[1], &s_theta1, &c_theta1, &s_unused, &c_unused);
+    if (!(fabs(theta[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_theta1 = sin(theta[1]); c_theta1 = cos(theta[1]); s_unused = sin(theta[1]); c_unused = cos(theta[1]);
+    }
     const double t0 = (p->L1*p->L1);
     const double t1 = (p->L2*p->L2);
     const double t2 = c_theta1*p->L1;

@@ -17,17 +17,15 @@ static inline double hg_min(double a, double b) { return a < b ? a : b; }
  * then fdlibm's minimax polynomials on |r| <= pi/4 (k_sin.c, k_cos.c), both lanes in one
  * SSE2/NEON register (GCC and Clang vector extensions); the quadrant picks and signs the
  * results by bit masks.  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py, against
- * mpmath); libm beyond, for NaN and Inf, under -ffast-math (which would undo the rounding
- * of k) and with other compilers. */
+ * mpmath).  Each function checks its angles once and takes libm's beyond 1e5 and for NaN
+ * and Inf (one test up front, where a test in here cost spills around the libm calls);
+ * libm throughout under -ffast-math (which would undo the rounding of k) and with
+ * compilers without the vector extensions. */
 #if defined(__GNUC__) && !defined(__FAST_MATH__)
 typedef double hg_v2d __attribute__((vector_size(16)));
 typedef unsigned long long hg_v2u __attribute__((vector_size(16)));
 static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    if (!(fabs(x0) < 1e5 && fabs(x1) < 1e5)) {
-        *s0 = sin(x0); *c0 = cos(x0); *s1 = sin(x1); *c1 = cos(x1);
-        return;
-    }
     const hg_v2d x = {x0, x1}, shift = {0x1.8p52, 0x1.8p52}, zero = {0.0, 0.0};
     const hg_v2u none = {0, 0};
     const hg_v2d t = x * 6.36619772367581382433e-01 + shift;   /* round(x 2/pi) + 1.5 2^52 */
@@ -79,6 +77,11 @@ int ur5_fkine(const ur5_params *p, const double q[6], double T[16])
     hg_sincos2(q[2], q[3], &s_q2, &c_q2, &s_q3, &c_q3);
     double s_q4, c_q4, s_q5, c_q5;
     hg_sincos2(q[4], q[5], &s_q4, &c_q4, &s_q5, &c_q5);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+    }
     const double t0 = c_q4*s_q0;
     const double t1 = c_q1*s_q2;
     const double t2 = c_q2*s_q1;
@@ -139,6 +142,11 @@ int ur5_jacobian_base(const ur5_params *p, const double q[6], double J_0[36])
     hg_sincos2(q[2], q[3], &s_q2, &c_q2, &s_q3, &c_q3);
     double s_q4, c_q4, s_unused, c_unused;
     hg_sincos2(q[4], q[4], &s_q4, &c_q4, &s_unused, &c_unused);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_unused = sin(q[4]); c_unused = cos(q[4]);
+    }
     const double t0 = 0.42499999999999999*c_q1;
     const double t1 = c_q1*c_q2;
     const double t2 = s_q0*t1;
@@ -238,6 +246,11 @@ int ur5_jacobian(const ur5_params *p, const double q[6], double J_r[36])
     hg_sincos2(q[3], q[1], &s_q3, &c_q3, &s_q1, &c_q1);
     double s_q2, c_q2, s_q5, c_q5;
     hg_sincos2(q[2], q[5], &s_q2, &c_q2, &s_q5, &c_q5);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+    }
     const double w0 = c_q0;
     const double w1 = c_q4;
     const double w2 = s_q4;
@@ -389,6 +402,11 @@ int ur5_pose(const ur5_params *p, const double q[6], double T[16], double J_r[36
     hg_sincos2(q[3], q[1], &s_q3, &c_q3, &s_q1, &c_q1);
     double s_q2, c_q2, s_q5, c_q5;
     hg_sincos2(q[2], q[5], &s_q2, &c_q2, &s_q5, &c_q5);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+    }
     const double w100 = s_q0;
     const double w101 = c_q4;
     const double w102 = w100*w101;
@@ -558,6 +576,11 @@ int ur5_jacobian_dot_qd(const ur5_params *p, const double q[6], const double qd[
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w207_c = c_q5;
     const double w208_s = s_q5;
     const double w220_c = c_q4;
@@ -689,6 +712,11 @@ int ur5_inertia(const ur5_params *p, const double q[6], double H[36])
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201 = p->m_2*p->r_2_y;
     const double w202 = p->m_3*p->r_3_y;
     const double w203 = p->I_2_xx + p->m_2*(p->r_2_y*p->r_2_y);
@@ -880,6 +908,11 @@ int ur5_coriolis(const ur5_params *p, const double q[6], const double qd[6], dou
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201 = p->m_2*p->r_2_y;
     const double w202 = p->m_3*p->r_3_y;
     const double w203 = p->I_2_xx + p->m_2*(p->r_2_y*p->r_2_y);
@@ -1443,6 +1476,11 @@ int ur5_coriolis_vector(const ur5_params *p, const double q[6], const double qd[
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w207_c = c_q5;
     const double w208_s = s_q5;
     const double w211 = p->I_6_xx - p->I_6_yy;
@@ -1645,6 +1683,11 @@ int ur5_inertia_dot(const ur5_params *p, const double q[6], const double qd[6], 
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201 = p->m_2*p->r_2_y;
     const double w202 = p->m_3*p->r_3_y;
     const double w203 = p->I_2_xx + p->m_2*(p->r_2_y*p->r_2_y);
@@ -1895,6 +1938,10 @@ int ur5_gravity(const ur5_params *p, const double q[6], double g[6])
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201 = p->m_2*p->r_2_y;
     const double w202 = p->m_3*p->r_3_y;
     const double w216 = p->m_5 + p->m_6;
@@ -1943,6 +1990,10 @@ int ur5_potential_energy(const ur5_params *p, const double q[6], double P[1])
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_unused, c_unused;
     hg_sincos2(q[3], q[3], &s_q3, &c_q3, &s_unused, &c_unused);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_unused = sin(q[3]); c_unused = cos(q[3]);
+    }
     const double t0 = 0.42499999999999999*s_q1;
     const double t1 = c_q1*s_q2;
     const double t2 = c_q2*s_q1;
@@ -1983,6 +2034,11 @@ int ur5_inverse_dynamics(const ur5_params *p, const double q[6], const double qd
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w207_c = c_q5;
     const double w208_s = s_q5;
     const double w211 = p->I_6_xx - p->I_6_yy;
@@ -2207,6 +2263,11 @@ int ur5_forward_dynamics(const ur5_params *p, const double q[6], const double qd
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201 = p->m_2*p->r_2_y;
     const double w202 = p->m_3*p->r_3_y;
     const double w203 = p->I_2_xx + p->m_2*(p->r_2_y*p->r_2_y);
@@ -2566,6 +2627,11 @@ int ur5_dynamics_terms(const ur5_params *p, const double q[6], const double qd[6
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201 = p->m_2*p->r_2_y;
     const double w202 = p->m_3*p->r_3_y;
     const double w203 = p->I_2_xx + p->m_2*(p->r_2_y*p->r_2_y);
@@ -2951,6 +3017,11 @@ int ur5_inverse_dynamics_derivatives(const ur5_params *p, const double q[6], con
     hg_sincos2(q[3], q[4], &s_q3, &c_q3, &s_q4, &c_q4);
     double s_q5, c_q5, s_unused, c_unused;
     hg_sincos2(q[5], q[5], &s_q5, &c_q5, &s_unused, &c_unused);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_unused = sin(q[5]); c_unused = cos(q[5]);
+    }
     const double w1226_c = c_q1;
     const double w1227_s = s_q1;
     const double w1228 = -qd[0]*w1226_c;
@@ -3968,6 +4039,11 @@ int ur5_forward_dynamics_derivatives(const ur5_params *p, const double q[6], con
     hg_sincos2(q[3], q[4], &s_q3, &c_q3, &s_q4, &c_q4);
     double s_q5, c_q5, s_unused, c_unused;
     hg_sincos2(q[5], q[5], &s_q5, &c_q5, &s_unused, &c_unused);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_unused = sin(q[5]); c_unused = cos(q[5]);
+    }
     const double w1226_c = c_q1;
     const double w1227_s = s_q1;
     const double w1228 = -qd[0]*w1226_c;

@@ -17,17 +17,15 @@ static inline double hg_min(double a, double b) { return a < b ? a : b; }
  * then fdlibm's minimax polynomials on |r| <= pi/4 (k_sin.c, k_cos.c), both lanes in one
  * SSE2/NEON register (GCC and Clang vector extensions); the quadrant picks and signs the
  * results by bit masks.  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py, against
- * mpmath); libm beyond, for NaN and Inf, under -ffast-math (which would undo the rounding
- * of k) and with other compilers. */
+ * mpmath).  Each function checks its angles once and takes libm's beyond 1e5 and for NaN
+ * and Inf (one test up front, where a test in here cost spills around the libm calls);
+ * libm throughout under -ffast-math (which would undo the rounding of k) and with
+ * compilers without the vector extensions. */
 #if defined(__GNUC__) && !defined(__FAST_MATH__)
 typedef double hg_v2d __attribute__((vector_size(16)));
 typedef unsigned long long hg_v2u __attribute__((vector_size(16)));
 static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    if (!(fabs(x0) < 1e5 && fabs(x1) < 1e5)) {
-        *s0 = sin(x0); *c0 = cos(x0); *s1 = sin(x1); *c1 = cos(x1);
-        return;
-    }
     const hg_v2d x = {x0, x1}, shift = {0x1.8p52, 0x1.8p52}, zero = {0.0, 0.0};
     const hg_v2u none = {0, 0};
     const hg_v2d t = x * 6.36619772367581382433e-01 + shift;   /* round(x 2/pi) + 1.5 2^52 */
@@ -78,6 +76,11 @@ int ur5_folded_fkine(const ur5_folded_params *p, const double q[6], double T[16]
     hg_sincos2(q[2], q[3], &s_q2, &c_q2, &s_q3, &c_q3);
     double s_q4, c_q4, s_q5, c_q5;
     hg_sincos2(q[4], q[5], &s_q4, &c_q4, &s_q5, &c_q5);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+    }
     const double t0 = c_q4*s_q0;
     const double t1 = c_q1*s_q2;
     const double t2 = c_q2*s_q1;
@@ -138,6 +141,11 @@ int ur5_folded_jacobian_base(const ur5_folded_params *p, const double q[6], doub
     hg_sincos2(q[2], q[3], &s_q2, &c_q2, &s_q3, &c_q3);
     double s_q4, c_q4, s_unused, c_unused;
     hg_sincos2(q[4], q[4], &s_q4, &c_q4, &s_unused, &c_unused);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q3 = sin(q[3]); c_q3 = cos(q[3]);
+        s_q4 = sin(q[4]); c_q4 = cos(q[4]); s_unused = sin(q[4]); c_unused = cos(q[4]);
+    }
     const double t0 = 0.42499999999999999*c_q1;
     const double t1 = c_q1*c_q2;
     const double t2 = s_q0*t1;
@@ -237,6 +245,11 @@ int ur5_folded_jacobian(const ur5_folded_params *p, const double q[6], double J_
     hg_sincos2(q[3], q[1], &s_q3, &c_q3, &s_q1, &c_q1);
     double s_q2, c_q2, s_q5, c_q5;
     hg_sincos2(q[2], q[5], &s_q2, &c_q2, &s_q5, &c_q5);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+    }
     const double w0 = c_q0;
     const double w1 = c_q4;
     const double w2 = s_q4;
@@ -388,6 +401,11 @@ int ur5_folded_pose(const ur5_folded_params *p, const double q[6], double T[16],
     hg_sincos2(q[3], q[1], &s_q3, &c_q3, &s_q1, &c_q1);
     double s_q2, c_q2, s_q5, c_q5;
     hg_sincos2(q[2], q[5], &s_q2, &c_q2, &s_q5, &c_q5);
+    if (!(fabs(q[0]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q0 = sin(q[0]); c_q0 = cos(q[0]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q1 = sin(q[1]); c_q1 = cos(q[1]);
+        s_q2 = sin(q[2]); c_q2 = cos(q[2]); s_q5 = sin(q[5]); c_q5 = cos(q[5]);
+    }
     const double w100 = s_q0;
     const double w101 = c_q4;
     const double w102 = w100*w101;
@@ -557,6 +575,11 @@ int ur5_folded_jacobian_dot_qd(const ur5_folded_params *p, const double q[6], co
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201_c = c_q5;
     const double w202_s = s_q5;
     const double w209_c = c_q4;
@@ -688,6 +711,11 @@ int ur5_folded_inertia(const ur5_folded_params *p, const double q[6], double H[3
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201_c = c_q5;
     const double w202_s = s_q5;
     const double w203_cc = (w201_c*w201_c);
@@ -844,6 +872,11 @@ int ur5_folded_coriolis(const ur5_folded_params *p, const double q[6], const dou
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201_c = c_q5;
     const double w202_s = s_q5;
     const double w203_cc = (w201_c*w201_c);
@@ -1341,6 +1374,11 @@ int ur5_folded_coriolis_vector(const ur5_folded_params *p, const double q[6], co
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201_c = c_q5;
     const double w202_s = s_q5;
     const double w209_c = c_q4;
@@ -1500,6 +1538,11 @@ int ur5_folded_inertia_dot(const ur5_folded_params *p, const double q[6], const 
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201_c = c_q5;
     const double w202_s = s_q5;
     const double w203_cc = (w201_c*w201_c);
@@ -1715,6 +1758,10 @@ int ur5_folded_gravity(const ur5_folded_params *p, const double q[6], double g[6
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w224_c = c_q3;
     const double w225_s = s_q3;
     const double w237 = -1.598759275 + 0.017784735000000001*w225_s;
@@ -1752,6 +1799,10 @@ int ur5_folded_potential_energy(const ur5_folded_params *p, const double q[6], d
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_unused, c_unused;
     hg_sincos2(q[3], q[3], &s_q3, &c_q3, &s_unused, &c_unused);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_unused = sin(q[3]); c_unused = cos(q[3]);
+    }
     const double t0 = 0.32988830000000002*p->g0;
     const double t1 = -0.089159000000000002 + 0.28000000000000003*s_q1;
     const double t2 = 8.3930000000000007*p->g0;
@@ -1797,6 +1848,11 @@ int ur5_folded_inverse_dynamics(const ur5_folded_params *p, const double q[6], c
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201_c = c_q5;
     const double w202_s = s_q5;
     const double w209_c = c_q4;
@@ -1987,6 +2043,11 @@ int ur5_folded_forward_dynamics(const ur5_folded_params *p, const double q[6], c
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201_c = c_q5;
     const double w202_s = s_q5;
     const double w203_cc = (w201_c*w201_c);
@@ -2294,6 +2355,11 @@ int ur5_folded_dynamics_terms(const ur5_folded_params *p, const double q[6], con
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
     hg_sincos2(q[1], q[1], &s_q1, &c_q1, &s_unused, &c_unused);
+    if (!(fabs(q[5]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_unused = sin(q[1]); c_unused = cos(q[1]);
+    }
     const double w201_c = c_q5;
     const double w202_s = s_q5;
     const double w203_cc = (w201_c*w201_c);
@@ -2600,6 +2666,11 @@ int ur5_folded_inverse_dynamics_derivatives(const ur5_folded_params *p, const do
     hg_sincos2(q[3], q[4], &s_q3, &c_q3, &s_q4, &c_q4);
     double s_q5, c_q5, s_unused, c_unused;
     hg_sincos2(q[5], q[5], &s_q5, &c_q5, &s_unused, &c_unused);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_unused = sin(q[5]); c_unused = cos(q[5]);
+    }
     const double w1132_c = c_q1;
     const double w1133_s = s_q1;
     const double w1134 = -qd[0]*w1132_c;
@@ -3549,6 +3620,11 @@ int ur5_folded_forward_dynamics_derivatives(const ur5_folded_params *p, const do
     hg_sincos2(q[3], q[4], &s_q3, &c_q3, &s_q4, &c_q4);
     double s_q5, c_q5, s_unused, c_unused;
     hg_sincos2(q[5], q[5], &s_q5, &c_q5, &s_unused, &c_unused);
+    if (!(fabs(q[1]) < 1e5 && fabs(q[2]) < 1e5 && fabs(q[3]) < 1e5 && fabs(q[4]) < 1e5 && fabs(q[5]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_q1 = sin(q[1]); c_q1 = cos(q[1]); s_q2 = sin(q[2]); c_q2 = cos(q[2]);
+        s_q3 = sin(q[3]); c_q3 = cos(q[3]); s_q4 = sin(q[4]); c_q4 = cos(q[4]);
+        s_q5 = sin(q[5]); c_q5 = cos(q[5]); s_unused = sin(q[5]); c_unused = cos(q[5]);
+    }
     const double w1132_c = c_q1;
     const double w1133_s = s_q1;
     const double w1134 = -qd[0]*w1132_c;
