@@ -95,17 +95,19 @@ def _balanced(leaves):
     return True, f"({lt} + {rt})"
 
 
-def _sincos_pairs(function, exprs) -> tuple[list, dict]:
-    """The sines and cosines of the function's inputs (joint angles) that ``exprs`` take,
-    two angles to a ``hg_sincos2`` call (model.c.j2), each angle's both.  Returns the calls
-    and {sin(x) or cos(x): the symbol the call writes}; other sines and cosines stay libm's."""
+def _trig_args(e) -> tuple:
+    """The arguments of the sines and cosines in ``e``, in order of appearance."""
+    return tuple(dict.fromkeys(n.args[0] for n in sp.preorder_traversal(sp.sympify(e))
+                               if isinstance(n, (sp.sin, sp.cos))))
+
+
+def _sincos_pairs(function, arg_lists) -> tuple[list, dict]:
+    """The sines and cosines of the function's inputs (joint angles) among ``arg_lists``
+    (``_trig_args`` of its expressions), two angles to a ``hg_sincos2`` call (model.c.j2),
+    each angle's both.  Returns the calls and {sin(x) or cos(x): the symbol the call
+    writes}; other sines and cosines stay libm's."""
     where = {s: (a.name, i) for a in function.inputs for i, s in enumerate(a.symbols)}
-    angles = []
-    for e in exprs:
-        for node in sp.preorder_traversal(sp.sympify(e)):
-            if isinstance(node, (sp.sin, sp.cos)) and node.args[0] in where \
-                    and node.args[0] not in angles:
-                angles.append(node.args[0])
+    angles = list(dict.fromkeys(x for args in arg_lists for x in args if x in where))
     trig, calls = {}, []
     for k in range(0, len(angles), 2):
         pair = angles[k:k + 2]
@@ -136,14 +138,24 @@ def _function_context(spec: ModelSpec, function, printed_locals: dict) -> dict:
     names = _symbol_map(spec, function)
     # Locals arrive already shared (an expression graph); they are printed in order and
     # CSE runs over what comes after them, with the locals as atoms.  Functions of a
-    # model share locals, so each is printed once.
-    exprs = [g.expr for g in function.guards] + [e for o in function.outputs for e in o.exprs]
-    sincos, trig = _sincos_pairs(function, [e for _, e in function.locals] + exprs)
-    local_lines = []
+    # model share locals, so each is printed (and scanned, and counted) once: the angles'
+    # symbols (s_q0, c_q0, ...) are the same in every function.
     for n, e in function.locals:
         if (n, e) not in printed_locals:
-            printed_locals[(n, e)] = printer.doprint(sp.sympify(e).xreplace(trig).xreplace(names))
-        local_lines.append({"name": str(n), "rhs": printed_locals[(n, e)]})
+            printed_locals[(n, e)] = {"trig": _trig_args(e)}
+    exprs = [g.expr for g in function.guards] + [e for o in function.outputs for e in o.exprs]
+    sincos, trig = _sincos_pairs(function, [printed_locals[(n, e)]["trig"] for n, e in function.locals]
+                                 + [_trig_args(e) for e in exprs])
+    local_lines, local_ops = [], 0
+    for n, e in function.locals:
+        memo = printed_locals[(n, e)]
+        if "rhs" not in memo:
+            e = sp.sympify(e)
+            if memo["trig"]:
+                e = e.xreplace(trig)
+            memo["rhs"], memo["ops"] = printer.doprint(e.xreplace(names)), sp.count_ops(e)
+        local_lines.append({"name": str(n), "rhs": memo["rhs"]})
+        local_ops += memo["ops"]
     exprs = [sp.sympify(e).xreplace(trig).xreplace(names) for e in exprs]
     temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
     n_guards = len(function.guards)
@@ -176,8 +188,7 @@ def _function_context(spec: ModelSpec, function, printed_locals: dict) -> dict:
         "sincos_small": " && ".join(dict.fromkeys(f"fabs({x}) < 1e5" for t in sincos
                                                   for x in (t["x0"], t["x1"]))),
         "n_ops": int(sum(sp.count_ops(e) for e in reduced) + sum(sp.count_ops(e) for _, e in temps)
-                     + sum(sp.count_ops(sp.sympify(e).xreplace(trig)) for _, e in function.locals)
-                     + len(trig)),                        # a sin or cos: one operation
+                     + local_ops + len(trig)),            # a sin or cos: one operation
     }
 
 
