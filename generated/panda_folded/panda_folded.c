@@ -3,6 +3,7 @@
  * spec sha256 31f9fd766b7bb6709f4c6d6b5e5227f6f496a65764cb01fffb42c1c67e8dfc5a
  * Regenerate with `hapgen regenerate`; `hapgen check` detects a stale copy.
  */
+#include <float.h>
 #include <math.h>
 
 #include "panda_folded.h"
@@ -19,9 +20,9 @@ static inline double hg_min(double a, double b) { return a < b ? a : b; }
  * results by bit masks.  Error <= 2 ulp for |x| < 1e5 (tests/test_trig.py, against
  * mpmath).  Each function checks its angles once and takes libm's beyond 1e5 and for NaN
  * and Inf (one test up front, where a test in here cost spills around the libm calls);
- * libm throughout under -ffast-math (which would undo the rounding of k) and with
- * compilers without the vector extensions. */
-#if defined(__GNUC__) && !defined(__FAST_MATH__)
+ * libm throughout under -ffast-math (which would undo the rounding of k), where sums are
+ * kept wider than double (x87), and with compilers without the vector extensions. */
+#if defined(__GNUC__) && !defined(__FAST_MATH__) && FLT_EVAL_METHOD == 0   /* x87's wider sums would not round k */
 typedef double hg_v2d __attribute__((vector_size(16)));
 typedef unsigned long long hg_v2u __attribute__((vector_size(16)));
 static inline void hg_sincos2(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
