@@ -103,7 +103,9 @@ def test_missing_or_late_samples_stop_within_the_timeout(servo, tmp_path, fault)
     """No sample after t = 1 s, or every sample from then on 100 ms late: the stop is a
     late sample, detected at the first tick past realtime.sample_timeout (20 ms), i.e.
     within the timeout plus the longest period the loop actually had."""
-    p, s, d = run(servo, tmp_path, **{"safety.jitter_limit": 0.05,
+    # the robot's watchdog (5 ms by default) loosened too: a hiccup of a loaded machine
+    # between two torque commands is not what this test is about
+    p, s, d = run(servo, tmp_path, **{"safety.jitter_limit": 0.05, "safety.watchdog": 0.05,
                                       "realtime.sample_timeout": 0.02, **fault})
     assert p.returncode == 3, (p.stderr, s)
     m = re.search(r"late sample: the newest \(seq (\d+)\) is ([\d.]+) ms old", s["reason"])
@@ -196,7 +198,9 @@ def test_realtime_and_simulated_time_runs_agree(servo, tmp_path):
     period = 1.0 / 1000                                   # the torus scene's controller rate
     delay = 0.25 * period + timing["lates"] + timing["latencys"]
     step = 1.0 / 10000                                    # its plant step
-    d_hi = min(max(np.ceil(np.quantile(delay, 0.999) / step) * step, 0.0004), 0.002)
+    # plant.command_delay must stay under one controller period: a delay the simulation
+    # cannot represent is capped at the largest it can
+    d_hi = min(max(np.ceil(np.quantile(delay, 0.999) / step) * step, 0.0004), period - step)
     runs = []
     for d in sorted({0.0, 0.0002, 0.0004, round(d_hi, 4)}):
         (tmp_path / f"sim{d}").mkdir()
@@ -222,14 +226,15 @@ def test_realtime_and_simulated_time_runs_agree(servo, tmp_path):
 
 
 @pytest.mark.parametrize("fault, words", [
-    ({"fault.jitter_at": 0.5, "safety.jitter_limit": 0.0015}, "sample-period jitter"),
+    ({"fault.jitter_at": 0.5, "fault.jitter_by": 0.025, "safety.jitter_limit": 0.012},
+     "sample-period jitter"),
     ({"fault.stall_at": 0.5}, "the robot cut its power: watchdog"),
 ], ids=["jitter", "stall"])
 def test_injected_faults_stop_on_the_real_clock(servo, tmp_path, fault, words):
-    """The simulated-time loop's faults in real time: one tick 2 ms late is seen by the
-    jitter monitor on the measured period (limit 1.5 ms here, above this machine's usual
-    hiccups); torques that stop coming trip the robot process's watchdog (0.05 s), and its
-    samples say so."""
+    """The simulated-time loop's faults in real time: one tick 25 ms late is seen by the
+    jitter monitor on the measured period (limit 12 ms here, above the hiccups of a loaded
+    machine: a limit of 1.5 ms against 2 ms late was tripped early by one); torques that
+    stop coming trip the robot process's watchdog (0.05 s), and its samples say so."""
     p, s, _ = run(servo, tmp_path, **{**LOOSE, "duration": 1.5, **fault})
     assert p.returncode == 3, (p.stderr, s)
     assert words in s["reason"], s["reason"]

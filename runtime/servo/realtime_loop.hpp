@@ -131,6 +131,7 @@ int run_realtime(const Config &cfg, const std::string &config_path, int robot_po
         throw std::runtime_error("config key realtime.phase must be in [0, 1) (a fraction of "
                                  "the period), got " + cfg.str("realtime.phase"));
     const double stall_at = cfg.num("fault.stall_at"), jitter_at = cfg.num("fault.jitter_at");
+    const int64_t jitter_by_ns = std::llround(cfg.num("fault.jitter_by") * 1e9);
     const long ticks = std::lround(duration / dt_c);
     std::unique_ptr<RobotProcess> child;
     if (robot_port < 0) child = std::make_unique<RobotProcess>(config_path);
@@ -200,7 +201,7 @@ int run_realtime(const Config &cfg, const std::string &config_path, int robot_po
             int64_t deadline = t0 + k * dt_ns;
             const double t_sched = k * dt_c;
             if (jitter_at >= 0 && !jittered && t_sched >= jitter_at) {
-                deadline += 2000000;     // the injected fault: this tick 2 ms late
+                deadline += jitter_by_ns;   // the injected fault: this tick late (2 ms default)
                 jittered = true;
             }
             sleep_until(deadline);

@@ -53,6 +53,7 @@ static const std::map<std::string, std::string> DEFAULTS = {
     {"plant.command_delay", "0"},
     {"fault.drop_samples_at", "-1"}, {"fault.drop_samples", "1"},
     {"fault.delay_samples_at", "-1"}, {"fault.delay_samples_by", "0"},
+    {"fault.jitter_by", "0.002"},   // s: how late the --realtime loop's fault.jitter_at tick is
     // the admittance display of the dumbbell (hapgen_admittance, 4.1 and 7.1)
     {"dumbbell.m_D", "8"}, {"dumbbell.m_w1", "1"}, {"dumbbell.m_w2", "1"},
     {"dumbbell.r", "0.02"}, {"dumbbell.R", "0.06"}, {"dumbbell.L", "0.3"},
