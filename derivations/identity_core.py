@@ -57,7 +57,53 @@ def run_numeric(identities, evaluator, samples, where=None) -> list[Result]:
     return results
 
 
+def _polynomial_like(e) -> bool:
+    """e is built of +, *, integer powers, rationals, symbols and undefined functions of
+    symbols (with their derivatives), each of which is then an independent value."""
+    if e.is_Rational or e.is_Symbol or isinstance(e, (sp.core.function.AppliedUndef,
+                                                       sp.Derivative)):
+        return True
+    if e.is_Pow:
+        return e.exp.is_Integer and _polynomial_like(e.base)
+    return (e.is_Add or e.is_Mul) and all(_polynomial_like(a) for a in e.args)
+
+
+def _trig_polynomial_zero(e) -> bool | None:
+    """Decide e == 0 exactly where e is a rational function of symbols (and undefined
+    functions of them) and of sines and cosines of symbols: with s_i = sin(a_i),
+    c_i = cos(a_i), e = 0 for every real value iff its numerator lies in the ideal
+    (s_i^2 + c_i^2 - 1), i.e. iff its remainder on division by s_i^2 + c_i^2 - 1 in each
+    s_i (a Groebner basis: the leading terms s_i^2 are coprime) is the zero polynomial; a
+    non-zero remainder A(c) + s B(c) is non-zero somewhere on the circles.  None where e
+    is outside that class (radicals, atan2, floats): the caller simplifies."""
+    if any(not p.exp.is_Integer for p in e.atoms(sp.Pow)) or e.has(sp.Float):
+        return None                     # a radical or a float: before the costly together()
+    angles = sorted({t.args[0] for t in e.atoms(sp.sin, sp.cos)}, key=str)
+    if not all(a.is_Symbol for a in angles):
+        return None
+    sc = [(sp.Dummy("s"), sp.Dummy("c")) for _ in angles]
+    e = e.xreplace({f(a): d for a, pair in zip(angles, sc) for f, d in zip((sp.sin, sp.cos), pair)})
+    num, den = sp.fraction(sp.together(e))
+    if not (_polynomial_like(num) and _polynomial_like(den)):
+        return None
+    rem = []
+    for x in (num, den):
+        x = sp.expand(x)
+        for s, c in sc:
+            if x.has(s):
+                x = sp.expand(sp.rem(x, s**2 + c**2 - 1, s))
+        rem.append(x)
+    if rem[1] == 0:        # undefined on the circles: not this method's to decide
+        return None
+    return rem[0] == 0
+
+
 def symbolic_zero(m) -> float:
-    """0 if sympy simplifies every entry to zero, inf otherwise (not proved)."""
-    m = sp.Matrix(m).applyfunc(lambda e: sp.simplify(sp.expand_trig(e)))
-    return 0.0 if m.is_zero_matrix else float("inf")
+    """0 if every entry is proved zero, inf otherwise (not proved).  Trigonometric
+    polynomials and rational functions by reduction modulo sin^2 + cos^2 = 1 (exact, and
+    fast); anything else by sympy's simplify."""
+    def zero(e):
+        e = sp.expand_trig(e)
+        decided = _trig_polynomial_zero(e)
+        return decided if decided is not None else sp.simplify(e) == 0
+    return 0.0 if all(zero(e) for e in sp.Matrix(m)) else float("inf")

@@ -37,6 +37,36 @@ def test_symbolic_proofs_fail_for_a_wrong_filter():
     assert "S symmetric" not in failed
 
 
+def test_the_trigonometric_prover_decides_as_numbers_do():
+    """symbolic_zero's reduction modulo sin^2 + cos^2 = 1, against evaluation at random
+    points: products of random trigonometric polynomials, minus their expansion with one
+    coefficient changed or not, are proved zero exactly when they vanish numerically; the
+    forms it does not decide (radicals) go to simplify."""
+    from hapgen.derivations.identity_core import _trig_polynomial_zero, symbolic_zero
+    a, b, x = sp.symbols("a b x", real=True)
+    f = sp.Function("f")(a)
+    assert symbolic_zero([sp.sin(a) ** 2 + sp.cos(a) ** 2 - 1,
+                          sp.sin(2 * a) - 2 * sp.sin(a) * sp.cos(a),
+                          (1 - sp.cos(a) ** 2) / sp.sin(a) - sp.sin(a),
+                          f.diff(a) * (sp.sin(b) ** 2 + sp.cos(b) ** 2) - f.diff(a)]) == 0
+    assert symbolic_zero([sp.sin(a) * sp.cos(b) - sp.sin(b) * sp.cos(a)]) == float("inf")
+    assert _trig_polynomial_zero(sp.sqrt(x**2) - x) is None      # not its class
+    assert symbolic_zero([sp.sqrt(x**2) - abs(x)]) == 0           # simplify's
+    rng = np.random.default_rng(3)
+    atoms = [sp.sin(a), sp.cos(a), sp.sin(b), sp.cos(b), x]
+    for k in range(12):
+        def poly():
+            return sum(int(rng.integers(-3, 4)) * sp.Mul(*[atoms[i] for i in
+                       rng.integers(0, 5, size=rng.integers(0, 4))]) for _ in range(4))
+        p, q = poly(), poly()
+        expanded = sp.expand(p * q).subs(sp.cos(a) ** 2, 1 - sp.sin(a) ** 2)
+        e = p * q - expanded - (k % 2) * x * sp.sin(b) ** 2
+        pts = rng.uniform(-3, 3, (5, 3))
+        fn = sp.lambdify((a, b, x), e)
+        vanishes = all(abs(fn(*pt)) < 1e-9 for pt in pts)
+        assert (symbolic_zero([e]) == 0) == vanishes == (k % 2 == 0), e
+
+
 # -- broken models --------------------------------------------------------------
 
 def _broken(spec, function, output, change):
