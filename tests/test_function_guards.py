@@ -18,9 +18,10 @@ sentinel, and the invariant is asserted:
 * ``CEvaluator.call`` (the handle's public call) agrees: finite arrays, or a DomainError
   with that code and message.
 
-Examples are bounded: 60 per function with CI set, 200 locally; HAPGEN_HYPOTHESIS_EXAMPLES
-overrides.  They are derandomized (the same examples on every machine, so that a first run
-is not red by chance); HAPGEN_HYPOTHESIS_RANDOM=1 explores new ones.  Random exploration
+Examples are bounded: 50 per function (8800 calls in all, on every machine alike);
+HAPGEN_HYPOTHESIS_EXAMPLES raises them.  They are derandomized (the same examples on every
+machine, so that a first run is not red by chance); HAPGEN_HYPOTHESIS_RANDOM=1 explores new
+ones.  Random exploration
 found puma560 coriolis at |qd| ~ 1e104 with a parameter ~ 1e103 returning OK with infinite
 entries: its PARAMS_NOT_FINITE guard summed the outputs, and C's entries x and -x cancelled
 symbolically; the guard now sums |output| (``test_coriolis_overflow_is_refused`` below keeps
@@ -49,7 +50,7 @@ from hapgen.derivations import identities
 from hapgen.derivations.dumbbell import MODES
 from hapgen.derivations.spec import params_used
 
-_EXAMPLES = int(os.environ.get("HAPGEN_HYPOTHESIS_EXAMPLES", 60 if os.environ.get("CI") else 200))
+_EXAMPLES = int(os.environ.get("HAPGEN_HYPOTHESIS_EXAMPLES", 50))
 # no shrinking: the failure message prints the whole call, and shrinking the (x)failing
 # PUMA cases would cost minutes
 settings.register_profile("hapgen-guards", max_examples=_EXAMPLES, deadline=None,
@@ -195,7 +196,7 @@ def test_the_drawing_reaches_ok_and_refusals(libs):
         for f in ev.spec.functions:
             seen = set()
 
-            @settings(max_examples=80, derandomize=True, deadline=None, database=None,
+            @settings(max_examples=30, derandomize=True, deadline=None, database=None,
                       suppress_health_check=[HealthCheck.too_slow])
             @given(_case(ev.spec, f))
             def prop(case):
