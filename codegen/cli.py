@@ -89,7 +89,7 @@ SLOW_BACKENDS = {"sympy->numpy": 100}   # points at most, for the large robot mo
 MODEL_POINTS = {"dumbbell": 60,         # points at most: 75 identities x 9 modes each
                 # the URDF models' derivative checks by central differences are the slowest;
                 # tests/test_urdf.py checks every one of them against Pinocchio at 1000 states
-                "panda": 300, "panda_folded": 200, "ur5_folded": 300}
+                "panda": 300, "panda_folded": 200, "ur5": 300, "ur5_folded": 300}
 
 
 def cmd_verify(args) -> int:
