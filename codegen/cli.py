@@ -6,6 +6,7 @@ with the options every command takes: ``-q/--quiet`` and ``-v/--verbose``
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import time
@@ -92,9 +93,44 @@ MODEL_POINTS = {"dumbbell": 60,         # points at most: 75 identities x 9 mode
                 "panda": 300, "panda_folded": 200, "ur5": 300, "ur5_folded": 300}
 
 
-def cmd_verify(args) -> int:
-    from hapgen.derivations import identities
+def _symbolic_proofs() -> list:
+    """The sympy proofs of ``hapgen verify`` (a task of its worker pool)."""
+    from hapgen.derivations import identities, recursive_identities, robot_identities
+    with progress.step("verify: symbolic proofs") as st:
+        results = (identities.torus_symbolic() + robot_identities.symbolic()
+                   + recursive_identities.results())
+        st.note = f"{len(results)} proofs"
+    return results
+
+
+def _verify_model(model: str, points: int, backends: list | None) -> list:
+    """One model's numeric identity checks on each backend (a task of the worker pool)."""
     from hapgen.codegen import handle
+    from hapgen.derivations import identities
+    results = []
+    with progress.step(f"verify {model}") as st:
+        for ev in handle.evaluators(model, rebuild=False):
+            if backends and ev.name not in backends:
+                continue
+            n = points
+            if model != "torus":
+                n = min(n, SLOW_BACKENDS.get(ev.name, n), MODEL_POINTS.get(model, n))
+            with progress.step(f"verify {model} on {ev.name}", sub=True) as group:
+                checked = identities.check_model(model, ev.spec, evaluator=ev, n_points=n)
+                group.note = (f"{len(checked)} identities at {n} points, "
+                              f"{sum(not r.passed for r in checked)} failed")
+            for r in checked:
+                r.where = f"{model}: {r.where}"
+                results.append(r)
+        st.note = f"{len(results)} checks"
+    return results
+
+
+def cmd_verify(args) -> int:
+    from concurrent.futures import ProcessPoolExecutor
+
+    from hapgen.codegen import handle
+    from hapgen.derivations import identities
 
     problems = check_generated()
     if problems:
@@ -102,32 +138,18 @@ def cmd_verify(args) -> int:
               + "\n  ".join(map(str, problems)), file=sys.stderr)
     handle.build(targets=[t for m in args.model for t in (f"hapgen_{m}", f"hapgen_{m}_casadi")]
                  if args.model else None)
-    results = []
-    if not args.no_symbolic:
-        from hapgen.derivations import recursive_identities, robot_identities
-        with progress.step("verify: symbolic proofs") as st:
-            results += (identities.torus_symbolic() + robot_identities.symbolic()
-                        + recursive_identities.results())
-            st.note = f"{len(results)} proofs"
-    for model in args.model or sorted(identities.CHECKS):     # URDF models included
-        with progress.step(f"verify {model}") as st:
-            n_before = len(results)
-            for ev in handle.evaluators(model, rebuild=False):
-                if args.backend and ev.name not in args.backend:
-                    continue
-                points = args.points
-                if model != "torus":
-                    points = min(points, SLOW_BACKENDS.get(ev.name, points),
-                                 MODEL_POINTS.get(model, points))
-                with progress.step(f"verify {model} on {ev.name}", sub=True) as group:
-                    checked = identities.check_model(model, ev.spec, evaluator=ev,
-                                                     n_points=points)
-                    group.note = (f"{len(checked)} identities at {points} points, "
-                                  f"{sum(not r.passed for r in checked)} failed")
-                for r in checked:
-                    r.where = f"{model}: {r.where}"
-                    results.append(r)
-            st.note = f"{len(results) - n_before} checks"
+    tasks = [] if args.no_symbolic else [(_symbolic_proofs, ())]
+    tasks += [(_verify_model, (model, args.points, args.backend))
+              for model in args.model or sorted(identities.CHECKS)]   # URDF models included
+    # the proofs and the models are independent: one process each, as many at once as there
+    # are CPUs (the table keeps this order whichever ends first)
+    workers = min(len(tasks), os.cpu_count() or 1)
+    if workers <= 1:
+        parts = [fn(*a) for fn, a in tasks]
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            parts = [f.result() for f in [pool.submit(fn, *a) for fn, a in tasks]]
+    results = [r for part in parts for r in part]
     if not results:
         # nothing checked is not a pass
         raise CliError("no identity checks ran (check --backend, --model and --no-symbolic)")

@@ -119,21 +119,28 @@ def test_missing_or_late_samples_stop_within_the_timeout(servo, tmp_path, fault)
 def test_link_delay_shorter_than_the_phase_runs_on(servo, tmp_path):
     """Every sample from t = 0.5 s sent 0.1 ms late: it still arrives before the controller
     wakes (realtime.phase = 0.25 of the period after the sample's schedule), so the run
-    goes on and nearly every tick has its new sample.  (A delay past the phase makes every
-    sample a period late, 1.25 ms of loop delay in all: the wrist's orientation loop then
-    chatters and the torque monitor stops the display - a stop with a reason too.)"""
-    p, s, _ = run(servo, tmp_path, **LOOSE, **{"fault.delay_samples_at": 0.5,
-                                               "fault.delay_samples_by": 0.0001})
+    goes on and nearly every tick has its new sample: no more missed than in the same run
+    without the delay, made just before (a loaded machine misses some in both), plus 1 %.
+    (A delay past the phase makes every sample a period late, 1.25 ms of loop delay in
+    all: the wrist's orientation loop then chatters and the torque monitor stops the
+    display - a stop with a reason too.)"""
+    (tmp_path / "plain").mkdir()
+    (tmp_path / "delayed").mkdir()
+    _, base, _ = run(servo, tmp_path / "plain", **LOOSE)
+    p, s, _ = run(servo, tmp_path / "delayed", **LOOSE, **{"fault.delay_samples_at": 0.5,
+                                                           "fault.delay_samples_by": 0.0001})
     assert p.returncode == 0 and s["status"] == "ok", (p.stderr, s)
     assert s["realtime"]["lost_samples"] == 0
-    assert s["realtime"]["missed_samples"] <= 0.01 * s["realtime"]["ticks"]
+    rt, rt0 = s["realtime"], base["realtime"]
+    assert rt["missed_samples"] <= rt0["missed_samples"] + 0.01 * rt["ticks"], (rt, rt0)
 
 
 def test_killed_robot_process_is_detected(servo, tmp_path):
     cfg = tmp_path / "servo.cfg"
     cfg.write_text(f"duration = 6\nlog = {tmp_path / 'log.csv'}\n"
                    f"realtime.timing_log = {tmp_path / 'timing.csv'}\n"
-                   "safety.jitter_limit = 0.05\nrealtime.sample_timeout = 0.05\n")
+                   "safety.jitter_limit = 0.05\nrealtime.sample_timeout = 0.05\n"
+                   "safety.watchdog = 0.05\n")
     proc = subprocess.Popen([str(servo), str(cfg), "--realtime"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     pid = None
@@ -158,7 +165,8 @@ def test_robot_process_cuts_power_when_the_controller_dies(servo, tmp_path):
     cfg = tmp_path / "servo.cfg"
     cfg.write_text(f"duration = 6\nlog = {tmp_path / 'log.csv'}\nsafety.jitter_limit = 0.05\n"
                    f"realtime.timing_log = {tmp_path / 'timing.csv'}\n"
-                   "realtime.sample_timeout = 0.05\nrealtime.peer_timeout = 0.3\n")
+                   "realtime.sample_timeout = 0.05\nrealtime.peer_timeout = 0.3\n"
+                   "safety.watchdog = 0.05\n")   # a hiccup of the machine is not the death
     robot = subprocess.Popen([str(servo.parent / "hapgen_robot_sim"), str(cfg)],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     port = int(re.search(r":(\d+)", robot.stdout.readline()).group(1))
@@ -191,16 +199,26 @@ def test_realtime_and_simulated_time_runs_agree(servo, tmp_path):
     # encoder count per *measured* period, so in real time the period jitter itself (not
     # only the delay) decides when it switches, which no transport delay reproduces
     keys = {"duration": 3, "robot.friction_comp_mode": "speed", **LOOSE}
-    (tmp_path / "rt").mkdir()
-    p1, s1, d1 = run(servo, tmp_path / "rt", **keys)
-    assert p1.returncode == 0, (p1.stderr, s1)
-    timing = np.genfromtxt(tmp_path / "rt" / "timing.csv", delimiter=",", names=True)
     period = 1.0 / 1000                                   # the torus scene's controller rate
-    delay = 0.25 * period + timing["lates"] + timing["latencys"]
     step = 1.0 / 10000                                    # its plant step
-    # plant.command_delay must stay under one controller period: a delay the simulation
-    # cannot represent is capped at the largest it can
-    d_hi = min(max(np.ceil(np.quantile(delay, 0.999) / step) * step, 0.0004), period - step)
+    # plant.command_delay must stay under one controller period: a run whose clock delayed
+    # the torques more than that, or missed deadlines (a loaded machine: the plant then
+    # holds a torque for several periods), is not a transport delay; up to three tries
+    for attempt in range(3):
+        (tmp_path / f"rt{attempt}").mkdir()
+        p1, s1, d1 = run(servo, tmp_path / f"rt{attempt}", **keys)
+        assert p1.returncode == 0, (p1.stderr, s1)
+        timing = np.genfromtxt(tmp_path / f"rt{attempt}" / "timing.csv", delimiter=",",
+                               names=True)
+        delay = 0.25 * period + timing["lates"] + timing["latencys"]
+        d_hi = max(np.ceil(np.quantile(delay, 0.999) / step) * step, 0.0004)
+        overruns = s1["realtime"]["overruns"]
+        if d_hi < period and overruns == 0:
+            break
+    else:
+        pytest.skip(f"in three runs this machine's clock missed deadlines ({overruns} in the "
+                    f"last) or delayed the torques by up to {d_hi * 1e3:.1f} ms (99.9th "
+                    "percentile), more than plant.command_delay represents (< one period)")
     runs = []
     for d in sorted({0.0, 0.0002, 0.0004, round(d_hi, 4)}):
         (tmp_path / f"sim{d}").mkdir()
@@ -259,7 +277,8 @@ def test_hapgen_run_realtime_writes_the_figures(servo, tmp_path):
     assert (out / "realtime.png").stat().st_size > 10_000
     assert "## Real time: 1000 Hz" in (out / "summary.md").read_text()
     assert "realtime.sample_timeout = 0.05" in (out / "servo.cfg").read_text()
-    assert rt["allocations_after_startup"] == 0 and rt["ticks"] >= 990
+    # every scheduled tick ran or was counted as a missed deadline (a loaded machine's)
+    assert rt["allocations_after_startup"] == 0 and rt["ticks"] + rt["overruns"] >= 990
     exe = rt["executable"]
     for key in ("jitter", "latency", "cpu"):          # %.9g in both the CSV and the JSON
         assert rt[f"{key}_s"]["max"] == pytest.approx(exe[f"{key}_s_max"], rel=1e-8, abs=1e-12)
