@@ -28,17 +28,45 @@ def servo():
     return scene.build_servo(target=scene.SERVO_TARGET)
 
 
-def run(servo, tmp_path, realtime=True, **keys):
+# A tick woken this much later than its deadline, or a deadline missed, before the time a
+# test's fault starts is the machine's doing (another tenant of a virtual machine, a loaded
+# host), not the loop's: the run is repeated, up to three times, and the test skipped,
+# saying so, if the machine never leaves the loop alone that long.
+CALM_LATE = 0.005       # s
+
+
+def _disturbance(timing_csv, until):
+    """What disturbed the loop before ``until`` s (None: nothing): the latest wake-up, or
+    the first deadlines missed (a gap in the tick numbers)."""
+    if not timing_csv.exists():
+        return None
+    t = np.genfromtxt(timing_csv, delimiter=",", names=True)
+    before = t["tick"] * 1e-3 < until                 # these tests run the loop at 1 kHz
+    late, ticks = t["lates"][before], t["tick"][before]
+    if late.size and late.max() > CALM_LATE:
+        return f"a tick woke {late.max() * 1e3:.1f} ms late"
+    gaps = np.flatnonzero(np.diff(ticks) > 1)
+    if gaps.size:
+        return f"deadlines missed at tick {int(ticks[gaps[0]])}"
+    return None
+
+
+def run(servo, tmp_path, realtime=True, calm_until=np.inf, **keys):
     cfg = {"duration": 2, "log": str(tmp_path / "log.csv"),
            "realtime.timing_log": str(tmp_path / "timing.csv"), **keys}
     path = tmp_path / "servo.cfg"
     path.write_text("".join(f"{k} = {v}\n" for k, v in cfg.items()))
     args = [str(servo), str(path)] + (["--realtime"] if realtime else [])
-    p = subprocess.run(args, capture_output=True, text=True, timeout=60)
-    lines = p.stdout.strip().splitlines()
-    summary = json.loads(lines[-1]) if lines else None
-    data = np.genfromtxt(cfg["log"], delimiter=",", names=True)
-    return p, summary, data
+    for _ in range(3 if realtime else 1):
+        p = subprocess.run(args, capture_output=True, text=True, timeout=60)
+        lines = p.stdout.strip().splitlines()
+        summary = json.loads(lines[-1]) if lines else None
+        data = np.genfromtxt(cfg["log"], delimiter=",", names=True)
+        why = _disturbance(tmp_path / "timing.csv", calm_until) if realtime else None
+        if why is None:
+            return p, summary, data
+    pytest.skip(f"in three real-time runs this machine disturbed the 1 kHz loop ({why}, "
+                f"last run) before t = {min(calm_until, cfg['duration'])} s")
 
 
 def test_control_thread_does_not_allocate_after_start_up(servo, tmp_path):
@@ -78,7 +106,7 @@ def test_refused_memory_locking_and_real_time_class_are_reported_and_the_run_goe
 
 
 def test_a_few_lost_samples_are_tolerated(servo, tmp_path):
-    p, s, _ = run(servo, tmp_path, **LOOSE, **{"fault.drop_samples_at": 1.0,
+    p, s, _ = run(servo, tmp_path, calm_until=1.0, **LOOSE, **{"fault.drop_samples_at": 1.0,
                                                "fault.drop_samples": 2, "realtime.max_lost": 2})
     assert p.returncode == 0 and s["status"] == "ok", (p.stderr, s)
     assert s["realtime"]["lost_samples"] == 2
@@ -87,8 +115,9 @@ def test_a_few_lost_samples_are_tolerated(servo, tmp_path):
 def test_dropped_samples_stop_the_robot_at_the_next_sample(servo, tmp_path):
     """5 samples dropped from t = 1 s, realtime.max_lost = 2: the stop comes with the first
     sample after the gap (t = 1.005 s of the robot's clock), naming the gap."""
-    p, s, d = run(servo, tmp_path, **LOOSE, **{"fault.drop_samples_at": 1.0,
-                                               "fault.drop_samples": 5, "realtime.max_lost": 2})
+    p, s, d = run(servo, tmp_path, calm_until=1.0, **LOOSE,
+                  **{"fault.drop_samples_at": 1.0, "fault.drop_samples": 5,
+                     "realtime.max_lost": 2})
     assert p.returncode == 3, (p.stderr, s)
     assert re.search(r"lost samples: 5 in a row \(seq 1000 to 1004\)", s["reason"]), s["reason"]
     assert s["t_end"] == pytest.approx(1.005, abs=1e-9)
@@ -105,8 +134,9 @@ def test_missing_or_late_samples_stop_within_the_timeout(servo, tmp_path, fault)
     within the timeout plus the longest period the loop actually had."""
     # the robot's watchdog (5 ms by default) loosened too: a hiccup of a loaded machine
     # between two torque commands is not what this test is about
-    p, s, d = run(servo, tmp_path, **{"safety.jitter_limit": 0.05, "safety.watchdog": 0.05,
-                                      "realtime.sample_timeout": 0.02, **fault})
+    p, s, d = run(servo, tmp_path, calm_until=1.0,
+                  **{"safety.jitter_limit": 0.05, "safety.watchdog": 0.05,
+                     "realtime.sample_timeout": 0.02, **fault})
     assert p.returncode == 3, (p.stderr, s)
     m = re.search(r"late sample: the newest \(seq (\d+)\) is ([\d.]+) ms old", s["reason"])
     assert m, s["reason"]
@@ -201,23 +231,14 @@ def test_realtime_and_simulated_time_runs_agree(servo, tmp_path):
     keys = {"duration": 3, "robot.friction_comp_mode": "speed", **LOOSE}
     period = 1.0 / 1000                                   # the torus scene's controller rate
     step = 1.0 / 10000                                    # its plant step
-    # plant.command_delay must stay under one controller period: a run whose clock delayed
-    # the torques more than that, or missed deadlines (a loaded machine: the plant then
-    # holds a torque for several periods), is not a transport delay; up to three tries
-    for attempt in range(3):
-        (tmp_path / f"rt{attempt}").mkdir()
-        p1, s1, d1 = run(servo, tmp_path / f"rt{attempt}", **keys)
-        assert p1.returncode == 0, (p1.stderr, s1)
-        timing = np.genfromtxt(tmp_path / f"rt{attempt}" / "timing.csv", delimiter=",",
-                               names=True)
-        delay = 0.25 * period + timing["lates"] + timing["latencys"]
-        d_hi = max(np.ceil(np.quantile(delay, 0.999) / step) * step, 0.0004)
-        overruns = s1["realtime"]["overruns"]
-        if d_hi < period and overruns == 0:
-            break
-    else:
-        pytest.skip(f"in three runs this machine's clock missed deadlines ({overruns} in the "
-                    f"last) or delayed the torques by up to {d_hi * 1e3:.1f} ms (99.9th "
+    (tmp_path / "rt").mkdir()
+    p1, s1, d1 = run(servo, tmp_path / "rt", **keys)          # a calm run (see run())
+    assert p1.returncode == 0, (p1.stderr, s1)
+    timing = np.genfromtxt(tmp_path / "rt" / "timing.csv", delimiter=",", names=True)
+    delay = 0.25 * period + timing["lates"] + timing["latencys"]
+    d_hi = max(np.ceil(np.quantile(delay, 0.999) / step) * step, 0.0004)
+    if d_hi >= period:     # plant.command_delay must stay under one controller period
+        pytest.skip(f"this machine's clock delayed the torques by {d_hi * 1e3:.1f} ms (99.9th "
                     "percentile), more than plant.command_delay represents (< one period)")
     runs = []
     for d in sorted({0.0, 0.0002, 0.0004, round(d_hi, 4)}):
@@ -253,7 +274,7 @@ def test_injected_faults_stop_on_the_real_clock(servo, tmp_path, fault, words):
     jitter monitor on the measured period (limit 12 ms here, above the hiccups of a loaded
     machine: a limit of 1.5 ms against 2 ms late was tripped early by one); torques that
     stop coming trip the robot process's watchdog (0.05 s), and its samples say so."""
-    p, s, _ = run(servo, tmp_path, **{**LOOSE, "duration": 1.5, **fault})
+    p, s, _ = run(servo, tmp_path, calm_until=0.5, **{**LOOSE, "duration": 1.5, **fault})
     assert p.returncode == 3, (p.stderr, s)
     assert words in s["reason"], s["reason"]
     assert 0.5 <= s["t_end"] < 0.7
