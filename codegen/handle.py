@@ -11,6 +11,8 @@ library, which refuses a library built from a different spec than the one in
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import re
 import shutil
 import subprocess
@@ -22,6 +24,21 @@ from hapgen.codegen import casadi_archive, progress
 from hapgen.codegen.evaluate import CasadiEvaluator, CEvaluator, SympyEvaluator
 from hapgen.codegen.generate import load_spec
 from hapgen.codegen.paths import BUILD, GENERATED, ROOT
+
+
+LOCK_NAME = ".hapgen-build.lock"
+
+
+@contextlib.contextmanager
+def build_lock(build_dir: Path):
+    """Hold the build directory for one CMake run at a time: two builds in one directory
+    at once (two `hapgen` commands, parallel test workers) would race on the same object
+    files and CMake cache.  A second caller waits here, then finds its targets built."""
+    build_dir = Path(build_dir)
+    build_dir.mkdir(parents=True, exist_ok=True)
+    with open(build_dir / LOCK_NAME, "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)        # released when the file is closed
+        yield
 
 
 def build(build_dir: Path = BUILD, build_type: str = "Release", quiet: bool | None = None,
@@ -36,16 +53,17 @@ def build(build_dir: Path = BUILD, build_type: str = "Release", quiet: bool | No
     if not shutil.which("cmake"):
         raise SystemExit("cmake is not on PATH: install CMake >= 3.18 to build the generated C")
     show = progress.level() >= progress.VERBOSE if quiet is None else not quiet
-    if not (build_dir / "CMakeCache.txt").exists():
-        with progress.step(f"cmake configure {build_dir}"):
-            _cmake(["cmake", "-S", str(ROOT), "-B", str(build_dir), *generator,
-                    f"-DCMAKE_BUILD_TYPE={build_type}"], show)
     only = ["--target", *targets] if targets else []
     what = f"{len(targets)} target(s)" if targets else "all targets"
-    with progress.step(f"cmake build {what}") as st:
-        lines = _cmake(["cmake", "--build", str(build_dir), *only], show)
-        done = compile_steps(lines)
-        st.note = f"{done} build steps" if done else "up to date"
+    with build_lock(build_dir):
+        if not (build_dir / "CMakeCache.txt").exists():
+            with progress.step(f"cmake configure {build_dir}"):
+                _cmake(["cmake", "-S", str(ROOT), "-B", str(build_dir), *generator,
+                        f"-DCMAKE_BUILD_TYPE={build_type}"], show)
+        with progress.step(f"cmake build {what}") as st:
+            lines = _cmake(["cmake", "--build", str(build_dir), *only], show)
+            done = compile_steps(lines)
+            st.note = f"{done} build steps" if done else "up to date"
     return build_dir
 
 

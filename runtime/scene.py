@@ -25,7 +25,7 @@ from pathlib import Path
 from hapgen.runtime import plots as plotting
 from hapgen.runtime import plots_dumbbell
 from hapgen.codegen import progress
-from hapgen.codegen.handle import compile_steps
+from hapgen.codegen.handle import build_lock, compile_steps
 from hapgen.runtime import plots_realtime
 from hapgen.codegen.paths import BUILD, GENERATED, ROOT
 from hapgen.codegen.reports import write_json, write_markdown
@@ -91,12 +91,12 @@ def build_servo(build_dir: Path = BUILD, build_type: str = "Release",
     if not shutil.which("cmake"):
         raise RunError("cmake is not on PATH: install CMake >= 3.18 to build hapgen_servo")
     generator = ["-G", "Ninja"] if shutil.which("ninja") else []
-    steps = []
-    if not (build_dir / "CMakeCache.txt").exists():
-        steps.append(["cmake", "-S", str(ROOT), "-B", str(build_dir), *generator,
-                      f"-DCMAKE_BUILD_TYPE={build_type}"])
-    steps.append(["cmake", "--build", str(build_dir), "--target", target])
-    with progress.step(f"build {target}") as st:
+    with build_lock(build_dir), progress.step(f"build {target}") as st:
+        steps = []
+        if not (build_dir / "CMakeCache.txt").exists():
+            steps.append(["cmake", "-S", str(ROOT), "-B", str(build_dir), *generator,
+                          f"-DCMAKE_BUILD_TYPE={build_type}"])
+        steps.append(["cmake", "--build", str(build_dir), "--target", target])
         for cmd in steps:
             r = subprocess.run(cmd, capture_output=True, text=True)
             progress.detail(r.stdout + r.stderr)        # CMake's output with -v

@@ -1,4 +1,10 @@
-"""Shared fixtures: the generated code is built once per session with CMake."""
+"""Shared fixtures: the generated code is built once per session with CMake (by the first
+parallel worker that needs it; the others wait on the build directory's lock, then find it
+built).  Tests marked ``real_clock`` run alone on the machine, see below."""
+import fcntl
+import tempfile
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -35,3 +41,23 @@ def samples():
 def rel_err(a, b):
     a, b = np.asarray(a, float), np.asarray(b, float)
     return np.abs(a - b).max() / max(np.abs(b).max(), 1e-300)
+
+
+# With parallel workers (pytest-xdist, `-n`) every test shares the machine, and a test marked
+# real_clock (tests/test_realtime.py: a 1 kHz loop judged on its own deadlines) has it to
+# itself: it waits for the running tests to end and no other test starts until it has.  A
+# readers-writer lock of two files: the gate is held shared only while a test enters, so an
+# exclusive holder of the gate lets the tests already running finish and keeps new ones out.
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    run = getattr(item.config, "workerinput", {}).get("testrunuid")
+    if run is None:                             # one process: nothing runs beside the test
+        return (yield)
+    stem = Path(tempfile.gettempdir()) / f"hapgen-tests-{run}"
+    alone = item.get_closest_marker("real_clock") is not None
+    with open(f"{stem}.gate", "a") as gate, open(f"{stem}.machine", "a") as machine:
+        fcntl.flock(gate, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+        fcntl.flock(machine, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+        if not alone:
+            fcntl.flock(gate, fcntl.LOCK_UN)
+        return (yield)                          # both released when the files close

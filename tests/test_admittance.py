@@ -9,6 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from hapgen.codegen import handle
 from hapgen.codegen.paths import BUILD
 
 EXE = BUILD / "hapgen_admittance"
@@ -20,8 +21,7 @@ PULSES = ("0 0 0 0  0.5 0 0 0  0.75 6 0 0  1 0 0 0  1.5 0 0 0  1.75 -6 0 0  2 0 
 
 @pytest.fixture(scope="module")
 def admittance(build_dir):
-    subprocess.run(["cmake", "--build", str(build_dir), "--target", "hapgen_admittance"],
-                   check=True, capture_output=True)
+    handle.build(build_dir, targets=["hapgen_admittance"], quiet=True)
     return EXE
 
 

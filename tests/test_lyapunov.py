@@ -74,8 +74,7 @@ def test_orientation_rate_identity():
 @pytest.fixture(scope="module")
 def servo(build_dir):
     if not EXE.exists():
-        subprocess.run(["cmake", "--build", str(build_dir), "--target", "hapgen_servo"],
-                       check=True, capture_output=True)
+        handle.build(build_dir, targets=["hapgen_servo"], quiet=True)
     return EXE
 
 

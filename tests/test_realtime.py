@@ -19,6 +19,9 @@ import pytest
 
 from hapgen.runtime import scene
 
+# each test has the machine to itself when the suite runs on parallel workers (conftest.py)
+pytestmark = pytest.mark.real_clock
+
 LOOSE = {"safety.jitter_limit": 0.05, "realtime.sample_timeout": 0.05, "safety.watchdog": 0.05}
 
 

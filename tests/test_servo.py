@@ -8,6 +8,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from hapgen.codegen import handle
 from hapgen.codegen.paths import BUILD, ROOT
 
 EXE = BUILD / "hapgen_servo"
@@ -19,8 +20,7 @@ WAYPOINTS = ("0 0 0  -0.25 0 1.5  -0.25 0.3 3  -0.25 0 4.5  -0.25 -0.3 6  -0.25 
 @pytest.fixture(scope="module")
 def servo(build_dir):
     if not EXE.exists():
-        subprocess.run(["cmake", "--build", str(build_dir), "--target", "hapgen_servo"],
-                       check=True, capture_output=True)
+        handle.build(build_dir, targets=["hapgen_servo"], quiet=True)
     return EXE
 
 
