@@ -6,6 +6,7 @@ under -ffast-math it is libm's.  The points stress the reduction: near every mul
 sides of the +-pi/4 boundaries between quadrants, tiny and subnormal angles."""
 import ctypes
 import subprocess
+import sys
 
 import mpmath
 import numpy as np
@@ -39,10 +40,15 @@ def _compile(tmp_path_factory, *flags):
     tmp = tmp_path_factory.mktemp("trig")
     src = tmp / "trig.c"
     src.write_text(WRAPPER.format(source=GENERATED / "torus" / "torus.c"))
-    lib = tmp / "libtrig.so"
-    subprocess.run(["cc", "-O3", "-DNDEBUG", "-std=gnu99", *flags, "-shared", "-fPIC",
-                    f"-I{GENERATED / 'torus'}", "-o", str(lib), str(src), "-lm"], check=True)
+    obj, lib = tmp / "trig.o", tmp / "libtrig.so"
+    subprocess.run(["cc", "-O3", "-DNDEBUG", "-std=gnu99", *flags, "-c", "-fPIC",
+                    f"-I{GENERATED / 'torus'}", "-o", str(obj), str(src)], check=True)
+    # linked without the flags: GCC links a -ffast-math shared library with crtfastmath.o,
+    # whose constructor turns on flush-to-zero for the whole process that loads it (and
+    # every later test in it would see no subnormals)
+    subprocess.run(["cc", "-shared", "-o", str(lib), str(obj), "-lm"], check=True)
     dll = ctypes.CDLL(str(lib))
+    assert sys.float_info.min / 2 > 0, f"loading {lib} turned on flush-to-zero"
     dll.trig_eval.argtypes = [ctypes.c_int] + [np.ctypeslib.ndpointer(np.float64)] * 3
 
     def evaluate(x):
