@@ -192,7 +192,17 @@ if(Eigen3_FOUND AND "puma560" IN_LIST HAPGEN_MODELS AND "torus" IN_LIST HAPGEN_M
     if(TARGET ${exe})
       target_link_libraries(${exe} PRIVATE hapgen_realtime)
       if(NOT exe STREQUAL "hapgen_robot_sim")
-        add_dependencies(${exe} hapgen_robot_sim)
+        # building the loop builds the robot process it starts (--realtime).  With Ninja a
+        # dependency of the link step only: add_dependencies holds back every compile of
+        # ${exe} until hapgen_robot_sim is linked (admittance.cpp, the longest compile,
+        # then ran alone at the end of a build: 129 -> 108 s on 2 cores); Make needs the
+        # target dependency to know how to make the file
+        if(CMAKE_GENERATOR MATCHES "Ninja")
+          set_property(TARGET ${exe} APPEND PROPERTY LINK_DEPENDS
+            $<TARGET_FILE:hapgen_robot_sim>)
+        else()
+          add_dependencies(${exe} hapgen_robot_sim)
+        endif()
       endif()
     endif()
   endforeach()
