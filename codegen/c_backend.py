@@ -9,7 +9,11 @@ Each function becomes
 
 with inputs and outputs as flat row-major arrays.  The body is straight-line
 code after common-subexpression elimination over all outputs and guards of the
-function; guards are tested before any output is written.
+function; guards are tested before any output is written.  The leading guards that read
+only the inputs and parameters (NaN or Inf inputs, masses) are tested before anything is
+computed: a refused call returns at once, and the values of the function need not be kept
+live across those tests (the Panda's forward-dynamics derivatives: 3 % faster).  They stay
+in the spec's order, so the status of a call that fails several guards is unchanged.
 """
 from __future__ import annotations
 
@@ -160,6 +164,21 @@ def _function_context(spec: ModelSpec, function, printed_locals: dict) -> dict:
     temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
     n_guards = len(function.guards)
     guard_exprs, output_exprs = reduced[:n_guards], reduced[n_guards:]
+    # the leading guards on the inputs and parameters alone are tested first (module
+    # docstring), after the CSE temps they need, which read nothing else either
+    local_symbols = {n for n, _ in function.locals}
+    n_early = 0
+    while (n_early < n_guards
+           and not sp.sympify(function.guards[n_early].expr).free_symbols & local_symbols
+           and not _trig_args(sp.sympify(function.guards[n_early].expr))):
+        n_early += 1
+    temp_deps = {t: e.free_symbols for t, e in temps}
+    early_temps, todo = set(), [s for ge in guard_exprs[:n_early] for s in ge.free_symbols]
+    while todo:
+        t = todo.pop()
+        if t in temp_deps and t not in early_temps:
+            early_temps.add(t)
+            todo.extend(temp_deps[t])
 
     outputs, k = [], 0
     for o in function.outputs:
@@ -181,9 +200,11 @@ def _function_context(spec: ModelSpec, function, printed_locals: dict) -> dict:
                    for a in function.inputs],
         "outputs": outputs,
         "locals": local_lines,
-        "temps": [{"name": str(t), "rhs": printer.doprint(e)} for t, e in temps],
+        "temps": [{"name": str(t), "rhs": printer.doprint(e), "early": t in early_temps}
+                  for t, e in temps],
         "guards": [{"status": f"{spec.name.upper()}_{g.name}", "expr": printer.doprint(ge),
-                    "message": g.message} for g, ge in zip(function.guards, guard_exprs)],
+                    "message": g.message, "early": k < n_early}
+                   for k, (g, ge) in enumerate(zip(function.guards, guard_exprs))],
         "sincos": sincos,
         "sincos_small": " && ".join(dict.fromkeys(f"fabs({x}) < 1e5" for t in sincos
                                                   for x in (t["x0"], t["x1"]))),

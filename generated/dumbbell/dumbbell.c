@@ -88,6 +88,16 @@ int dumbbell_rigid_mass_matrix(const dumbbell_params *p, const double rot[9], do
     const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
     const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
     const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((9.9999999999999995e+59 - t0) - (t1 + t2) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double t3 = (p->R*p->R);
     const double t4 = (1.0/2.0)*t3;
     const double t5 = p->m_D*(p->r*p->r);
@@ -106,16 +116,6 @@ int dumbbell_rigid_mass_matrix(const dumbbell_params *p, const double rot[9], do
     const double t18 = rot[4]*t16;
     const double t19 = rot[7]*t16;
     const double t20 = p->m_D + p->m_w1 + p->m_w2;
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((9.9999999999999995e+59 - t0) - (t1 + t2) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     /* M [kg, kg m, kg m^2], 6x6: 6x6 symmetric positive definite */
     M[0] = (1.0/2.0)*t5 + p->m_w1*t4 + p->m_w2*t4;
     M[1] = 0;
@@ -165,6 +165,17 @@ int dumbbell_rigid_forcing(const dumbbell_params *p, const double rot[9], const 
     const double t2 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
     const double t3 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
     const double t4 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - ((t3 + t4) + ((force[0]*force[0]) + (force[1]*force[1])))) - ((((force[2]*force[2]) + (moment[0]*moment[0])) + ((moment[1]*moment[1]) + (moment[2]*moment[2]))) + (((v[0]*v[0]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t2)*(-1 + t2)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t4)*(-1 + t4)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double t5 = p->g*p->m_w1;
     const double t6 = (1.0/2.0)*p->L;
     const double t7 = rot[8]*t6;
@@ -196,17 +207,6 @@ int dumbbell_rigid_forcing(const dumbbell_params *p, const double rot[9], const 
     const double t33 = p->m_w1*t32;
     const double t34 = p->m_w2*t32;
     const double t35 = p->m_w2*rot[6]*t6;
-    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - ((t3 + t4) + ((force[0]*force[0]) + (force[1]*force[1])))) - ((((force[2]*force[2]) + (moment[0]*moment[0])) + ((moment[1]*moment[1]) + (moment[2]*moment[2]))) + (((v[0]*v[0]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t2)*(-1 + t2)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t4)*(-1 + t4)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     /* f [N, N m], 6: 6 */
     f[0] = moment[0];
     f[1] = ((moment[1] + p->m_w1*t14) + (p->m_w2*t14 + t11*t9)) + ((t5*t7 - p->m_w1*t16) - (p->m_w2*t16 + (t13*t17 + t7*t8)));
@@ -238,6 +238,20 @@ int dumbbell_rigid_speeds(const dumbbell_params *p, const double rot[9], const d
 /* dumbbell_rigid_rhs: Mode rigid: wheels fixed to the axle (u7 = u8 = u1). Kane's equations M dv/dt = f solved by an unrolled LDL^T factorisation; the eight speed rates; no contact. (3.37)-(3.42); 563 operations after CSE. */
 int dumbbell_rigid_rhs(const dumbbell_params *p, const double rot[9], const double v[6], const double force[3], const double moment[3], double v_dot[6], double u_dot[8])
 {
+    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
+    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r) + (1.0/2.0)*p->m_w1*(p->R*p->R) + (1.0/2.0)*p->m_w2*(p->R*p->R);
     const double k1_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double k5_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
@@ -276,20 +290,6 @@ int dumbbell_rigid_rhs(const dumbbell_params *p, const double rot[9], const doub
     const double k41_x = (k19_f/k5_M - k26_L*k40_x) - (k27_L*k39_x + k28_L*k38_x);
     const double k42_x = (k18_f/k1_M - k23_L*k40_x) - (k24_L*k39_x + k25_L*k38_x);
     const double k43_x = moment[0]/k0_M;
-    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
-    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
-    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!(hg_min(hg_min(k0_M, hg_min(k1_M, k29_D)), hg_min(k32_D, hg_min(k34_D, k5_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - (4*(k43_x*k43_x) + 2*(k38_x*k38_x))) - ((2*(k39_x*k39_x) + 2*(k40_x*k40_x)) + (2*(k41_x*k41_x) + 2*(k42_x*k42_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 6: d v/dt, the mode's independent speed rates */
@@ -315,6 +315,20 @@ int dumbbell_rigid_rhs(const dumbbell_params *p, const double rot[9], const doub
 /* dumbbell_rigid_accel: Mode rigid: wheels fixed to the axle (u7 = u8 = u1). dv/dt alone: Kane's equations M dv/dt = f solved by the unrolled LDL^T factorisation of rhs (the same operations as rhs's v_dot). (3.37)-(3.42); 557 operations after CSE. */
 int dumbbell_rigid_accel(const dumbbell_params *p, const double rot[9], const double v[6], const double force[3], const double moment[3], double v_dot[6])
 {
+    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
+    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r) + (1.0/2.0)*p->m_w1*(p->R*p->R) + (1.0/2.0)*p->m_w2*(p->R*p->R);
     const double k1_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double k5_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
@@ -353,20 +367,6 @@ int dumbbell_rigid_accel(const dumbbell_params *p, const double rot[9], const do
     const double k41_x = (k19_f/k5_M - k26_L*k40_x) - (k27_L*k39_x + k28_L*k38_x);
     const double k42_x = (k18_f/k1_M - k23_L*k40_x) - (k24_L*k39_x + k25_L*k38_x);
     const double k43_x = moment[0]/k0_M;
-    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
-    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
-    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!(hg_min(hg_min(k0_M, hg_min(k1_M, k29_D)), hg_min(k32_D, hg_min(k34_D, k5_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - ((k38_x*k38_x) + (k39_x*k39_x))) - (((k40_x*k40_x) + (k41_x*k41_x)) + ((k42_x*k42_x) + (k43_x*k43_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 6: d v/dt, the mode's independent speed rates */
@@ -383,6 +383,19 @@ int dumbbell_rigid_accel(const dumbbell_params *p, const double rot[9], const do
 /* dumbbell_rigid_project: Mode rigid: impact or projection onto the mode's velocity space, v+ = (C^T M8 C)^-1 C^T M8 u- (perfectly plastic; sticking where the mode rolls); the kinetic energy never increases. For a u that satisfies the mode's constraints it returns the same speeds. impact law (see derivations/dumbbell.py); 371 operations after CSE. */
 int dumbbell_rigid_project(const dumbbell_params *p, const double rot[9], const double u[8], double v[6], double u_plus[8])
 {
+    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
+    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t0 + t1)) - (t2 + ((u[0]*u[0]) + (u[1]*u[1])))) - (((u[2]*u[2]) + ((u[3]*u[3]) + (u[4]*u[4]))) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double j0_M8 = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double j1_M8 = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double j2_M8 = (1.0/2.0)*p->L*rot[2]*(p->m_w2 - p->m_w1);
@@ -428,19 +441,6 @@ int dumbbell_rigid_project(const dumbbell_params *p, const double rot[9], const 
     const double j42_x = (j35_y/j5_M8 - j24_L*j41_x) - (j25_L*j40_x + j26_L*j39_x);
     const double j43_x = (j34_y/j1_M8 - j21_L*j41_x) - (j22_L*j40_x + j23_L*j39_x);
     const double j44_x = j33_y/j20_Mr;
-    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
-    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t0 + t1)) - (t2 + ((u[0]*u[0]) + (u[1]*u[1])))) - (((u[2]*u[2]) + ((u[3]*u[3]) + (u[4]*u[4]))) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!(hg_min(hg_min(j1_M8, hg_min(j20_Mr, j27_D)), hg_min(j30_D, hg_min(j32_D, j5_M8))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - (4*(j44_x*j44_x) + 2*(j39_x*j39_x))) - ((2*(j40_x*j40_x) + 2*(j41_x*j41_x)) + (2*(j42_x*j42_x) + 2*(j43_x*j43_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v [rad/s, m/s], 6: independent speeds after */
@@ -469,6 +469,16 @@ int dumbbell_free_mass_matrix(const dumbbell_params *p, const double rot[9], dou
     const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
     const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
     const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((9.9999999999999995e+59 - t0) - (t1 + t2) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double t3 = p->m_D*(p->r*p->r);
     const double t4 = (p->L*p->L);
     const double t5 = (1.0/4.0)*p->m_w1;
@@ -487,16 +497,6 @@ int dumbbell_free_mass_matrix(const dumbbell_params *p, const double rot[9], dou
     const double t18 = rot[7]*t15;
     const double t19 = p->m_D + p->m_w1 + p->m_w2;
     const double t20 = (1.0/2.0)*t7;
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((9.9999999999999995e+59 - t0) - (t1 + t2) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     /* M [kg, kg m, kg m^2], 8x8: 8x8 symmetric positive definite */
     M[0] = (1.0/2.0)*t3;
     M[1] = 0;
@@ -574,6 +574,17 @@ int dumbbell_free_forcing(const dumbbell_params *p, const double rot[9], const d
     const double t2 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
     const double t3 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
     const double t4 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - ((t3 + t4) + ((force[0]*force[0]) + ((force[1]*force[1]) + (force[2]*force[2]))))) - ((((moment[0]*moment[0]) + (moment[1]*moment[1])) + ((moment[2]*moment[2]) + (v[0]*v[0]))) + (((v[3]*v[3]) + (v[4]*v[4])) + ((v[5]*v[5]) + ((v[6]*v[6]) + (v[7]*v[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t2)*(-1 + t2)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t4)*(-1 + t4)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double t5 = p->g*p->m_w1;
     const double t6 = (1.0/2.0)*p->L;
     const double t7 = rot[8]*t6;
@@ -606,17 +617,6 @@ int dumbbell_free_forcing(const dumbbell_params *p, const double rot[9], const d
     const double t34 = p->m_w1*t33;
     const double t35 = p->m_w2*t33;
     const double t36 = p->m_w2*rot[6]*t6;
-    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - ((t3 + t4) + ((force[0]*force[0]) + ((force[1]*force[1]) + (force[2]*force[2]))))) - ((((moment[0]*moment[0]) + (moment[1]*moment[1])) + ((moment[2]*moment[2]) + (v[0]*v[0]))) + (((v[3]*v[3]) + (v[4]*v[4])) + ((v[5]*v[5]) + ((v[6]*v[6]) + (v[7]*v[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t2)*(-1 + t2)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t4)*(-1 + t4)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     /* f [N, N m], 8: 8 */
     f[0] = moment[0];
     f[1] = ((moment[1] + t10*t14) + (t10*t16 + (t11*t9 + t14*t17))) + ((t16*t17 + (t5*t7 - t7*t8)) - (t12*t18*v[6] + (t13*t19*t9 + t15*t18*v[7])));
@@ -650,6 +650,20 @@ int dumbbell_free_speeds(const dumbbell_params *p, const double rot[9], const do
 /* dumbbell_free_rhs: Mode free: wheels free to spin on the axle. Kane's equations M dv/dt = f solved by an unrolled LDL^T factorisation; the eight speed rates; no contact. (3.67)-(3.74); 593 operations after CSE. */
 int dumbbell_free_rhs(const dumbbell_params *p, const double rot[9], const double v[8], const double force[3], const double moment[3], double v_dot[8], double u_dot[8])
 {
+    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
+    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + ((moment[0]*moment[0]) + (moment[1]*moment[1]))))) - ((((moment[2]*moment[2]) + (v[0]*v[0])) + ((v[1]*v[1]) + (v[2]*v[2]))) + (((v[3]*v[3]) + (v[4]*v[4])) + ((v[5]*v[5]) + ((v[6]*v[6]) + (v[7]*v[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double k5_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
@@ -690,20 +704,6 @@ int dumbbell_free_rhs(const dumbbell_params *p, const double rot[9], const doubl
     const double k43_x = (k21_f/k5_M - k28_L*k42_x) - (k29_L*k41_x + k30_L*k40_x);
     const double k44_x = (k20_f/k1_M - k25_L*k42_x) - (k26_L*k41_x + k27_L*k40_x);
     const double k45_x = moment[0]/k0_M;
-    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
-    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
-    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + ((moment[0]*moment[0]) + (moment[1]*moment[1]))))) - ((((moment[2]*moment[2]) + (v[0]*v[0])) + ((v[1]*v[1]) + (v[2]*v[2]))) + (((v[3]*v[3]) + (v[4]*v[4])) + ((v[5]*v[5]) + ((v[6]*v[6]) + (v[7]*v[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!(hg_min(hg_min(hg_min(k0_M, k18_M), hg_min(k19_M, k1_M)), hg_min(hg_min(k31_D, k34_D), hg_min(k36_D, k5_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - (2*(k40_x*k40_x) + 2*(k41_x*k41_x))) - ((2*(k42_x*k42_x) + 2*(k43_x*k43_x)) + (2*(k44_x*k44_x) + 2*(k45_x*k45_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 8: d v/dt, the mode's independent speed rates */
@@ -731,6 +731,20 @@ int dumbbell_free_rhs(const dumbbell_params *p, const double rot[9], const doubl
 /* dumbbell_free_accel: Mode free: wheels free to spin on the axle. dv/dt alone: Kane's equations M dv/dt = f solved by the unrolled LDL^T factorisation of rhs (the same operations as rhs's v_dot). (3.67)-(3.74); 587 operations after CSE. */
 int dumbbell_free_accel(const dumbbell_params *p, const double rot[9], const double v[8], const double force[3], const double moment[3], double v_dot[8])
 {
+    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
+    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + ((moment[0]*moment[0]) + (moment[1]*moment[1]))))) - ((((moment[2]*moment[2]) + (v[0]*v[0])) + ((v[1]*v[1]) + (v[2]*v[2]))) + (((v[3]*v[3]) + (v[4]*v[4])) + ((v[5]*v[5]) + ((v[6]*v[6]) + (v[7]*v[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double k5_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
@@ -771,20 +785,6 @@ int dumbbell_free_accel(const dumbbell_params *p, const double rot[9], const dou
     const double k43_x = (k21_f/k5_M - k28_L*k42_x) - (k29_L*k41_x + k30_L*k40_x);
     const double k44_x = (k20_f/k1_M - k25_L*k42_x) - (k26_L*k41_x + k27_L*k40_x);
     const double k45_x = moment[0]/k0_M;
-    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
-    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
-    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + ((moment[0]*moment[0]) + (moment[1]*moment[1]))))) - ((((moment[2]*moment[2]) + (v[0]*v[0])) + ((v[1]*v[1]) + (v[2]*v[2]))) + (((v[3]*v[3]) + (v[4]*v[4])) + ((v[5]*v[5]) + ((v[6]*v[6]) + (v[7]*v[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!(hg_min(hg_min(hg_min(k0_M, k18_M), hg_min(k19_M, k1_M)), hg_min(hg_min(k31_D, k34_D), hg_min(k36_D, k5_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - ((k40_x*k40_x) + (k41_x*k41_x))) - (((k42_x*k42_x) + (k43_x*k43_x)) + ((k44_x*k44_x) + (k45_x*k45_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 8: d v/dt, the mode's independent speed rates */
@@ -803,6 +803,19 @@ int dumbbell_free_accel(const dumbbell_params *p, const double rot[9], const dou
 /* dumbbell_free_project: Mode free: impact or projection onto the mode's velocity space, v+ = (C^T M8 C)^-1 C^T M8 u- (perfectly plastic; sticking where the mode rolls); the kinetic energy never increases. For a u that satisfies the mode's constraints it returns the same speeds. impact law (see derivations/dumbbell.py); 377 operations after CSE. */
 int dumbbell_free_project(const dumbbell_params *p, const double rot[9], const double u[8], double v[8], double u_plus[8])
 {
+    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
+    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t0 + t1)) - (t2 + ((u[0]*u[0]) + (u[1]*u[1])))) - (((u[2]*u[2]) + ((u[3]*u[3]) + (u[4]*u[4]))) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double j0_M8 = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double j1_M8 = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double j2_M8 = (1.0/2.0)*p->L*rot[2]*(p->m_w2 - p->m_w1);
@@ -851,19 +864,6 @@ int dumbbell_free_project(const dumbbell_params *p, const double rot[9], const d
     const double j45_x = (j34_y/j5_M8 - j23_L*j44_x) - (j24_L*j43_x + j25_L*j42_x);
     const double j46_x = (j33_y/j1_M8 - j20_L*j44_x) - (j21_L*j43_x + j22_L*j42_x);
     const double j47_x = j32_y/j0_M8;
-    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
-    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t0 + t1)) - (t2 + ((u[0]*u[0]) + (u[1]*u[1])))) - (((u[2]*u[2]) + ((u[3]*u[3]) + (u[4]*u[4]))) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!(hg_min(hg_min(hg_min(j0_M8, j18_M8), hg_min(j19_M8, j1_M8)), hg_min(hg_min(j26_D, j29_D), hg_min(j31_D, j5_M8))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - 2*(j40_x*j40_x)) - (2*(j41_x*j41_x) + 2*(j42_x*j42_x))) - ((2*(j43_x*j43_x) + 2*(j44_x*j44_x)) + (2*(j45_x*j45_x) + (2*(j46_x*j46_x) + 2*(j47_x*j47_x)))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v [rad/s, m/s], 8: independent speeds after */
@@ -894,6 +894,16 @@ int dumbbell_locked_mass_matrix(const dumbbell_params *p, const double rot[9], d
     const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
     const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
     const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((9.9999999999999995e+59 - t0) - (t1 + t2) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double t3 = p->m_D*(p->r*p->r);
     const double t4 = (p->L*p->L);
     const double t5 = (1.0/4.0)*p->m_w1;
@@ -911,16 +921,6 @@ int dumbbell_locked_mass_matrix(const dumbbell_params *p, const double rot[9], d
     const double t17 = rot[4]*t15;
     const double t18 = rot[7]*t15;
     const double t19 = p->m_D + p->m_w1 + p->m_w2;
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((9.9999999999999995e+59 - t0) - (t1 + t2) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     /* M [kg, kg m, kg m^2], 6x6: 6x6 symmetric positive definite */
     M[0] = (1.0/2.0)*t3;
     M[1] = 0;
@@ -970,6 +970,17 @@ int dumbbell_locked_forcing(const dumbbell_params *p, const double rot[9], const
     const double t2 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
     const double t3 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
     const double t4 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - ((t3 + t4) + ((force[0]*force[0]) + (force[1]*force[1])))) - ((((force[2]*force[2]) + (moment[0]*moment[0])) + ((moment[1]*moment[1]) + (moment[2]*moment[2]))) + (((v[0]*v[0]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t2)*(-1 + t2)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t4)*(-1 + t4)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double t5 = p->g*p->m_w1;
     const double t6 = (1.0/2.0)*p->L;
     const double t7 = rot[8]*t6;
@@ -1001,17 +1012,6 @@ int dumbbell_locked_forcing(const dumbbell_params *p, const double rot[9], const
     const double t33 = p->m_w1*t32;
     const double t34 = p->m_w2*t32;
     const double t35 = p->m_w2*rot[6]*t6;
-    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - ((t3 + t4) + ((force[0]*force[0]) + (force[1]*force[1])))) - ((((force[2]*force[2]) + (moment[0]*moment[0])) + ((moment[1]*moment[1]) + (moment[2]*moment[2]))) + (((v[0]*v[0]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t2)*(-1 + t2)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t4)*(-1 + t4)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     /* f [N, N m], 6: 6 */
     f[0] = moment[0];
     f[1] = ((moment[1] + t10*t14) + (t10*t15 + t11*t9)) + ((t14*t16 + t15*t16) + (t5*t7 - (t7*t8 + p->m_D*t13*t17)));
@@ -1043,6 +1043,20 @@ int dumbbell_locked_speeds(const dumbbell_params *p, const double rot[9], const 
 /* dumbbell_locked_rhs: Mode locked: wheels that do not spin (u7 = u8 = 0). Kane's equations M dv/dt = f solved by an unrolled LDL^T factorisation; the eight speed rates; no contact. (3.74) remark; 557 operations after CSE. */
 int dumbbell_locked_rhs(const dumbbell_params *p, const double rot[9], const double v[6], const double force[3], const double moment[3], double v_dot[6], double u_dot[8])
 {
+    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
+    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double k5_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
@@ -1081,20 +1095,6 @@ int dumbbell_locked_rhs(const dumbbell_params *p, const double rot[9], const dou
     const double k41_x = (k19_f/k5_M - k26_L*k40_x) - (k27_L*k39_x + k28_L*k38_x);
     const double k42_x = (k18_f/k1_M - k23_L*k40_x) - (k24_L*k39_x + k25_L*k38_x);
     const double k43_x = moment[0]/k0_M;
-    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
-    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
-    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!(hg_min(hg_min(k0_M, hg_min(k1_M, k29_D)), hg_min(k32_D, hg_min(k34_D, k5_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - (2*(k38_x*k38_x) + 2*(k39_x*k39_x))) - ((2*(k40_x*k40_x) + 2*(k41_x*k41_x)) + (2*(k42_x*k42_x) + 2*(k43_x*k43_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 6: d v/dt, the mode's independent speed rates */
@@ -1120,6 +1120,20 @@ int dumbbell_locked_rhs(const dumbbell_params *p, const double rot[9], const dou
 /* dumbbell_locked_accel: Mode locked: wheels that do not spin (u7 = u8 = 0). dv/dt alone: Kane's equations M dv/dt = f solved by the unrolled LDL^T factorisation of rhs (the same operations as rhs's v_dot). (3.74) remark; 551 operations after CSE. */
 int dumbbell_locked_accel(const dumbbell_params *p, const double rot[9], const double v[6], const double force[3], const double moment[3], double v_dot[6])
 {
+    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
+    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double k5_M = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
@@ -1158,20 +1172,6 @@ int dumbbell_locked_accel(const dumbbell_params *p, const double rot[9], const d
     const double k41_x = (k19_f/k5_M - k26_L*k40_x) - (k27_L*k39_x + k28_L*k38_x);
     const double k42_x = (k18_f/k1_M - k23_L*k40_x) - (k24_L*k39_x + k25_L*k38_x);
     const double k43_x = moment[0]/k0_M;
-    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
-    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
-    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t0) - (t1 + t2)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!(hg_min(hg_min(k0_M, hg_min(k1_M, k29_D)), hg_min(k32_D, hg_min(k34_D, k5_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - ((k38_x*k38_x) + (k39_x*k39_x))) - (((k40_x*k40_x) + (k41_x*k41_x)) + ((k42_x*k42_x) + (k43_x*k43_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 6: d v/dt, the mode's independent speed rates */
@@ -1188,6 +1188,19 @@ int dumbbell_locked_accel(const dumbbell_params *p, const double rot[9], const d
 /* dumbbell_locked_project: Mode locked: impact or projection onto the mode's velocity space, v+ = (C^T M8 C)^-1 C^T M8 u- (perfectly plastic; sticking where the mode rolls); the kinetic energy never increases. For a u that satisfies the mode's constraints it returns the same speeds. impact law (see derivations/dumbbell.py); 359 operations after CSE. */
 int dumbbell_locked_project(const dumbbell_params *p, const double rot[9], const double u[8], double v[6], double u_plus[8])
 {
+    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
+    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t0 + t1)) - (t2 + ((u[0]*u[0]) + (u[1]*u[1])))) - (((u[2]*u[2]) + ((u[3]*u[3]) + (u[4]*u[4]))) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     const double j0_M8 = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double j1_M8 = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double j2_M8 = (1.0/2.0)*p->L*rot[2]*(p->m_w2 - p->m_w1);
@@ -1230,19 +1243,6 @@ int dumbbell_locked_project(const dumbbell_params *p, const double rot[9], const
     const double j41_x = (j34_y/j5_M8 - j23_L*j40_x) - (j24_L*j39_x + j25_L*j38_x);
     const double j42_x = (j33_y/j1_M8 - j20_L*j40_x) - (j21_L*j39_x + j22_L*j38_x);
     const double j43_x = j32_y/j0_M8;
-    const double t0 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t1 = (rot[1]*rot[1]) + (rot[4]*rot[4]) + (rot[7]*rot[7]);
-    const double t2 = (rot[2]*rot[2]) + (rot[5]*rot[5]) + (rot[8]*rot[8]);
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t0 + t1)) - (t2 + ((u[0]*u[0]) + (u[1]*u[1])))) - (((u[2]*u[2]) + ((u[3]*u[3]) + (u[4]*u[4]))) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t0)*(-1 + t0)) + ((-1 + t1)*(-1 + t1)))) - ((((-1 + t2)*(-1 + t2)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!(hg_min(hg_min(j0_M8, hg_min(j1_M8, j26_D)), hg_min(j29_D, hg_min(j31_D, j5_M8))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - (2*(j38_x*j38_x) + 2*(j39_x*j39_x))) - ((2*(j40_x*j40_x) + 2*(j41_x*j41_x)) + (2*(j42_x*j42_x) + 2*(j43_x*j43_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v [rad/s, m/s], 6: independent speeds after */
@@ -1278,6 +1278,18 @@ int dumbbell_sliding_w1_mass_matrix(const dumbbell_params *p, const double rot[9
     const double t7 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
     const double t8 = rot[6]*rot[7];
     const double t9 = rot[7]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((9.9999999999999995e+59 - t3) - (t5 + (t6 + t7)) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t5)*(-1 + t5)) + ((-1 + t1 + t6)*(-1 + t1 + t6)))) - ((((-1 + t2 + t7)*(-1 + t2 + t7)) + 2*((t8 + rot[0]*rot[1] + rot[3]*rot[4])*(t8 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t9 + rot[1]*rot[2] + rot[4]*rot[5])*(t9 + rot[1]*rot[2] + rot[4]*rot[5])) + 2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t10 = p->m_D*(p->r*p->r);
     const double t11 = (p->L*p->L);
     const double t12 = (1.0/4.0)*p->m_w1;
@@ -1311,18 +1323,6 @@ int dumbbell_sliding_w1_mass_matrix(const dumbbell_params *p, const double rot[9
     const double t40 = rot[4]*t38;
     const double t41 = p->m_D + p->m_w1 + p->m_w2;
     const double t42 = (1.0/2.0)*t19;
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((9.9999999999999995e+59 - t3) - (t5 + (t6 + t7)) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t5)*(-1 + t5)) + ((-1 + t1 + t6)*(-1 + t1 + t6)))) - ((((-1 + t2 + t7)*(-1 + t2 + t7)) + 2*((t8 + rot[0]*rot[1] + rot[3]*rot[4])*(t8 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t9 + rot[1]*rot[2] + rot[4]*rot[5])*(t9 + rot[1]*rot[2] + rot[4]*rot[5])) + 2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* M [kg, kg m, kg m^2], 7x7: 7x7 symmetric positive definite */
     M[0] = (1.0/2.0)*t10;
     M[1] = 0;
@@ -1393,6 +1393,18 @@ int dumbbell_sliding_w1_forcing(const dumbbell_params *p, const double rot[9], c
     const double t10 = rot[6]*rot[7];
     const double t11 = rot[6]*rot[8];
     const double t12 = rot[7]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t1) - (t2 + t5)) - ((t7 + t8) + (t9 + ((force[0]*force[0]) + (force[1]*force[1]))))) - ((((force[2]*force[2]) + (moment[0]*moment[0])) + ((moment[1]*moment[1]) + (moment[2]*moment[2]))) + (((v[0]*v[0]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t7)*(-1 + t7)) + ((-1 + t3 + t8)*(-1 + t3 + t8)))) - ((((-1 + t4 + t9)*(-1 + t4 + t9)) + 2*((t10 + rot[0]*rot[1] + rot[3]*rot[4])*(t10 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t11 + rot[0]*rot[2] + rot[3]*rot[5])*(t11 + rot[0]*rot[2] + rot[3]*rot[5])) + 2*((t12 + rot[1]*rot[2] + rot[4]*rot[5])*(t12 + rot[1]*rot[2] + rot[4]*rot[5])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t3 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t13 = p->L*rot[8];
     const double t14 = (1.0/2.0)*force[2];
     const double t15 = p->g*p->m_D;
@@ -1523,18 +1535,6 @@ int dumbbell_sliding_w1_forcing(const dumbbell_params *p, const double rot[9], c
     const double t140 = rot[5]*t66;
     const double t141 = rot[3]*t66;
     const double t142 = t141*t2;
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t1) - (t2 + t5)) - ((t7 + t8) + (t9 + ((force[0]*force[0]) + (force[1]*force[1]))))) - ((((force[2]*force[2]) + (moment[0]*moment[0])) + ((moment[1]*moment[1]) + (moment[2]*moment[2]))) + (((v[0]*v[0]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t7)*(-1 + t7)) + ((-1 + t3 + t8)*(-1 + t3 + t8)))) - ((((-1 + t4 + t9)*(-1 + t4 + t9)) + 2*((t10 + rot[0]*rot[1] + rot[3]*rot[4])*(t10 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t11 + rot[0]*rot[2] + rot[3]*rot[5])*(t11 + rot[0]*rot[2] + rot[3]*rot[5])) + 2*((t12 + rot[1]*rot[2] + rot[4]*rot[5])*(t12 + rot[1]*rot[2] + rot[4]*rot[5])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t3 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* f [N, N m], 7: 7 */
     f[0] = moment[0];
     f[1] = (((((moment[1] + t24) + (p->m_w1*t43 + t104*t76)) + ((t104*t79 + t104*t80) + (t106*t68 + (t106*t83 + t106*t96)))) + (((t11*t54 + t114*t59) + (t12*t32 + (t12*t39 + t12*t88))) + ((t120*t65 + t13*t14) + (t17*t26 + (t19*t20 + t23*t27))))) + ((((t26*t27 + t30*t57) + (t36*t50 + (t38*t64 + t38*t90))) + ((t4*t44 + t4*t98) + (t41*t45 + (t50*t86 + t59*t60)))) + (((t61*t63 + t61*t87) + (t65*t67 + (t68*t69 + t68*t94))) + ((t76*t78 + t78*t79) + (t78*t80 + (t83*t94 + t89*t90)))))) + (((((t94*t96 + (1.0/2.0)*t69*t83) - (p->m_D*t43 + p->m_D*t93)) - ((p->m_w1*t93 + t100*t107) + (t100*t99 + (t101*t102 + t101*t74)))) - (((t102*t108 + t108*t74) + (t118*t61 + (t118*t74 + t12*t35))) + ((t13*t16 + t15*t55) + (t16*t55 + (t24*t4 + t41*t42))))) + (((((t111*t115*t68 + t115*t119*t83) - 1.0/2.0*t13*t15) - (t72*t74 + t81*t82)) + ((t49*t62*t73 - p->g*p->m_w1*t55) - (t18*t22*t29 + (t21*t28*v[5] + t25*t28*v[6])))) - (((t42*t81 + t42*t92) + (t45*t92 + (t46*t47 + t46*t84))) + ((t46*t92 + t47*t48) + (t48*t84 + (t48*t92 + t61*t72))))));
@@ -1554,13 +1554,13 @@ int dumbbell_sliding_w1_speeds(const dumbbell_params *p, const double rot[9], co
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
-    const double t4 = rot[7]*v[2];
-    const double t5 = (1.0/sqrt(t3));
     if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
     if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
     if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
     if (!((((9.9999999999999995e+59 - t3) - ((rot[0]*rot[0]) + (rot[1]*rot[1]))) - (((rot[2]*rot[2]) + (rot[3]*rot[3])) + ((rot[4]*rot[4]) + (rot[5]*rot[5])))) - ((((rot[6]*rot[6]) + (v[0]*v[0])) + ((v[1]*v[1]) + (v[2]*v[2]))) + (((v[3]*v[3]) + (v[4]*v[4])) + ((v[5]*v[5]) + (v[6]*v[6])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
+    const double t4 = rot[7]*v[2];
+    const double t5 = (1.0/sqrt(t3));
     /* u [rad/s, m/s], 8: 8 */
     u[0] = v[0];
     u[1] = v[1];
@@ -1577,6 +1577,24 @@ int dumbbell_sliding_w1_speeds(const dumbbell_params *p, const double rot[9], co
 /* dumbbell_sliding_w1_rhs: Mode sliding_w1: wheel W1 on the plane, frictionless. Kane's equations M dv/dt = f solved by an unrolled LDL^T factorisation; the eight speed rates; the contact forces from M8 du/dt - f8 = A^T lam. (3.75)-(3.103); 3159 operations after CSE. */
 int dumbbell_sliding_w1_rhs(const dumbbell_params *p, const double rot[9], const double v[7], const double force[3], const double moment[3], double v_dot[7], double u_dot[8], double contact_force[6])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t2 = (rot[7]*rot[7]);
+    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t4 = (rot[8]*rot[8]);
+    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = (((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + (((1.0/4.0)*p->m_w2*(p->L*p->L) + (1.0/4.0)*p->m_w2*(p->R*p->R)) + ((1.0/12.0)*p->m_D*(p->L*p->L) - 1.0/4.0*p->m_w1*(p->L*p->L)*(rot[8]*rot[8])))) + (((1.0/4.0)*p->m_D*(p->L*p->L)*(rot[8]*rot[8]) + ((3.0/4.0)*p->m_w2*(p->L*p->L)*(rot[8]*rot[8]) + p->m_D*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])))) + ((p->m_w1*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) + (p->L*p->R*p->m_D*rot[6]*(rot[8]*rot[8])/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])) + 2*p->L*p->R*p->m_w2*rot[6]*(rot[8]*rot[8])/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])))));
     const double k5_M = (((1.0/4.0)*p->m_w1*rot[7]*rot[8]*(p->L*p->L) - p->m_D*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) - (3.0/4.0*p->m_w2*rot[7]*rot[8]*(p->L*p->L) + 1.0/4.0*p->m_D*rot[7]*rot[8]*(p->L*p->L))) - ((p->m_w1*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) + (p->L*p->R*p->m_D*rot[6]*rot[7]*rot[8]/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])) + 2*p->L*p->R*p->m_w2*rot[6]*rot[7]*rot[8]/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8]))));
@@ -1619,24 +1637,6 @@ int dumbbell_sliding_w1_rhs(const dumbbell_params *p, const double rot[9], const
     const double k47_D_lam = 1 + (k45_A*k45_A) + (k46_A*k46_A);
     const double k48_y_lam = k44_res + k40_res*k45_A + k41_res*k46_A;
     const double k49_x_lam = k48_y_lam/k47_D_lam;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t2 = (rot[7]*rot[7]);
-    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t4 = (rot[8]*rot[8]);
-    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(k0_M, hg_min(k15_M, k16_M)), hg_min(hg_min(k1_M, k24_D), hg_min(k27_D, k29_D))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - (k38_ud*k38_ud)) - ((k49_x_lam*k49_x_lam) + 2*(k33_x*k33_x))) - ((2*(k34_x*k34_x) + 2*(k35_x*k35_x)) + (2*(k36_x*k36_x) + 2*(k37_x*k37_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 7: d v/dt, the mode's independent speed rates */
@@ -1670,6 +1670,24 @@ int dumbbell_sliding_w1_rhs(const dumbbell_params *p, const double rot[9], const
 /* dumbbell_sliding_w1_accel: Mode sliding_w1: wheel W1 on the plane, frictionless. dv/dt alone: Kane's equations M dv/dt = f solved by the unrolled LDL^T factorisation of rhs (the same operations as rhs's v_dot). (3.75)-(3.103); 2607 operations after CSE. */
 int dumbbell_sliding_w1_accel(const dumbbell_params *p, const double rot[9], const double v[7], const double force[3], const double moment[3], double v_dot[7])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t2 = (rot[7]*rot[7]);
+    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t4 = (rot[8]*rot[8]);
+    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = (((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + (((1.0/4.0)*p->m_w2*(p->L*p->L) + (1.0/4.0)*p->m_w2*(p->R*p->R)) + ((1.0/12.0)*p->m_D*(p->L*p->L) - 1.0/4.0*p->m_w1*(p->L*p->L)*(rot[8]*rot[8])))) + (((1.0/4.0)*p->m_D*(p->L*p->L)*(rot[8]*rot[8]) + ((3.0/4.0)*p->m_w2*(p->L*p->L)*(rot[8]*rot[8]) + p->m_D*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])))) + ((p->m_w1*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) + (p->L*p->R*p->m_D*rot[6]*(rot[8]*rot[8])/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])) + 2*p->L*p->R*p->m_w2*rot[6]*(rot[8]*rot[8])/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])))));
     const double k5_M = (((1.0/4.0)*p->m_w1*rot[7]*rot[8]*(p->L*p->L) - p->m_D*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) - (3.0/4.0*p->m_w2*rot[7]*rot[8]*(p->L*p->L) + 1.0/4.0*p->m_D*rot[7]*rot[8]*(p->L*p->L))) - ((p->m_w1*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) + (p->L*p->R*p->m_D*rot[6]*rot[7]*rot[8]/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])) + 2*p->L*p->R*p->m_w2*rot[6]*rot[7]*rot[8]/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8]))));
@@ -1703,24 +1721,6 @@ int dumbbell_sliding_w1_accel(const dumbbell_params *p, const double rot[9], con
     const double k35_x = k30_y/k24_D - k25_L*k34_x - k26_L*k33_x;
     const double k36_x = (k17_f/k1_M - k21_L*k35_x) - (k22_L*k34_x + k23_L*k33_x);
     const double k37_x = moment[0]/k0_M;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t2 = (rot[7]*rot[7]);
-    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t4 = (rot[8]*rot[8]);
-    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(k0_M, hg_min(k15_M, k16_M)), hg_min(hg_min(k1_M, k24_D), hg_min(k27_D, k29_D))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - ((k33_x*k33_x) + (k34_x*k34_x))) - ((k35_x*k35_x) + ((k36_x*k36_x) + (k37_x*k37_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 7: d v/dt, the mode's independent speed rates */
@@ -1738,6 +1738,26 @@ int dumbbell_sliding_w1_accel(const dumbbell_params *p, const double rot[9], con
 /* dumbbell_sliding_w1_project: Mode sliding_w1: impact or projection onto the mode's velocity space, v+ = (C^T M8 C)^-1 C^T M8 u- (perfectly plastic; sticking where the mode rolls); the kinetic energy never increases. For a u that satisfies the mode's constraints it returns the same speeds. impact law (see derivations/dumbbell.py); 491 operations after CSE. */
 int dumbbell_sliding_w1_project(const dumbbell_params *p, const double rot[9], const double u[8], double v[7], double u_plus[8])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[7]*rot[7]);
+    const double t2 = (rot[8]*rot[8]);
+    const double t3 = t1 + t2;
+    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    const double t7 = rot[6]*rot[7];
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[0]*rot[1] + rot[3]*rot[4])*(t7 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double j0_M8 = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double j1_M8 = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double j2_M8 = (1.0/2.0)*p->L*rot[2]*(p->m_w2 - p->m_w1);
@@ -1790,28 +1810,8 @@ int dumbbell_sliding_w1_project(const dumbbell_params *p, const double rot[9], c
     const double j50_x = j41_y/j33_D - j34_L*j49_x - j35_L*j48_x;
     const double j51_x = (j40_y/j26_Mr - j30_L*j50_x) - (j31_L*j49_x + j32_L*j48_x);
     const double j52_x = j39_y/j0_M8;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[7]*rot[7]);
-    const double t2 = (rot[8]*rot[8]);
-    const double t3 = t1 + t2;
-    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    const double t7 = rot[6]*rot[7];
     const double t8 = (1.0/sqrt(t3));
     const double t9 = ((1.0/2.0)*j51_x*p->L*rot[8] - 1.0/2.0*j50_x*p->L*rot[7]) + (j51_x*p->R*rot[6]*rot[8]*t8 - j50_x*p->R*t7*t8);
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[0]*rot[1] + rot[3]*rot[4])*(t7 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(j0_M8, hg_min(j18_M8, j19_M8)), hg_min(hg_min(j26_Mr, j33_D), hg_min(j36_D, j38_D))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - (t9*t9)) - (2*(j46_x*j46_x) + 2*(j47_x*j47_x))) - ((2*(j48_x*j48_x) + 2*(j49_x*j49_x)) + (2*(j50_x*j50_x) + (2*(j51_x*j51_x) + 2*(j52_x*j52_x)))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v [rad/s, m/s], 7: independent speeds after */
@@ -1842,16 +1842,16 @@ int dumbbell_sliding_w1_constraints(const dumbbell_params *p, const double rot[9
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
-    const double t4 = (1.0/2.0)*p->L;
-    const double t5 = sqrt(t3);
-    const double t6 = p->R*rot[6]/t5;
-    const double t7 = -rot[8]*t4 - rot[8]*t6;
-    const double t8 = rot[7]*t4 + rot[7]*t6;
     if (!(9.9999999999999995e+59 - t0 - (p->z_s*p->z_s) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
     if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
     if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
     if (!((((9.9999999999999995e+59 - t3) - ((pos[0]*pos[0]) + ((pos[1]*pos[1]) + (pos[2]*pos[2])))) - (((rot[0]*rot[0]) + (rot[1]*rot[1])) + ((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))))) - ((((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((u[0]*u[0]) + ((u[1]*u[1]) + (u[2]*u[2])))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
+    const double t4 = (1.0/2.0)*p->L;
+    const double t5 = sqrt(t3);
+    const double t6 = p->R*rot[6]/t5;
+    const double t7 = -rot[8]*t4 - rot[8]*t6;
+    const double t8 = rot[7]*t4 + rot[7]*t6;
     /* gap [m], 1: heights of the touching wheels' lowest points above the plane */
     gap[0] = (pos[2] - p->z_s) + (rot[6]*t4 - p->R*t5);
     /* A [1, m], 1x8: 1x8: rows are the partial velocities of the contact points along the contact-force directions */
@@ -1881,6 +1881,18 @@ int dumbbell_sliding_w2_mass_matrix(const dumbbell_params *p, const double rot[9
     const double t6 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
     const double t7 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
     const double t8 = rot[7]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((9.9999999999999995e+59 - t3) - (t5 + (t6 + t7)) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t5)*(-1 + t5)) + ((-1 + t1 + t6)*(-1 + t1 + t6)))) - ((((-1 + t2 + t7)*(-1 + t2 + t7)) + 2*((t8 + rot[1]*rot[2] + rot[4]*rot[5])*(t8 + rot[1]*rot[2] + rot[4]*rot[5]))) + (2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])) + 2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t9 = p->m_D*(p->r*p->r);
     const double t10 = (p->L*p->L);
     const double t11 = (1.0/4.0)*p->m_w2;
@@ -1912,18 +1924,6 @@ int dumbbell_sliding_w2_mass_matrix(const dumbbell_params *p, const double rot[9
     const double t37 = rot[4]*t35;
     const double t38 = p->m_D + p->m_w1 + p->m_w2;
     const double t39 = (1.0/2.0)*t18;
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((9.9999999999999995e+59 - t3) - (t5 + (t6 + t7)) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t5)*(-1 + t5)) + ((-1 + t1 + t6)*(-1 + t1 + t6)))) - ((((-1 + t2 + t7)*(-1 + t2 + t7)) + 2*((t8 + rot[1]*rot[2] + rot[4]*rot[5])*(t8 + rot[1]*rot[2] + rot[4]*rot[5]))) + (2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])) + 2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* M [kg, kg m, kg m^2], 7x7: 7x7 symmetric positive definite */
     M[0] = (1.0/2.0)*t9;
     M[1] = 0;
@@ -1994,6 +1994,18 @@ int dumbbell_sliding_w2_forcing(const dumbbell_params *p, const double rot[9], c
     const double t10 = rot[6]*rot[7];
     const double t11 = rot[6]*rot[8];
     const double t12 = rot[7]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t1) - (t2 + t5)) - ((t7 + t8) + (t9 + ((force[0]*force[0]) + (force[1]*force[1]))))) - ((((force[2]*force[2]) + (moment[0]*moment[0])) + ((moment[1]*moment[1]) + (moment[2]*moment[2]))) + (((v[0]*v[0]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t7)*(-1 + t7)) + ((-1 + t3 + t8)*(-1 + t3 + t8)))) - ((((-1 + t4 + t9)*(-1 + t4 + t9)) + 2*((t10 + rot[0]*rot[1] + rot[3]*rot[4])*(t10 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t11 + rot[0]*rot[2] + rot[3]*rot[5])*(t11 + rot[0]*rot[2] + rot[3]*rot[5])) + 2*((t12 + rot[1]*rot[2] + rot[4]*rot[5])*(t12 + rot[1]*rot[2] + rot[4]*rot[5])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t3 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t13 = p->L*rot[8];
     const double t14 = p->g*p->m_w1;
     const double t15 = p->g*p->m_D;
@@ -2121,18 +2133,6 @@ int dumbbell_sliding_w2_forcing(const dumbbell_params *p, const double rot[9], c
     const double t137 = t136*t2;
     const double t138 = rot[3]*t62;
     const double t139 = t138*t2;
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t1) - (t2 + t5)) - ((t7 + t8) + (t9 + ((force[0]*force[0]) + (force[1]*force[1]))))) - ((((force[2]*force[2]) + (moment[0]*moment[0])) + ((moment[1]*moment[1]) + (moment[2]*moment[2]))) + (((v[0]*v[0]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t7)*(-1 + t7)) + ((-1 + t3 + t8)*(-1 + t3 + t8)))) - ((((-1 + t4 + t9)*(-1 + t4 + t9)) + 2*((t10 + rot[0]*rot[1] + rot[3]*rot[4])*(t10 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t11 + rot[0]*rot[2] + rot[3]*rot[5])*(t11 + rot[0]*rot[2] + rot[3]*rot[5])) + 2*((t12 + rot[1]*rot[2] + rot[4]*rot[5])*(t12 + rot[1]*rot[2] + rot[4]*rot[5])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t3 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* f [N, N m], 7: 7 */
     f[0] = moment[0];
     f[1] = (((((moment[1] + t26) + (p->m_w2*t43 + t102*t72)) + ((t102*t75 + t102*t76) + (t104*t80 + (t104*t90 + t104*t93)))) + (((t11*t54 + t111*t99) + (t12*t32 + (t12*t36 + t12*t86))) + ((t13*t14 + t13*t16) + (t17*t23 + (t19*t20 + t23*t27))))) + ((((t25*t27 + t30*t85) + (t33*t49 + (t37*t85 + t4*t44))) + ((t4*t94 + t41*t50) + (t49*t83 + (t56*t59 + t56*t84)))) + (((t63*t66 + t66*t68) + (t72*t74 + (t74*t75 + t74*t76))) + ((t77*t78 + t78*t79) + (t80*t91 + (t90*t91 + t91*t93)))))) + (((((t111*t56*v[1] - 1.0/2.0*force[2]*t13) + (t21*t59*t70 - (p->g*p->m_w2*t55 + t109*t112*t65))) - ((t64*t65 + t80*t81) + (t95*t97 + (t95*t99 + 2*t35*t60)))) - (((t115*t66*t90 + t18*t22*t29) + (t21*t28*v[5] + (t24*t28*v[6] + t30*t60*v[0]))) + ((t48*t69*t70 + t56*t69*v[0]) + (t61*t62*t63 + (1.0/2.0*t13*t3*t68 + t112*t115*t42*t61))))) - ((((p->m_D*t43 + p->m_D*t89) + (p->m_w2*t89 + t100*t105)) + ((t100*t95 + t105*t97) + (t105*t99 + (t113*t80 + t12*t39)))) + (((t14*t55 + t15*t55) + (t26*t4 + (t41*t42 + t42*t88))) + ((t45*t46 + t45*t88) + (t46*t47 + (t47*t88 + t50*t88))))));
@@ -2152,15 +2152,15 @@ int dumbbell_sliding_w2_speeds(const dumbbell_params *p, const double rot[9], co
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
-    const double t4 = (1.0/2.0)*p->L;
-    const double t5 = rot[7]*v[2];
-    const double t6 = rot[8]*v[1];
-    const double t7 = p->R*rot[6]/sqrt(t3);
     if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
     if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
     if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
     if (!((((9.9999999999999995e+59 - t3) - ((rot[0]*rot[0]) + (rot[1]*rot[1]))) - (((rot[2]*rot[2]) + (rot[3]*rot[3])) + ((rot[4]*rot[4]) + (rot[5]*rot[5])))) - ((((rot[6]*rot[6]) + (v[0]*v[0])) + ((v[1]*v[1]) + (v[2]*v[2]))) + (((v[3]*v[3]) + (v[4]*v[4])) + ((v[5]*v[5]) + (v[6]*v[6])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
+    const double t4 = (1.0/2.0)*p->L;
+    const double t5 = rot[7]*v[2];
+    const double t6 = rot[8]*v[1];
+    const double t7 = p->R*rot[6]/sqrt(t3);
     /* u [rad/s, m/s], 8: 8 */
     u[0] = v[0];
     u[1] = v[1];
@@ -2177,6 +2177,24 @@ int dumbbell_sliding_w2_speeds(const dumbbell_params *p, const double rot[9], co
 /* dumbbell_sliding_w2_rhs: Mode sliding_w2: wheel W2 on the plane, frictionless. Kane's equations M dv/dt = f solved by an unrolled LDL^T factorisation; the eight speed rates; the contact forces from M8 du/dt - f8 = A^T lam. (3.75)-(3.103); 3158 operations after CSE. */
 int dumbbell_sliding_w2_rhs(const dumbbell_params *p, const double rot[9], const double v[7], const double force[3], const double moment[3], double v_dot[7], double u_dot[8], double contact_force[6])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t2 = (rot[7]*rot[7]);
+    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t4 = (rot[8]*rot[8]);
+    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = (((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + (((1.0/4.0)*p->m_w2*(p->L*p->L) + (1.0/4.0)*p->m_w2*(p->R*p->R)) + ((1.0/12.0)*p->m_D*(p->L*p->L) - 1.0/4.0*p->m_w2*(p->L*p->L)*(rot[8]*rot[8])))) + (((1.0/4.0)*p->m_D*(p->L*p->L)*(rot[8]*rot[8]) + ((3.0/4.0)*p->m_w1*(p->L*p->L)*(rot[8]*rot[8]) + p->m_D*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])))) + ((p->m_w1*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) - (p->L*p->R*p->m_D*rot[6]*(rot[8]*rot[8])/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])) + 2*p->L*p->R*p->m_w1*rot[6]*(rot[8]*rot[8])/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])))));
     const double k5_M = (((1.0/4.0)*p->m_w2*rot[7]*rot[8]*(p->L*p->L) - p->m_D*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) - (3.0/4.0*p->m_w1*rot[7]*rot[8]*(p->L*p->L) + 1.0/4.0*p->m_D*rot[7]*rot[8]*(p->L*p->L))) + ((p->L*p->R*p->m_D*rot[6]*rot[7]*rot[8]/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])) + 2*p->L*p->R*p->m_w1*rot[6]*rot[7]*rot[8]/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8]))) - (p->m_w1*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8]))));
@@ -2219,24 +2237,6 @@ int dumbbell_sliding_w2_rhs(const dumbbell_params *p, const double rot[9], const
     const double k47_D_lam = 1 + (k45_A*k45_A) + (k46_A*k46_A);
     const double k48_y_lam = k44_res + k40_res*k45_A + k41_res*k46_A;
     const double k49_x_lam = k48_y_lam/k47_D_lam;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t2 = (rot[7]*rot[7]);
-    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t4 = (rot[8]*rot[8]);
-    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(k0_M, hg_min(k15_M, k16_M)), hg_min(hg_min(k1_M, k24_D), hg_min(k27_D, k29_D))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - (k38_ud*k38_ud)) - ((k49_x_lam*k49_x_lam) + 2*(k33_x*k33_x))) - ((2*(k34_x*k34_x) + 2*(k35_x*k35_x)) + (2*(k36_x*k36_x) + 2*(k37_x*k37_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 7: d v/dt, the mode's independent speed rates */
@@ -2270,6 +2270,24 @@ int dumbbell_sliding_w2_rhs(const dumbbell_params *p, const double rot[9], const
 /* dumbbell_sliding_w2_accel: Mode sliding_w2: wheel W2 on the plane, frictionless. dv/dt alone: Kane's equations M dv/dt = f solved by the unrolled LDL^T factorisation of rhs (the same operations as rhs's v_dot). (3.75)-(3.103); 2607 operations after CSE. */
 int dumbbell_sliding_w2_accel(const dumbbell_params *p, const double rot[9], const double v[7], const double force[3], const double moment[3], double v_dot[7])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t2 = (rot[7]*rot[7]);
+    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t4 = (rot[8]*rot[8]);
+    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = (((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + (((1.0/4.0)*p->m_w2*(p->L*p->L) + (1.0/4.0)*p->m_w2*(p->R*p->R)) + ((1.0/12.0)*p->m_D*(p->L*p->L) - 1.0/4.0*p->m_w2*(p->L*p->L)*(rot[8]*rot[8])))) + (((1.0/4.0)*p->m_D*(p->L*p->L)*(rot[8]*rot[8]) + ((3.0/4.0)*p->m_w1*(p->L*p->L)*(rot[8]*rot[8]) + p->m_D*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])))) + ((p->m_w1*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*(p->R*p->R)*(rot[6]*rot[6])*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) - (p->L*p->R*p->m_D*rot[6]*(rot[8]*rot[8])/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])) + 2*p->L*p->R*p->m_w1*rot[6]*(rot[8]*rot[8])/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])))));
     const double k5_M = (((1.0/4.0)*p->m_w2*rot[7]*rot[8]*(p->L*p->L) - p->m_D*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) - (3.0/4.0*p->m_w1*rot[7]*rot[8]*(p->L*p->L) + 1.0/4.0*p->m_D*rot[7]*rot[8]*(p->L*p->L))) + ((p->L*p->R*p->m_D*rot[6]*rot[7]*rot[8]/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])) + 2*p->L*p->R*p->m_w1*rot[6]*rot[7]*rot[8]/sqrt((rot[7]*rot[7]) + (rot[8]*rot[8]))) - (p->m_w1*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*rot[7]*rot[8]*(p->R*p->R)*(rot[6]*rot[6])/((rot[7]*rot[7]) + (rot[8]*rot[8]))));
@@ -2303,24 +2321,6 @@ int dumbbell_sliding_w2_accel(const dumbbell_params *p, const double rot[9], con
     const double k35_x = k30_y/k24_D - k25_L*k34_x - k26_L*k33_x;
     const double k36_x = (k17_f/k1_M - k21_L*k35_x) - (k22_L*k34_x + k23_L*k33_x);
     const double k37_x = moment[0]/k0_M;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t2 = (rot[7]*rot[7]);
-    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t4 = (rot[8]*rot[8]);
-    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + ((v[5]*v[5]) + (v[6]*v[6]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(k0_M, hg_min(k15_M, k16_M)), hg_min(hg_min(k1_M, k24_D), hg_min(k27_D, k29_D))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - ((k33_x*k33_x) + (k34_x*k34_x))) - ((k35_x*k35_x) + ((k36_x*k36_x) + (k37_x*k37_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 7: d v/dt, the mode's independent speed rates */
@@ -2338,6 +2338,27 @@ int dumbbell_sliding_w2_accel(const dumbbell_params *p, const double rot[9], con
 /* dumbbell_sliding_w2_project: Mode sliding_w2: impact or projection onto the mode's velocity space, v+ = (C^T M8 C)^-1 C^T M8 u- (perfectly plastic; sticking where the mode rolls); the kinetic energy never increases. For a u that satisfies the mode's constraints it returns the same speeds. impact law (see derivations/dumbbell.py); 486 operations after CSE. */
 int dumbbell_sliding_w2_project(const dumbbell_params *p, const double rot[9], const double u[8], double v[7], double u_plus[8])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[7]*rot[7]);
+    const double t2 = (rot[8]*rot[8]);
+    const double t3 = t1 + t2;
+    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    const double t7 = rot[6]*rot[7];
+    const double t8 = rot[6]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[0]*rot[1] + rot[3]*rot[4])*(t7 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t8 + rot[0]*rot[2] + rot[3]*rot[5])*(t8 + rot[0]*rot[2] + rot[3]*rot[5])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double j0_M8 = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double j1_M8 = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double j2_M8 = (1.0/2.0)*p->L*rot[2]*(p->m_w2 - p->m_w1);
@@ -2390,30 +2411,9 @@ int dumbbell_sliding_w2_project(const dumbbell_params *p, const double rot[9], c
     const double j50_x = j41_y/j33_D - j34_L*j49_x - j35_L*j48_x;
     const double j51_x = (j40_y/j26_Mr - j30_L*j50_x) - (j31_L*j49_x + j32_L*j48_x);
     const double j52_x = j39_y/j0_M8;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[7]*rot[7]);
-    const double t2 = (rot[8]*rot[8]);
-    const double t3 = t1 + t2;
-    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    const double t7 = rot[6]*rot[7];
-    const double t8 = rot[6]*rot[8];
     const double t9 = (1.0/2.0)*p->L;
     const double t10 = p->R/sqrt(t3);
     const double t11 = (j50_x*rot[7]*t9 + j51_x*t10*t8) - (j50_x*t10*t7 + j51_x*rot[8]*t9);
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[0]*rot[1] + rot[3]*rot[4])*(t7 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t8 + rot[0]*rot[2] + rot[3]*rot[5])*(t8 + rot[0]*rot[2] + rot[3]*rot[5])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(j0_M8, hg_min(j18_M8, j19_M8)), hg_min(hg_min(j26_Mr, j33_D), hg_min(j36_D, j38_D))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - (t11*t11)) - (2*(j46_x*j46_x) + 2*(j47_x*j47_x))) - ((2*(j48_x*j48_x) + 2*(j49_x*j49_x)) + (2*(j50_x*j50_x) + (2*(j51_x*j51_x) + 2*(j52_x*j52_x)))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v [rad/s, m/s], 7: independent speeds after */
@@ -2444,16 +2444,16 @@ int dumbbell_sliding_w2_constraints(const dumbbell_params *p, const double rot[9
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
-    const double t4 = (1.0/2.0)*p->L;
-    const double t5 = sqrt(t3);
-    const double t6 = (1.0/t5);
-    const double t7 = rot[8]*t4 - p->R*rot[6]*rot[8]*t6;
-    const double t8 = -rot[7]*t4 + p->R*rot[6]*rot[7]*t6;
     if (!(9.9999999999999995e+59 - t0 - (p->z_s*p->z_s) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
     if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
     if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
     if (!((((9.9999999999999995e+59 - t3) - ((pos[0]*pos[0]) + ((pos[1]*pos[1]) + (pos[2]*pos[2])))) - (((rot[0]*rot[0]) + (rot[1]*rot[1])) + ((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))))) - ((((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((u[0]*u[0]) + ((u[1]*u[1]) + (u[2]*u[2])))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
+    const double t4 = (1.0/2.0)*p->L;
+    const double t5 = sqrt(t3);
+    const double t6 = (1.0/t5);
+    const double t7 = rot[8]*t4 - p->R*rot[6]*rot[8]*t6;
+    const double t8 = -rot[7]*t4 + p->R*rot[6]*rot[7]*t6;
     /* gap [m], 1: heights of the touching wheels' lowest points above the plane */
     gap[0] = (pos[2] - p->z_s) - (p->R*t5 + rot[6]*t4);
     /* A [1, m], 1x8: 1x8: rows are the partial velocities of the contact points along the contact-force directions */
@@ -2485,17 +2485,6 @@ int dumbbell_sliding_both_mass_matrix(const dumbbell_params *p, const double rot
     const double t8 = rot[2]*rot[7];
     const double t9 = rot[5]*rot[7];
     const double t10 = rot[1]*rot[8];
-    const double t11 = p->m_D*(p->r*p->r);
-    const double t12 = (1.0/t3);
-    const double t13 = (p->L*p->L);
-    const double t14 = 3*p->m_w1;
-    const double t15 = 3*p->m_w2;
-    const double t16 = (p->R*p->R);
-    const double t17 = (1.0/2.0)*p->L*t12;
-    const double t18 = t17*((p->m_w1*t10 + p->m_w2*t8) - (p->m_w1*t8 + p->m_w2*t10));
-    const double t19 = t17*((p->m_w1*t7 + p->m_w2*t9) - (p->m_w1*t9 + p->m_w2*t7));
-    const double t20 = p->m_D + p->m_w1 + p->m_w2;
-    const double t21 = (1.0/2.0)*t16;
     if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
     if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
     if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
@@ -2508,6 +2497,17 @@ int dumbbell_sliding_both_mass_matrix(const dumbbell_params *p, const double rot
     if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
     if (!((rot[0]*t7 + (rot[3]*t8 - rot[0]*t9)) + ((rot[1]*rot[5]*rot[6] - rot[2]*rot[4]*rot[6]) - rot[3]*t10) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
+    const double t11 = p->m_D*(p->r*p->r);
+    const double t12 = (1.0/t3);
+    const double t13 = (p->L*p->L);
+    const double t14 = 3*p->m_w1;
+    const double t15 = 3*p->m_w2;
+    const double t16 = (p->R*p->R);
+    const double t17 = (1.0/2.0)*p->L*t12;
+    const double t18 = t17*((p->m_w1*t10 + p->m_w2*t8) - (p->m_w1*t8 + p->m_w2*t10));
+    const double t19 = t17*((p->m_w1*t7 + p->m_w2*t9) - (p->m_w1*t9 + p->m_w2*t7));
+    const double t20 = p->m_D + p->m_w1 + p->m_w2;
+    const double t21 = (1.0/2.0)*t16;
     /* M [kg, kg m, kg m^2], 6x6: 6x6 symmetric positive definite */
     M[0] = (1.0/2.0)*t11;
     M[1] = 0;
@@ -2562,6 +2562,15 @@ int dumbbell_sliding_both_forcing(const dumbbell_params *p, const double rot[9],
     const double t7 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
     const double t8 = rot[6]*rot[7];
     const double t9 = rot[6]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t1) - (t4 + t5)) - ((t6 + t7) + ((force[0]*force[0]) + (force[1]*force[1])))) - ((((force[2]*force[2]) + (moment[0]*moment[0])) + ((moment[1]*moment[1]) + (moment[2]*moment[2]))) + (((v[0]*v[0]) + (v[2]*v[2])) + ((v[3]*v[3]) + ((v[4]*v[4]) + (v[5]*v[5]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t5)*(-1 + t5)) + ((-1 + t2 + t6)*(-1 + t2 + t6)))) - ((((-1 + t3 + t7)*(-1 + t3 + t7)) + 2*((t8 + rot[0]*rot[1] + rot[3]*rot[4])*(t8 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t9 + rot[0]*rot[2] + rot[3]*rot[5])*(t9 + rot[0]*rot[2] + rot[3]*rot[5])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t2 - 1.0000000000000001e-60) + (t3 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t10 = (rot[7]*rot[7]*rot[7]*rot[7]);
     const double t11 = 2*force[0];
     const double t12 = (rot[8]*rot[8]*rot[8]*rot[8]);
@@ -2582,15 +2591,6 @@ int dumbbell_sliding_both_forcing(const dumbbell_params *p, const double rot[9],
     const double t27 = rot[3]*t15;
     const double t28 = p->m_w1*t27;
     const double t29 = p->m_w2*t27;
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t1) - (t4 + t5)) - ((t6 + t7) + ((force[0]*force[0]) + (force[1]*force[1])))) - ((((force[2]*force[2]) + (moment[0]*moment[0])) + ((moment[1]*moment[1]) + (moment[2]*moment[2]))) + (((v[0]*v[0]) + (v[2]*v[2])) + ((v[3]*v[3]) + ((v[4]*v[4]) + (v[5]*v[5]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t5)*(-1 + t5)) + ((-1 + t2 + t6)*(-1 + t2 + t6)))) - ((((-1 + t3 + t7)*(-1 + t3 + t7)) + 2*((t8 + rot[0]*rot[1] + rot[3]*rot[4])*(t8 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t9 + rot[0]*rot[2] + rot[3]*rot[5])*(t9 + rot[0]*rot[2] + rot[3]*rot[5])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t2 - 1.0000000000000001e-60) + (t3 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* f [N, N m], 6: 6 */
     f[0] = moment[0];
     f[1] = (moment[1]*rot[7] + moment[2]*rot[8])/t4;
@@ -2609,10 +2609,10 @@ int dumbbell_sliding_both_speeds(const dumbbell_params *p, const double rot[9], 
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
-    const double t4 = v[1]/t3;
     if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
     if (!(((9.9999999999999995e+59 - (t3 + (rot[0]*rot[0]))) - (((rot[1]*rot[1]) + (rot[2]*rot[2])) + ((rot[3]*rot[3]) + (rot[4]*rot[4])))) - ((((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
+    const double t4 = v[1]/t3;
     /* u [rad/s, m/s], 8: 8 */
     u[0] = v[0];
     u[1] = rot[7]*t4;
@@ -2629,6 +2629,24 @@ int dumbbell_sliding_both_speeds(const dumbbell_params *p, const double rot[9], 
 /* dumbbell_sliding_both_rhs: Mode sliding_both: both wheels on the plane, frictionless (axle horizontal). Kane's equations M dv/dt = f solved by an unrolled LDL^T factorisation; the eight speed rates; the contact forces from M8 du/dt - f8 = A^T lam. (3.75)-(3.103); 1001 operations after CSE. */
 int dumbbell_sliding_both_rhs(const dumbbell_params *p, const double rot[9], const double v[6], const double force[3], const double moment[3], double v_dot[6], double u_dot[8], double contact_force[6])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t2 = (rot[7]*rot[7]);
+    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t4 = (rot[8]*rot[8]);
+    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = (1.0/12.0)*((p->m_D*(p->L*p->L) + (3*p->m_D*(p->r*p->r) + 3*p->m_w1*(p->L*p->L))) + (3*p->m_w1*(p->R*p->R) + (3*p->m_w2*(p->L*p->L) + 3*p->m_w2*(p->R*p->R))))/((rot[7]*rot[7]) + (rot[8]*rot[8]));
     const double k4_M = (1.0/2.0)*p->L*((p->m_w1*rot[1]*rot[8] + p->m_w2*rot[2]*rot[7]) - (p->m_w1*rot[2]*rot[7] + p->m_w2*rot[1]*rot[8]))/((rot[7]*rot[7]) + (rot[8]*rot[8]));
@@ -2667,24 +2685,6 @@ int dumbbell_sliding_both_rhs(const dumbbell_params *p, const double rot[9], con
     const double k40_y_lam = (k31_res + k27_res*k34_A) + (k28_res*k35_A - k37_L_lam*k39_y_lam);
     const double k41_x_lam = k40_y_lam/k38_D_lam;
     const double k42_x_lam = k39_y_lam/k36_D_lam - k37_L_lam*k41_x_lam;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t2 = (rot[7]*rot[7]);
-    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t4 = (rot[8]*rot[8]);
-    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(k0_M, hg_min(k15_D, k17_D)), hg_min(k1_M, hg_min(k8_M, k9_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - (k22_x*k22_x)) - ((k24_ud*k24_ud) + (k25_ud*k25_ud))) - (((k41_x_lam*k41_x_lam) + (k42_x_lam*k42_x_lam)) + (2*(k20_x*k20_x) + (2*(k21_x*k21_x) + 2*(k23_x*k23_x)))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 6: d v/dt, the mode's independent speed rates */
@@ -2717,6 +2717,24 @@ int dumbbell_sliding_both_rhs(const dumbbell_params *p, const double rot[9], con
 /* dumbbell_sliding_both_accel: Mode sliding_both: both wheels on the plane, frictionless (axle horizontal). dv/dt alone: Kane's equations M dv/dt = f solved by the unrolled LDL^T factorisation of rhs (the same operations as rhs's v_dot). (3.75)-(3.103); 405 operations after CSE. */
 int dumbbell_sliding_both_accel(const dumbbell_params *p, const double rot[9], const double v[6], const double force[3], const double moment[3], double v_dot[6])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t2 = (rot[7]*rot[7]);
+    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t4 = (rot[8]*rot[8]);
+    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = (1.0/12.0)*((p->m_D*(p->L*p->L) + (3*p->m_D*(p->r*p->r) + 3*p->m_w1*(p->L*p->L))) + (3*p->m_w1*(p->R*p->R) + (3*p->m_w2*(p->L*p->L) + 3*p->m_w2*(p->R*p->R))))/((rot[7]*rot[7]) + (rot[8]*rot[8]));
     const double k4_M = (1.0/2.0)*p->L*((p->m_w1*rot[1]*rot[8] + p->m_w2*rot[2]*rot[7]) - (p->m_w1*rot[2]*rot[7] + p->m_w2*rot[1]*rot[8]))/((rot[7]*rot[7]) + (rot[8]*rot[8]));
@@ -2739,24 +2757,6 @@ int dumbbell_sliding_both_accel(const dumbbell_params *p, const double rot[9], c
     const double k21_x = k18_y/k15_D - k16_L*k20_x;
     const double k22_x = k10_f/k1_M - k13_L*k21_x - k14_L*k20_x;
     const double k23_x = moment[0]/k0_M;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t2 = (rot[7]*rot[7]);
-    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t4 = (rot[8]*rot[8]);
-    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t1) - (t3 + t5)) - (((force[0]*force[0]) + (force[1]*force[1])) + ((force[2]*force[2]) + (moment[0]*moment[0])))) - ((((moment[1]*moment[1]) + (moment[2]*moment[2])) + ((v[0]*v[0]) + (v[1]*v[1]))) + (((v[2]*v[2]) + (v[3]*v[3])) + ((v[4]*v[4]) + (v[5]*v[5])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(k0_M, hg_min(k15_D, k17_D)), hg_min(k1_M, hg_min(k8_M, k9_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - (k20_x*k20_x)) - ((k21_x*k21_x) + ((k22_x*k22_x) + (k23_x*k23_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 6: d v/dt, the mode's independent speed rates */
@@ -2773,6 +2773,25 @@ int dumbbell_sliding_both_accel(const dumbbell_params *p, const double rot[9], c
 /* dumbbell_sliding_both_project: Mode sliding_both: impact or projection onto the mode's velocity space, v+ = (C^T M8 C)^-1 C^T M8 u- (perfectly plastic; sticking where the mode rolls); the kinetic energy never increases. For a u that satisfies the mode's constraints it returns the same speeds. impact law (see derivations/dumbbell.py); 372 operations after CSE. */
 int dumbbell_sliding_both_project(const dumbbell_params *p, const double rot[9], const double u[8], double v[6], double u_plus[8])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[7]*rot[7]);
+    const double t2 = (rot[8]*rot[8]);
+    const double t3 = t1 + t2;
+    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double j0_M8 = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double j1_M8 = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double j2_M8 = (1.0/2.0)*p->L*rot[2]*(p->m_w2 - p->m_w1);
@@ -2815,28 +2834,9 @@ int dumbbell_sliding_both_project(const dumbbell_params *p, const double rot[9],
     const double j42_x = j35_y/j30_D - j31_L*j41_x;
     const double j43_x = j34_y/j25_Mr - j28_L*j42_x - j29_L*j41_x;
     const double j44_x = j33_y/j0_M8;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[7]*rot[7]);
-    const double t2 = (rot[8]*rot[8]);
-    const double t3 = t1 + t2;
-    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
     const double t7 = (j43_x*j43_x);
     const double t8 = t7/(t3*t3);
     const double t9 = j43_x/t3;
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(j0_M8, hg_min(j18_M8, j19_M8)), hg_min(j25_Mr, hg_min(j30_D, j32_D))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - t7) - (2*(j39_x*j39_x) + 2*(j40_x*j40_x))) - ((2*(j41_x*j41_x) + 2*(j42_x*j42_x)) + (2*(j44_x*j44_x) + (t1*t8 + t2*t8))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v [rad/s, m/s], 6: independent speeds after */
@@ -2866,6 +2866,11 @@ int dumbbell_sliding_both_constraints(const dumbbell_params *p, const double rot
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
+    if (!(9.9999999999999995e+59 - t0 - (p->z_s*p->z_s) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!((((9.9999999999999995e+59 - t3) - ((pos[0]*pos[0]) + ((pos[1]*pos[1]) + (pos[2]*pos[2])))) - (((rot[0]*rot[0]) + (rot[1]*rot[1])) + ((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))))) - ((((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((u[0]*u[0]) + ((u[1]*u[1]) + (u[2]*u[2])))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t4 = (1.0/2.0)*p->L;
     const double t5 = rot[6]*t4;
     const double t6 = sqrt(t3);
@@ -2879,11 +2884,6 @@ int dumbbell_sliding_both_constraints(const dumbbell_params *p, const double rot
     const double t14 = t13 + rot[7]*t10;
     const double t15 = t8 - t11;
     const double t16 = -t13 + p->R*rot[6]*rot[7]*t9;
-    if (!(9.9999999999999995e+59 - t0 - (p->z_s*p->z_s) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!((((9.9999999999999995e+59 - t3) - ((pos[0]*pos[0]) + ((pos[1]*pos[1]) + (pos[2]*pos[2])))) - (((rot[0]*rot[0]) + (rot[1]*rot[1])) + ((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))))) - ((((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((u[0]*u[0]) + ((u[1]*u[1]) + (u[2]*u[2])))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* gap [m], 2: heights of the touching wheels' lowest points above the plane */
     gap[0] = (pos[2] + t5) - (p->z_s + t7);
     gap[1] = (pos[2] - p->z_s) - (t5 + t7);
@@ -2922,6 +2922,18 @@ int dumbbell_rolling_w1_mass_matrix(const dumbbell_params *p, const double rot[9
     const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
     const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
     const double t7 = rot[7]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((9.9999999999999995e+59 - t3) - (t4 + (t5 + t6)) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[1]*rot[2] + rot[4]*rot[5])*(t7 + rot[1]*rot[2] + rot[4]*rot[5]))) + (2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])) + 2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t8 = p->m_D*(p->r*p->r);
     const double t9 = (p->R*p->R);
     const double t10 = (1.0/t3);
@@ -2938,18 +2950,6 @@ int dumbbell_rolling_w1_mass_matrix(const dumbbell_params *p, const double rot[9
     const double t21 = t1*t10;
     const double t22 = t21*t9;
     const double t23 = rot[8]*t19;
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((9.9999999999999995e+59 - t3) - (t4 + (t5 + t6)) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[1]*rot[2] + rot[4]*rot[5])*(t7 + rot[1]*rot[2] + rot[4]*rot[5]))) + (2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])) + 2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* M [kg, kg m, kg m^2], 5x5: 5x5 symmetric positive definite */
     M[0] = (1.0/2.0)*t8;
     M[1] = 0;
@@ -2997,6 +2997,18 @@ int dumbbell_rolling_w1_forcing(const dumbbell_params *p, const double rot[9], c
     const double t11 = rot[7]*rot[8];
     const double t12 = rot[3]*rot[7];
     const double t13 = rot[0]*rot[7];
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t1) - (t2 + t5)) - ((t6 + t7) + (t8 + (force[0]*force[0])))) - ((((force[1]*force[1]) + (force[2]*force[2])) + ((moment[0]*moment[0]) + (moment[1]*moment[1]))) + (((moment[2]*moment[2]) + (v[0]*v[0])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t6)*(-1 + t6)) + ((-1 + t3 + t7)*(-1 + t3 + t7)))) - ((((-1 + t4 + t8)*(-1 + t4 + t8)) + 2*((t10 + rot[0]*rot[2] + rot[3]*rot[5])*(t10 + rot[0]*rot[2] + rot[3]*rot[5]))) + (2*((t11 + rot[1]*rot[2] + rot[4]*rot[5])*(t11 + rot[1]*rot[2] + rot[4]*rot[5])) + 2*((t9 + rot[0]*rot[1] + rot[3]*rot[4])*(t9 + rot[0]*rot[1] + rot[3]*rot[4])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[2]*t12 + (rot[0]*rot[4]*rot[8] - rot[5]*t13)) + (rot[1]*rot[5]*rot[6] - (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t3 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t14 = p->g*rot[8];
     const double t15 = p->L*p->m_w2;
     const double t16 = (1.0/2.0)*p->L;
@@ -3086,18 +3098,6 @@ int dumbbell_rolling_w1_forcing(const dumbbell_params *p, const double rot[9], c
     const double t100 = t94*v[0];
     const double t101 = 2*p->R*t11*t2*t28;
     const double t102 = p->R*t70;
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t1) - (t2 + t5)) - ((t6 + t7) + (t8 + (force[0]*force[0])))) - ((((force[1]*force[1]) + (force[2]*force[2])) + ((moment[0]*moment[0]) + (moment[1]*moment[1]))) + (((moment[2]*moment[2]) + (v[0]*v[0])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t6)*(-1 + t6)) + ((-1 + t3 + t7)*(-1 + t3 + t7)))) - ((((-1 + t4 + t8)*(-1 + t4 + t8)) + 2*((t10 + rot[0]*rot[2] + rot[3]*rot[5])*(t10 + rot[0]*rot[2] + rot[3]*rot[5]))) + (2*((t11 + rot[1]*rot[2] + rot[4]*rot[5])*(t11 + rot[1]*rot[2] + rot[4]*rot[5])) + 2*((t9 + rot[0]*rot[1] + rot[3]*rot[4])*(t9 + rot[0]*rot[1] + rot[3]*rot[4])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[2]*t12 + (rot[0]*rot[4]*rot[8] - rot[5]*t13)) + (rot[1]*rot[5]*rot[6] - (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t3 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* f [N, N m], 5: 5 */
     f[0] = moment[0];
     f[1] = ((((moment[1] - (p->m_D*t32 + p->m_w1*t32)) - ((p->m_w1*t54 + p->m_w2*t32) + (p->m_w2*t54 + rot[7]*t34))) - ((rot[7]*t38 + (t14*t15 + t14*t17)) + ((t20*t22 + t20*t51) + (t23*t24 + t23*t51)))) - (((t25*t27 + (t25*t51 + t33*t62)) + ((t35*t36 + t36*t37) + (t40*t43 + t44*t45))) + ((t45*t46 + (t48*t49 + t49*t50)) + ((t52*t53 + t53*t55) + (t59*t62 + t62*t63))))) + (((((1.0/2.0)*force[0]*p->L*rot[2] + ((1.0/2.0)*force[1]*p->L*rot[5] + (1.0/2.0)*force[2]*p->L*rot[8])) + ((p->m_w2*t18*v[0]*v[2] - t69*t72*t73) + ((1.0/3.0)*p->m_D*t18*v[0]*v[2] - t66*t67*t68*t69))) + (((1.0/4.0)*p->m_w1*t19*v[0]*v[2] + ((1.0/4.0)*p->m_w2*t19*v[0]*v[2] + force[0]*p->R*rot[0]*rot[8]*t29)) + ((force[1]*p->R*rot[3]*rot[8]*t29 + force[2]*p->R*rot[6]*rot[8]*t29) + (p->m_D*rot[6]*t1*t19*t56*t58 + p->m_D*t19*t4*t41*v[0]*v[2])))) + (((p->m_w1*rot[6]*t1*t19*t56*t58 + (p->m_w1*t19*t4*t41*v[0]*v[2] + p->m_w2*rot[6]*t1*t19*t56*t58)) + ((p->m_w2*t19*t4*t41*v[0]*v[2] + p->L*p->R*p->m_w2*rot[6]*t29*v[2]*v[3]) + (p->m_D*rot[6]*rot[8]*t19*t2*t3*t58 + p->m_D*rot[7]*rot[8]*t19*t41*v[0]*v[1]))) + ((p->m_w1*rot[6]*rot[8]*t19*t2*t3*t58 + (p->m_w1*rot[7]*rot[8]*t19*t41*v[0]*v[1] + p->m_w2*rot[6]*rot[8]*t19*t2*t3*t58)) + ((p->m_w2*rot[7]*rot[8]*t19*t41*v[0]*v[1] + (1.0/2.0)*p->L*p->R*p->m_D*rot[6]*t29*v[2]*v[3]) + (p->L*p->R*p->m_D*rot[6]*rot[7]*rot[8]*t71*v[1]*v[3] + p->L*p->R*p->m_w2*rot[6]*rot[7]*rot[8]*t66*v[1]*v[3])))));
@@ -3115,16 +3115,16 @@ int dumbbell_rolling_w1_speeds(const dumbbell_params *p, const double rot[9], co
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
-    const double t4 = (1.0/2.0)*p->L*v[2];
-    const double t5 = (1.0/sqrt(t3));
-    const double t6 = p->R*t5;
-    const double t7 = rot[7]*v[2];
-    const double t8 = rot[8]*t6*v[3];
     if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
     if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
     if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
     if (!(((9.9999999999999995e+59 - (t3 + (rot[0]*rot[0]))) - (((rot[1]*rot[1]) + (rot[2]*rot[2])) + ((rot[3]*rot[3]) + (rot[4]*rot[4])))) - (((rot[5]*rot[5]) + ((rot[6]*rot[6]) + (v[0]*v[0]))) + (((v[1]*v[1]) + (v[2]*v[2])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
+    const double t4 = (1.0/2.0)*p->L*v[2];
+    const double t5 = (1.0/sqrt(t3));
+    const double t6 = p->R*t5;
+    const double t7 = rot[7]*v[2];
+    const double t8 = rot[8]*t6*v[3];
     /* u [rad/s, m/s], 8: 8 */
     u[0] = v[0];
     u[1] = v[1];
@@ -3141,6 +3141,24 @@ int dumbbell_rolling_w1_speeds(const dumbbell_params *p, const double rot[9], co
 /* dumbbell_rolling_w1_rhs: Mode rolling_w1: wheel W1 rolls on the plane without slip. Kane's equations M dv/dt = f solved by an unrolled LDL^T factorisation; the eight speed rates; the contact forces from M8 du/dt - f8 = A^T lam. (3.104)-(3.105); 3457 operations after CSE. */
 int dumbbell_rolling_w1_rhs(const dumbbell_params *p, const double rot[9], const double v[5], const double force[3], const double moment[3], double v_dot[5], double u_dot[8], double contact_force[6])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t2 = (rot[7]*rot[7]);
+    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t4 = (rot[8]*rot[8]);
+    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t1 + t3)) - ((t5 + (force[0]*force[0])) + ((force[1]*force[1]) + (force[2]*force[2])))) - ((((moment[0]*moment[0]) + (moment[1]*moment[1])) + ((moment[2]*moment[2]) + (v[0]*v[0]))) + (((v[1]*v[1]) + (v[2]*v[2])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = ((p->m_w2*(p->L*p->L) + (1.0/3.0)*p->m_D*(p->L*p->L)) + ((1.0/4.0)*p->m_D*(p->r*p->r) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + (((1.0/4.0)*p->m_w2*(p->R*p->R) + p->m_D*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) + (p->m_w1*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))));
     const double k4_M = -rot[7]*rot[8]*(p->R*p->R)*(p->m_D + p->m_w1 + p->m_w2)/((rot[7]*rot[7]) + (rot[8]*rot[8]));
@@ -3192,24 +3210,6 @@ int dumbbell_rolling_w1_rhs(const dumbbell_params *p, const double rot[9], const
     const double k52_x_lam = k51_y_lam/k48_D_lam;
     const double k53_x_lam = k50_y_lam/k46_D_lam - k47_L_lam*k52_x_lam;
     const double k54_x_lam = k49_y_lam/k43_D_lam - k44_L_lam*k53_x_lam - k45_L_lam*k52_x_lam;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t2 = (rot[7]*rot[7]);
-    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t4 = (rot[8]*rot[8]);
-    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t1 + t3)) - ((t5 + (force[0]*force[0])) + ((force[1]*force[1]) + (force[2]*force[2])))) - ((((moment[0]*moment[0]) + (moment[1]*moment[1])) + ((moment[2]*moment[2]) + (v[0]*v[0]))) + (((v[1]*v[1]) + (v[2]*v[2])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(k0_M, k10_M), hg_min(k16_D, hg_min(k18_D, k1_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - (k25_ud*k25_ud)) - ((k26_ud*k26_ud) + ((k27_ud*k27_ud) + (k52_x_lam*k52_x_lam)))) - (((k53_x_lam*k53_x_lam) + ((k54_x_lam*k54_x_lam) + 2*(k21_x*k21_x))) + (2*(k22_x*k22_x) + (2*(k23_x*k23_x) + 2*(k24_x*k24_x)))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 5: d v/dt, the mode's independent speed rates */
@@ -3241,6 +3241,24 @@ int dumbbell_rolling_w1_rhs(const dumbbell_params *p, const double rot[9], const
 /* dumbbell_rolling_w1_accel: Mode rolling_w1: wheel W1 rolls on the plane without slip. dv/dt alone: Kane's equations M dv/dt = f solved by the unrolled LDL^T factorisation of rhs (the same operations as rhs's v_dot). (3.104)-(3.105); 1880 operations after CSE. */
 int dumbbell_rolling_w1_accel(const dumbbell_params *p, const double rot[9], const double v[5], const double force[3], const double moment[3], double v_dot[5])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t2 = (rot[7]*rot[7]);
+    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t4 = (rot[8]*rot[8]);
+    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t1 + t3)) - ((t5 + (force[0]*force[0])) + ((force[1]*force[1]) + (force[2]*force[2])))) - ((((moment[0]*moment[0]) + (moment[1]*moment[1])) + ((moment[2]*moment[2]) + (v[0]*v[0]))) + (((v[1]*v[1]) + (v[2]*v[2])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = ((p->m_w2*(p->L*p->L) + (1.0/3.0)*p->m_D*(p->L*p->L)) + ((1.0/4.0)*p->m_D*(p->r*p->r) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + (((1.0/4.0)*p->m_w2*(p->R*p->R) + p->m_D*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) + (p->m_w1*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))));
     const double k4_M = -rot[7]*rot[8]*(p->R*p->R)*(p->m_D + p->m_w1 + p->m_w2)/((rot[7]*rot[7]) + (rot[8]*rot[8]));
@@ -3263,24 +3281,6 @@ int dumbbell_rolling_w1_accel(const dumbbell_params *p, const double rot[9], con
     const double k22_x = k19_y/k16_D - k17_L*k21_x;
     const double k23_x = k11_f/k1_M - k14_L*k22_x - k15_L*k21_x;
     const double k24_x = moment[0]/k0_M;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t2 = (rot[7]*rot[7]);
-    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t4 = (rot[8]*rot[8]);
-    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t1 + t3)) - ((t5 + (force[0]*force[0])) + ((force[1]*force[1]) + (force[2]*force[2])))) - ((((moment[0]*moment[0]) + (moment[1]*moment[1])) + ((moment[2]*moment[2]) + (v[0]*v[0]))) + (((v[1]*v[1]) + (v[2]*v[2])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(k0_M, k10_M), hg_min(k16_D, hg_min(k18_D, k1_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - (k21_x*k21_x)) - ((k22_x*k22_x) + ((k23_x*k23_x) + (k24_x*k24_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 5: d v/dt, the mode's independent speed rates */
@@ -3296,6 +3296,28 @@ int dumbbell_rolling_w1_accel(const dumbbell_params *p, const double rot[9], con
 /* dumbbell_rolling_w1_project: Mode rolling_w1: impact or projection onto the mode's velocity space, v+ = (C^T M8 C)^-1 C^T M8 u- (perfectly plastic; sticking where the mode rolls); the kinetic energy never increases. For a u that satisfies the mode's constraints it returns the same speeds. impact law (see derivations/dumbbell.py); 955 operations after CSE. */
 int dumbbell_rolling_w1_project(const dumbbell_params *p, const double rot[9], const double u[8], double v[5], double u_plus[8])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[7]*rot[7]);
+    const double t2 = (rot[8]*rot[8]);
+    const double t3 = t1 + t2;
+    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    const double t7 = rot[6]*rot[7];
+    const double t8 = rot[0]*rot[7];
+    const double t9 = rot[1]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[0]*rot[1] + rot[3]*rot[4])*(t7 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!(((rot[0]*rot[4]*rot[8] - rot[5]*t8) - rot[3]*t9) + (rot[1]*rot[5]*rot[6] + (rot[2]*rot[3]*rot[7] - rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double j0_M8 = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double j1_M8 = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double j2_M8 = (1.0/2.0)*p->L*rot[2]*(p->m_w2 - p->m_w1);
@@ -3351,16 +3373,6 @@ int dumbbell_rolling_w1_project(const dumbbell_params *p, const double rot[9], c
     const double j55_x = j50_y/j45_D - j46_L*j54_x;
     const double j56_x = j49_y/j34_Mr - j43_L*j55_x - j44_L*j54_x;
     const double j57_x = j48_y/j0_M8;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[7]*rot[7]);
-    const double t2 = (rot[8]*rot[8]);
-    const double t3 = t1 + t2;
-    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    const double t7 = rot[6]*rot[7];
-    const double t8 = rot[0]*rot[7];
-    const double t9 = rot[1]*rot[8];
     const double t10 = (1.0/2.0)*j55_x*p->L;
     const double t11 = (1.0/sqrt(t3));
     const double t12 = p->R*t11;
@@ -3369,18 +3381,6 @@ int dumbbell_rolling_w1_project(const dumbbell_params *p, const double rot[9], c
     const double t15 = j54_x*t12;
     const double t16 = ((1.0/2.0)*j56_x*p->L*rot[2] + (j54_x*p->R*rot[2]*rot[7]*t11 + j56_x*p->R*rot[0]*rot[8]*t11)) - (rot[1]*t10 + (t13*t8 + t15*t9));
     const double t17 = (((1.0/2.0)*j56_x*p->L*rot[5] - rot[3]*rot[7]*t13) - rot[4]*t10) + ((j54_x*p->R*rot[5]*rot[7]*t11 + j56_x*p->R*rot[3]*rot[8]*t11) - rot[4]*rot[8]*t15);
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[0]*rot[1] + rot[3]*rot[4])*(t7 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!(((rot[0]*rot[4]*rot[8] - rot[5]*t8) - rot[3]*t9) + (rot[1]*rot[5]*rot[6] + (rot[2]*rot[3]*rot[7] - rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(j0_M8, j19_M8), hg_min(j34_Mr, hg_min(j45_D, j47_D))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - (t14*t14)) - ((t16*t16) + (t17*t17))) - ((2*(j53_x*j53_x) + 2*(j54_x*j54_x)) + (2*(j55_x*j55_x) + (2*(j56_x*j56_x) + 2*(j57_x*j57_x)))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v [rad/s, m/s], 5: independent speeds after */
@@ -3409,6 +3409,11 @@ int dumbbell_rolling_w1_constraints(const dumbbell_params *p, const double rot[9
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
+    if (!(9.9999999999999995e+59 - t0 - (p->z_s*p->z_s) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!((((9.9999999999999995e+59 - t3) - ((pos[0]*pos[0]) + ((pos[1]*pos[1]) + (pos[2]*pos[2])))) - (((rot[0]*rot[0]) + (rot[1]*rot[1])) + ((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))))) - ((((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((u[0]*u[0]) + ((u[1]*u[1]) + (u[2]*u[2])))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t4 = (1.0/2.0)*p->L;
     const double t5 = sqrt(t3);
     const double t6 = p->R/t5;
@@ -3423,11 +3428,6 @@ int dumbbell_rolling_w1_constraints(const dumbbell_params *p, const double rot[9
     const double t15 = rot[4]*t10 - rot[5]*t11;
     const double t16 = -rot[6]*t10 - rot[8]*t4;
     const double t17 = rot[6]*t11 + rot[7]*t4;
-    if (!(9.9999999999999995e+59 - t0 - (p->z_s*p->z_s) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!((((9.9999999999999995e+59 - t3) - ((pos[0]*pos[0]) + ((pos[1]*pos[1]) + (pos[2]*pos[2])))) - (((rot[0]*rot[0]) + (rot[1]*rot[1])) + ((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))))) - ((((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((u[0]*u[0]) + ((u[1]*u[1]) + (u[2]*u[2])))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* gap [m], 1: heights of the touching wheels' lowest points above the plane */
     gap[0] = (pos[2] - p->z_s) + (rot[6]*t4 - p->R*t5);
     /* A [1, m], 3x8: 3x8: rows are the partial velocities of the contact points along the contact-force directions */
@@ -3474,6 +3474,18 @@ int dumbbell_rolling_w2_mass_matrix(const dumbbell_params *p, const double rot[9
     const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
     const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
     const double t7 = rot[7]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((9.9999999999999995e+59 - t3) - (t4 + (t5 + t6)) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[1]*rot[2] + rot[4]*rot[5])*(t7 + rot[1]*rot[2] + rot[4]*rot[5]))) + (2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])) + 2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t8 = p->m_D*(p->r*p->r);
     const double t9 = (p->R*p->R);
     const double t10 = (1.0/t3);
@@ -3490,18 +3502,6 @@ int dumbbell_rolling_w2_mass_matrix(const dumbbell_params *p, const double rot[9
     const double t21 = t1*t10;
     const double t22 = t21*t9;
     const double t23 = -rot[8]*t19;
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((9.9999999999999995e+59 - t3) - (t4 + (t5 + t6)) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[1]*rot[2] + rot[4]*rot[5])*(t7 + rot[1]*rot[2] + rot[4]*rot[5]))) + (2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])) + 2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* M [kg, kg m, kg m^2], 5x5: 5x5 symmetric positive definite */
     M[0] = (1.0/2.0)*t8;
     M[1] = 0;
@@ -3549,6 +3549,18 @@ int dumbbell_rolling_w2_forcing(const dumbbell_params *p, const double rot[9], c
     const double t11 = rot[7]*rot[8];
     const double t12 = rot[3]*rot[7];
     const double t13 = rot[0]*rot[7];
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!((((9.9999999999999995e+59 - t1) - (t2 + t5)) - ((t6 + t7) + (t8 + (force[0]*force[0])))) - ((((force[1]*force[1]) + (force[2]*force[2])) + ((moment[0]*moment[0]) + (moment[1]*moment[1]))) + (((moment[2]*moment[2]) + (v[0]*v[0])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t6)*(-1 + t6)) + ((-1 + t3 + t7)*(-1 + t3 + t7)))) - ((((-1 + t4 + t8)*(-1 + t4 + t8)) + 2*((t10 + rot[0]*rot[2] + rot[3]*rot[5])*(t10 + rot[0]*rot[2] + rot[3]*rot[5]))) + (2*((t11 + rot[1]*rot[2] + rot[4]*rot[5])*(t11 + rot[1]*rot[2] + rot[4]*rot[5])) + 2*((t9 + rot[0]*rot[1] + rot[3]*rot[4])*(t9 + rot[0]*rot[1] + rot[3]*rot[4])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[2]*t12 + (rot[0]*rot[4]*rot[8] - rot[5]*t13)) + (rot[1]*rot[5]*rot[6] - (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t3 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t14 = (1.0/2.0)*p->L;
     const double t15 = force[1]*t14;
     const double t16 = force[2]*t14;
@@ -3637,18 +3649,6 @@ int dumbbell_rolling_w2_forcing(const dumbbell_params *p, const double rot[9], c
     const double t99 = rot[7]*t4;
     const double t100 = 2*p->R*t11*t2*t27;
     const double t101 = t63*t71;
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!((((9.9999999999999995e+59 - t1) - (t2 + t5)) - ((t6 + t7) + (t8 + (force[0]*force[0])))) - ((((force[1]*force[1]) + (force[2]*force[2])) + ((moment[0]*moment[0]) + (moment[1]*moment[1]))) + (((moment[2]*moment[2]) + (v[0]*v[0])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t6)*(-1 + t6)) + ((-1 + t3 + t7)*(-1 + t3 + t7)))) - ((((-1 + t4 + t8)*(-1 + t4 + t8)) + 2*((t10 + rot[0]*rot[2] + rot[3]*rot[5])*(t10 + rot[0]*rot[2] + rot[3]*rot[5]))) + (2*((t11 + rot[1]*rot[2] + rot[4]*rot[5])*(t11 + rot[1]*rot[2] + rot[4]*rot[5])) + 2*((t9 + rot[0]*rot[1] + rot[3]*rot[4])*(t9 + rot[0]*rot[1] + rot[3]*rot[4])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[2]*t12 + (rot[0]*rot[4]*rot[8] - rot[5]*t13)) + (rot[1]*rot[5]*rot[6] - (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t3 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* f [N, N m], 5: 5 */
     f[0] = moment[0];
     f[1] = ((((moment[1] - (p->m_D*t31 + p->m_w1*t31)) - ((p->m_w1*t53 + p->m_w2*t31) + (p->m_w2*t53 + rot[5]*t15))) - ((rot[8]*t16 + (t19*t21 + t19*t50)) + ((t19*t62 + t22*t23) + (t22*t50 + t22*t62)))) - (((t24*t26 + (t24*t50 + t35*v[2])) + ((t39*t42 + t43*t44) + (t44*t45 + t47*t48))) + ((t48*t49 + (t51*t52 + t52*t54)) + ((t58*t61 + t68*t70) + (t69*t74 + force[0]*rot[2]*t14))))) + (((((p->L*p->g*p->m_w1*rot[8] + p->m_w1*t17*v[0]*v[2]) - t34*t37*v[2]) + (((1.0/2.0)*p->L*p->g*p->m_D*rot[8] + (1.0/3.0)*p->m_D*t17*v[0]*v[2]) + ((1.0/4.0)*p->m_w1*t18*v[0]*v[2] + (1.0/4.0)*p->m_w2*t18*v[0]*v[2]))) + ((force[0]*p->R*rot[0]*rot[8]*t28 + (force[1]*p->R*rot[3]*rot[8]*t28 + force[2]*p->R*rot[6]*rot[8]*t28)) + ((p->L*p->R*p->m_w1*rot[8]*t2*t28 + p->m_D*rot[6]*t1*t18*t55*t57) + (p->m_D*t18*t4*t40*v[0]*v[2] + p->m_w1*rot[6]*t1*t18*t55*t57)))) + (((p->m_w1*t18*t4*t40*v[0]*v[2] + (p->m_w2*rot[6]*t1*t18*t55*t57 + p->m_w2*t18*t4*t40*v[0]*v[2])) + (((1.0/2.0)*p->L*p->R*p->m_D*rot[8]*t2*t28 + p->L*p->R*p->m_w1*rot[7]*t28*v[1]*v[2]) + (p->m_D*rot[6]*rot[8]*t18*t2*t3*t57 + p->m_D*rot[7]*rot[8]*t18*t40*v[0]*v[1]))) + ((p->m_w1*rot[6]*rot[8]*t18*t2*t3*t57 + (p->m_w1*rot[7]*rot[8]*t18*t40*v[0]*v[1] + p->m_w2*rot[6]*rot[8]*t18*t2*t3*t57)) + ((p->m_w2*rot[7]*rot[8]*t18*t40*v[0]*v[1] + (1.0/2.0)*p->L*p->R*p->m_D*rot[7]*t28*v[1]*v[2]) + (p->L*p->R*p->m_D*rot[6]*t3*t72*v[2]*v[4] + p->L*p->R*p->m_w1*rot[6]*t3*t66*v[2]*v[4])))));
@@ -3666,6 +3666,11 @@ int dumbbell_rolling_w2_speeds(const dumbbell_params *p, const double rot[9], co
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(((9.9999999999999995e+59 - (t3 + (rot[0]*rot[0]))) - (((rot[1]*rot[1]) + (rot[2]*rot[2])) + ((rot[3]*rot[3]) + (rot[4]*rot[4])))) - (((rot[5]*rot[5]) + ((rot[6]*rot[6]) + (v[0]*v[0]))) + (((v[1]*v[1]) + (v[2]*v[2])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t4 = (1.0/2.0)*p->L;
     const double t5 = t4*v[2];
     const double t6 = t4*v[1];
@@ -3678,11 +3683,6 @@ int dumbbell_rolling_w2_speeds(const dumbbell_params *p, const double rot[9], co
     const double t13 = rot[8]*t10;
     const double t14 = rot[3]*t7;
     const double t15 = rot[6]*t7;
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(((9.9999999999999995e+59 - (t3 + (rot[0]*rot[0]))) - (((rot[1]*rot[1]) + (rot[2]*rot[2])) + ((rot[3]*rot[3]) + (rot[4]*rot[4])))) - (((rot[5]*rot[5]) + ((rot[6]*rot[6]) + (v[0]*v[0]))) + (((v[1]*v[1]) + (v[2]*v[2])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* u [rad/s, m/s], 8: 8 */
     u[0] = v[0];
     u[1] = v[1];
@@ -3699,6 +3699,24 @@ int dumbbell_rolling_w2_speeds(const dumbbell_params *p, const double rot[9], co
 /* dumbbell_rolling_w2_rhs: Mode rolling_w2: wheel W2 rolls on the plane without slip. Kane's equations M dv/dt = f solved by an unrolled LDL^T factorisation; the eight speed rates; the contact forces from M8 du/dt - f8 = A^T lam. (3.106)-(3.107); 3456 operations after CSE. */
 int dumbbell_rolling_w2_rhs(const dumbbell_params *p, const double rot[9], const double v[5], const double force[3], const double moment[3], double v_dot[5], double u_dot[8], double contact_force[6])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t2 = (rot[7]*rot[7]);
+    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t4 = (rot[8]*rot[8]);
+    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t1 + t3)) - ((t5 + (force[0]*force[0])) + ((force[1]*force[1]) + (force[2]*force[2])))) - ((((moment[0]*moment[0]) + (moment[1]*moment[1])) + ((moment[2]*moment[2]) + (v[0]*v[0]))) + (((v[1]*v[1]) + (v[2]*v[2])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = ((p->m_w1*(p->L*p->L) + (1.0/3.0)*p->m_D*(p->L*p->L)) + ((1.0/4.0)*p->m_D*(p->r*p->r) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + (((1.0/4.0)*p->m_w2*(p->R*p->R) + p->m_D*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) + (p->m_w1*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))));
     const double k4_M = -rot[7]*rot[8]*(p->R*p->R)*(p->m_D + p->m_w1 + p->m_w2)/((rot[7]*rot[7]) + (rot[8]*rot[8]));
@@ -3750,24 +3768,6 @@ int dumbbell_rolling_w2_rhs(const dumbbell_params *p, const double rot[9], const
     const double k52_x_lam = k51_y_lam/k48_D_lam;
     const double k53_x_lam = k50_y_lam/k46_D_lam - k47_L_lam*k52_x_lam;
     const double k54_x_lam = k49_y_lam/k43_D_lam - k44_L_lam*k53_x_lam - k45_L_lam*k52_x_lam;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t2 = (rot[7]*rot[7]);
-    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t4 = (rot[8]*rot[8]);
-    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t1 + t3)) - ((t5 + (force[0]*force[0])) + ((force[1]*force[1]) + (force[2]*force[2])))) - ((((moment[0]*moment[0]) + (moment[1]*moment[1])) + ((moment[2]*moment[2]) + (v[0]*v[0]))) + (((v[1]*v[1]) + (v[2]*v[2])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(k0_M, k16_D), hg_min(k18_D, hg_min(k1_M, k7_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - (k25_ud*k25_ud)) - ((k26_ud*k26_ud) + ((k27_ud*k27_ud) + (k52_x_lam*k52_x_lam)))) - (((k53_x_lam*k53_x_lam) + ((k54_x_lam*k54_x_lam) + 2*(k21_x*k21_x))) + (2*(k22_x*k22_x) + (2*(k23_x*k23_x) + 2*(k24_x*k24_x)))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 5: d v/dt, the mode's independent speed rates */
@@ -3799,6 +3799,24 @@ int dumbbell_rolling_w2_rhs(const dumbbell_params *p, const double rot[9], const
 /* dumbbell_rolling_w2_accel: Mode rolling_w2: wheel W2 rolls on the plane without slip. dv/dt alone: Kane's equations M dv/dt = f solved by the unrolled LDL^T factorisation of rhs (the same operations as rhs's v_dot). (3.106)-(3.107); 1882 operations after CSE. */
 int dumbbell_rolling_w2_accel(const dumbbell_params *p, const double rot[9], const double v[5], const double force[3], const double moment[3], double v_dot[5])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t2 = (rot[7]*rot[7]);
+    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t4 = (rot[8]*rot[8]);
+    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t1 + t3)) - ((t5 + (force[0]*force[0])) + ((force[1]*force[1]) + (force[2]*force[2])))) - ((((moment[0]*moment[0]) + (moment[1]*moment[1])) + ((moment[2]*moment[2]) + (v[0]*v[0]))) + (((v[1]*v[1]) + (v[2]*v[2])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = ((p->m_w1*(p->L*p->L) + (1.0/3.0)*p->m_D*(p->L*p->L)) + ((1.0/4.0)*p->m_D*(p->r*p->r) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + (((1.0/4.0)*p->m_w2*(p->R*p->R) + p->m_D*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))) + (p->m_w1*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8])) + p->m_w2*(p->R*p->R)*(rot[8]*rot[8])/((rot[7]*rot[7]) + (rot[8]*rot[8]))));
     const double k4_M = -rot[7]*rot[8]*(p->R*p->R)*(p->m_D + p->m_w1 + p->m_w2)/((rot[7]*rot[7]) + (rot[8]*rot[8]));
@@ -3821,24 +3839,6 @@ int dumbbell_rolling_w2_accel(const dumbbell_params *p, const double rot[9], con
     const double k22_x = k19_y/k16_D - k17_L*k21_x;
     const double k23_x = k11_f/k1_M - k14_L*k22_x - k15_L*k21_x;
     const double k24_x = moment[0]/k0_M;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t2 = (rot[7]*rot[7]);
-    const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t4 = (rot[8]*rot[8]);
-    const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t1 + t3)) - ((t5 + (force[0]*force[0])) + ((force[1]*force[1]) + (force[2]*force[2])))) - ((((moment[0]*moment[0]) + (moment[1]*moment[1])) + ((moment[2]*moment[2]) + (v[0]*v[0]))) + (((v[1]*v[1]) + (v[2]*v[2])) + ((v[3]*v[3]) + (v[4]*v[4])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(k0_M, k16_D), hg_min(k18_D, hg_min(k1_M, k7_M))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - (k21_x*k21_x)) - ((k22_x*k22_x) + ((k23_x*k23_x) + (k24_x*k24_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 5: d v/dt, the mode's independent speed rates */
@@ -3854,6 +3854,29 @@ int dumbbell_rolling_w2_accel(const dumbbell_params *p, const double rot[9], con
 /* dumbbell_rolling_w2_project: Mode rolling_w2: impact or projection onto the mode's velocity space, v+ = (C^T M8 C)^-1 C^T M8 u- (perfectly plastic; sticking where the mode rolls); the kinetic energy never increases. For a u that satisfies the mode's constraints it returns the same speeds. impact law (see derivations/dumbbell.py); 951 operations after CSE. */
 int dumbbell_rolling_w2_project(const dumbbell_params *p, const double rot[9], const double u[8], double v[5], double u_plus[8])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[7]*rot[7]);
+    const double t2 = (rot[8]*rot[8]);
+    const double t3 = t1 + t2;
+    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    const double t7 = rot[6]*rot[7];
+    const double t8 = rot[6]*rot[8];
+    const double t9 = rot[0]*rot[7];
+    const double t10 = rot[1]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[0]*rot[1] + rot[3]*rot[4])*(t7 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t8 + rot[0]*rot[2] + rot[3]*rot[5])*(t8 + rot[0]*rot[2] + rot[3]*rot[5])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!(((rot[0]*rot[4]*rot[8] - rot[5]*t9) - rot[3]*t10) + (rot[1]*rot[5]*rot[6] + (rot[2]*rot[3]*rot[7] - rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double j0_M8 = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double j1_M8 = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double j2_M8 = (1.0/2.0)*p->L*rot[2]*(p->m_w2 - p->m_w1);
@@ -3909,17 +3932,6 @@ int dumbbell_rolling_w2_project(const dumbbell_params *p, const double rot[9], c
     const double j55_x = j50_y/j45_D - j46_L*j53_x;
     const double j56_x = j49_y/j34_Mr - j43_L*j55_x - j44_L*j53_x;
     const double j57_x = j48_y/j0_M8;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[7]*rot[7]);
-    const double t2 = (rot[8]*rot[8]);
-    const double t3 = t1 + t2;
-    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    const double t7 = rot[6]*rot[7];
-    const double t8 = rot[6]*rot[8];
-    const double t9 = rot[0]*rot[7];
-    const double t10 = rot[1]*rot[8];
     const double t11 = (1.0/2.0)*p->L;
     const double t12 = j55_x*rot[7];
     const double t13 = j56_x*t11;
@@ -3930,18 +3942,6 @@ int dumbbell_rolling_w2_project(const dumbbell_params *p, const double rot[9], c
     const double t18 = j53_x*t15;
     const double t19 = ((1.0/2.0)*j55_x*p->L*rot[1] + (j53_x*p->R*rot[2]*rot[7]*t14 + j56_x*p->R*rot[0]*rot[8]*t14)) - (rot[2]*t13 + (t10*t18 + t16*t9));
     const double t20 = (((1.0/2.0)*j55_x*p->L*rot[4] - rot[3]*t12*t15) - rot[5]*t13) + ((j53_x*p->R*rot[5]*rot[7]*t14 + j56_x*p->R*rot[3]*rot[8]*t14) - rot[4]*rot[8]*t18);
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((t7 + rot[0]*rot[1] + rot[3]*rot[4])*(t7 + rot[0]*rot[1] + rot[3]*rot[4]))) + (2*((t8 + rot[0]*rot[2] + rot[3]*rot[5])*(t8 + rot[0]*rot[2] + rot[3]*rot[5])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!(((rot[0]*rot[4]*rot[8] - rot[5]*t9) - rot[3]*t10) + (rot[1]*rot[5]*rot[6] + (rot[2]*rot[3]*rot[7] - rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(hg_min(j0_M8, j18_M8), hg_min(j34_Mr, hg_min(j45_D, j47_D))) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - (t17*t17)) - ((t19*t19) + (t20*t20))) - ((2*(j53_x*j53_x) + 2*(j54_x*j54_x)) + (2*(j55_x*j55_x) + (2*(j56_x*j56_x) + 2*(j57_x*j57_x)))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v [rad/s, m/s], 5: independent speeds after */
@@ -3970,6 +3970,11 @@ int dumbbell_rolling_w2_constraints(const dumbbell_params *p, const double rot[9
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
+    if (!(9.9999999999999995e+59 - t0 - (p->z_s*p->z_s) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!((((9.9999999999999995e+59 - t3) - ((pos[0]*pos[0]) + ((pos[1]*pos[1]) + (pos[2]*pos[2])))) - (((rot[0]*rot[0]) + (rot[1]*rot[1])) + ((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))))) - ((((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((u[0]*u[0]) + ((u[1]*u[1]) + (u[2]*u[2])))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t4 = (1.0/2.0)*p->L;
     const double t5 = sqrt(t3);
     const double t6 = (1.0/t5);
@@ -3984,11 +3989,6 @@ int dumbbell_rolling_w2_constraints(const dumbbell_params *p, const double rot[9
     const double t15 = rot[4]*t10 - rot[5]*t11;
     const double t16 = rot[8]*t4 - rot[6]*t10;
     const double t17 = -rot[7]*t4 + p->R*rot[6]*rot[7]*t6;
-    if (!(9.9999999999999995e+59 - t0 - (p->z_s*p->z_s) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!((((9.9999999999999995e+59 - t3) - ((pos[0]*pos[0]) + ((pos[1]*pos[1]) + (pos[2]*pos[2])))) - (((rot[0]*rot[0]) + (rot[1]*rot[1])) + ((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))))) - ((((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((u[0]*u[0]) + ((u[1]*u[1]) + (u[2]*u[2])))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* gap [m], 1: heights of the touching wheels' lowest points above the plane */
     gap[0] = (pos[2] - p->z_s) - (p->R*t5 + rot[6]*t4);
     /* A [1, m], 3x8: 3x8: rows are the partial velocities of the contact points along the contact-force directions */
@@ -4033,15 +4033,6 @@ int dumbbell_rolling_both_mass_matrix(const dumbbell_params *p, const double rot
     const double t3 = t2 + (rot[1]*rot[1]) + (rot[4]*rot[4]);
     const double t4 = (rot[8]*rot[8]);
     const double t5 = t4 + (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    const double t6 = p->m_D*(p->r*p->r);
-    const double t7 = (p->L*p->L);
-    const double t8 = 18*t7;
-    const double t9 = (p->R*p->R);
-    const double t10 = 3*t9;
-    const double t11 = 3*t6 + p->m_w1*t10 + p->m_w2*t10;
-    const double t12 = t11 + 4*p->m_D*t7;
-    const double t13 = (1.0/12.0)*t9/t7;
-    const double t14 = t13*(-t11 + 2*p->m_D*t7);
     if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
     if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
     if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
@@ -4054,6 +4045,15 @@ int dumbbell_rolling_both_mass_matrix(const dumbbell_params *p, const double rot
     if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
     if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
+    const double t6 = p->m_D*(p->r*p->r);
+    const double t7 = (p->L*p->L);
+    const double t8 = 18*t7;
+    const double t9 = (p->R*p->R);
+    const double t10 = 3*t9;
+    const double t11 = 3*t6 + p->m_w1*t10 + p->m_w2*t10;
+    const double t12 = t11 + 4*p->m_D*t7;
+    const double t13 = (1.0/12.0)*t9/t7;
+    const double t14 = t13*(-t11 + 2*p->m_D*t7);
     /* M [kg, kg m, kg m^2], 3x3: 3x3 symmetric positive definite */
     M[0] = (1.0/2.0)*t6;
     M[1] = 0;
@@ -4082,12 +4082,6 @@ int dumbbell_rolling_both_forcing(const dumbbell_params *p, const double rot[9],
     const double t8 = rot[2]*rot[7];
     const double t9 = rot[5]*rot[7];
     const double t10 = rot[1]*rot[8];
-    const double t11 = force[0]*p->L;
-    const double t12 = t10*t11;
-    const double t13 = force[1]*p->L;
-    const double t14 = t13*t7;
-    const double t15 = 2*moment[1]*rot[7] + 2*moment[2]*rot[8];
-    const double t16 = (1.0/2.0)*p->R/(p->L*sqrt(t3));
     if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
     if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
     if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
@@ -4096,6 +4090,12 @@ int dumbbell_rolling_both_forcing(const dumbbell_params *p, const double rot[9],
     if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
     if (!((rot[0]*t7 + (rot[3]*t8 - rot[0]*t9)) + ((rot[1]*rot[5]*rot[6] - rot[2]*rot[4]*rot[6]) - rot[3]*t10) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
+    const double t11 = force[0]*p->L;
+    const double t12 = t10*t11;
+    const double t13 = force[1]*p->L;
+    const double t14 = t13*t7;
+    const double t15 = 2*moment[1]*rot[7] + 2*moment[2]*rot[8];
+    const double t16 = (1.0/2.0)*p->R/(p->L*sqrt(t3));
     /* f [N, N m], 3: 3 */
     f[0] = moment[0];
     f[1] = t16*(((force[0]*p->L*rot[2]*rot[7] + force[1]*p->L*rot[5]*rot[7]) - t15) - (t12 + t14));
@@ -4111,6 +4111,11 @@ int dumbbell_rolling_both_speeds(const dumbbell_params *p, const double rot[9], 
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(((9.9999999999999995e+59 - (t3 + (rot[0]*rot[0]))) - ((rot[1]*rot[1]) + ((rot[2]*rot[2]) + (rot[3]*rot[3])))) - (((rot[4]*rot[4]) + ((rot[5]*rot[5]) + (rot[6]*rot[6]))) + ((v[0]*v[0]) + ((v[1]*v[1]) + (v[2]*v[2])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t4 = (1.0/p->L);
     const double t5 = (1.0/sqrt(t3));
     const double t6 = p->R*t5;
@@ -4120,11 +4125,6 @@ int dumbbell_rolling_both_speeds(const dumbbell_params *p, const double rot[9], 
     const double t10 = rot[1]*rot[8];
     const double t11 = t8*v[2];
     const double t12 = rot[4]*rot[8];
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(((9.9999999999999995e+59 - (t3 + (rot[0]*rot[0]))) - ((rot[1]*rot[1]) + ((rot[2]*rot[2]) + (rot[3]*rot[3])))) - (((rot[4]*rot[4]) + ((rot[5]*rot[5]) + (rot[6]*rot[6]))) + ((v[0]*v[0]) + ((v[1]*v[1]) + (v[2]*v[2])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* u [rad/s, m/s], 8: 8 */
     u[0] = v[0];
     u[1] = -rot[7]*t7*v[1] + p->R*rot[7]*t4*t5*v[2];
@@ -4141,6 +4141,29 @@ int dumbbell_rolling_both_speeds(const dumbbell_params *p, const double rot[9], 
 /* dumbbell_rolling_both_rhs: Mode rolling_both: both wheels roll on the plane without slip. Kane's equations M dv/dt = f solved by an unrolled LDL^T factorisation; the eight speed rates; the contact forces from M8 du/dt - f8 = A^T lam. (3.104)-(3.113); 3294 operations after CSE. */
 int dumbbell_rolling_both_rhs(const dumbbell_params *p, const double rot[9], const double v[3], const double force[3], const double moment[3], double v_dot[3], double u_dot[8], double contact_force[6])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[7]*rot[7]);
+    const double t2 = (rot[8]*rot[8]);
+    const double t3 = t1 + t2;
+    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    const double t7 = rot[4]*rot[8];
+    const double t8 = rot[2]*rot[7];
+    const double t9 = rot[5]*rot[7];
+    const double t10 = rot[1]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t3 + t4)) - ((t5 + t6) + ((force[0]*force[0]) + (force[1]*force[1])))) - (((force[2]*force[2]) + ((moment[0]*moment[0]) + (moment[1]*moment[1]))) + (((moment[2]*moment[2]) + (v[0]*v[0])) + ((v[1]*v[1]) + (v[2]*v[2])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*t7 + (rot[3]*t8 - rot[0]*t9)) + ((rot[1]*rot[5]*rot[6] - rot[2]*rot[4]*rot[6]) - rot[3]*t10) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double k1_M = (1.0/12.0)*(p->R*p->R)*((3*p->m_D*(p->r*p->r) + 3*p->m_w1*(p->R*p->R)) + (3*p->m_w2*(p->R*p->R) + (4*p->m_D*(p->L*p->L) + 18*p->m_w1*(p->L*p->L))))/(p->L*p->L);
     const double k3_M = (1.0/12.0)*(p->R*p->R)*((2*p->m_D*(p->L*p->L) - 3*p->m_w2*(p->R*p->R)) - (3*p->m_D*(p->r*p->r) + 3*p->m_w1*(p->R*p->R)))/(p->L*p->L);
@@ -4209,17 +4232,6 @@ int dumbbell_rolling_both_rhs(const dumbbell_params *p, const double rot[9], con
     const double k67_x_lam = k62_y_lam/k54_D_lam - k55_L_lam*k66_x_lam - k56_L_lam*k65_x_lam;
     const double k68_x_lam = (k61_y_lam/k50_D_lam - k51_L_lam*k67_x_lam) - (k52_L_lam*k66_x_lam + k53_L_lam*k65_x_lam);
     const double k69_x_lam = (k60_y_lam/k45_D_lam - k46_L_lam*k68_x_lam) - (k47_L_lam*k67_x_lam + (k48_L_lam*k66_x_lam + k49_L_lam*k65_x_lam));
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[7]*rot[7]);
-    const double t2 = (rot[8]*rot[8]);
-    const double t3 = t1 + t2;
-    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    const double t7 = rot[4]*rot[8];
-    const double t8 = rot[2]*rot[7];
-    const double t9 = rot[5]*rot[7];
-    const double t10 = rot[1]*rot[8];
     const double t11 = (1.0/sqrt(t3));
     const double t12 = (1.0/2.0)*k65_x_lam*t11;
     const double t13 = rot[0]*t12;
@@ -4232,18 +4244,6 @@ int dumbbell_rolling_both_rhs(const dumbbell_params *p, const double rot[9], con
     const double t20 = t7 - t9;
     const double t21 = t19 + t15*t20;
     const double t22 = t19 + t17*t20;
-    if (!(9.9999999999999995e+59 - t0 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t3 + t4)) - ((t5 + t6) + ((force[0]*force[0]) + (force[1]*force[1])))) - (((force[2]*force[2]) + ((moment[0]*moment[0]) + (moment[1]*moment[1]))) + (((moment[2]*moment[2]) + (v[0]*v[0])) + ((v[1]*v[1]) + (v[2]*v[2])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*t7 + (rot[3]*t8 - rot[0]*t9)) + ((rot[1]*rot[5]*rot[6] - rot[2]*rot[4]*rot[6]) - rot[3]*t10) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(k0_M, hg_min(k1_M, k8_D)) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - ((k13_ud*k13_ud) + (k14_ud*k14_ud))) - (((k15_ud*k15_ud) + (k16_ud*k16_ud)) + ((k68_x_lam*k68_x_lam) + (k69_x_lam*k69_x_lam)))) - (((t16*t16) + ((t18*t18) + (t21*t21))) + (((t22*t22) + 2*(k10_x*k10_x)) + (2*(k11_x*k11_x) + 2*(k12_x*k12_x)))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 3: d v/dt, the mode's independent speed rates */
@@ -4273,18 +4273,6 @@ int dumbbell_rolling_both_rhs(const dumbbell_params *p, const double rot[9], con
 /* dumbbell_rolling_both_accel: Mode rolling_both: both wheels roll on the plane without slip. dv/dt alone: Kane's equations M dv/dt = f solved by the unrolled LDL^T factorisation of rhs (the same operations as rhs's v_dot). (3.104)-(3.113); 261 operations after CSE. */
 int dumbbell_rolling_both_accel(const dumbbell_params *p, const double rot[9], const double v[3], const double force[3], const double moment[3], double v_dot[3])
 {
-    const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
-    const double k1_M = (1.0/12.0)*(p->R*p->R)*((3*p->m_D*(p->r*p->r) + 3*p->m_w1*(p->R*p->R)) + (3*p->m_w2*(p->R*p->R) + (4*p->m_D*(p->L*p->L) + 18*p->m_w1*(p->L*p->L))))/(p->L*p->L);
-    const double k3_M = (1.0/12.0)*(p->R*p->R)*((2*p->m_D*(p->L*p->L) - 3*p->m_w2*(p->R*p->R)) - (3*p->m_D*(p->r*p->r) + 3*p->m_w1*(p->R*p->R)))/(p->L*p->L);
-    const double k4_M = (1.0/12.0)*(p->R*p->R)*((3*p->m_D*(p->r*p->r) + 3*p->m_w1*(p->R*p->R)) + (3*p->m_w2*(p->R*p->R) + (4*p->m_D*(p->L*p->L) + 18*p->m_w2*(p->L*p->L))))/(p->L*p->L);
-    const double k5_f = (1.0/2.0)*p->R*(((force[0]*p->L*rot[2]*rot[7] - 2*moment[2]*rot[8]) - 2*moment[1]*rot[7]) + (force[1]*p->L*rot[5]*rot[7] - (force[0]*p->L*rot[1]*rot[8] + force[1]*p->L*rot[4]*rot[8])))/(p->L*sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])));
-    const double k6_f = (1.0/2.0)*p->R*((2*moment[1]*rot[7] + (2*moment[2]*rot[8] + force[0]*p->L*rot[2]*rot[7])) + (force[1]*p->L*rot[5]*rot[7] - (force[0]*p->L*rot[1]*rot[8] + force[1]*p->L*rot[4]*rot[8])))/(p->L*sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])));
-    const double k7_L = k3_M/k1_M;
-    const double k8_D = k4_M - k1_M*(k7_L*k7_L);
-    const double k9_y = k6_f - k5_f*k7_L;
-    const double k10_x = k9_y/k8_D;
-    const double k11_x = k5_f/k1_M - k10_x*k7_L;
-    const double k12_x = moment[0]/k0_M;
     const double t0 = (p->eps*p->eps);
     const double t1 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
     const double t2 = (rot[7]*rot[7]);
@@ -4303,6 +4291,18 @@ int dumbbell_rolling_both_accel(const dumbbell_params *p, const double rot[9], c
     if (!((p->rot_tol - (((-1 + t1)*(-1 + t1)) + ((-1 + t3)*(-1 + t3)))) - ((((-1 + t5)*(-1 + t5)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
     if (!((rot[0]*rot[4]*rot[8] + (rot[1]*rot[5]*rot[6] + rot[2]*rot[3]*rot[7])) - (rot[0]*rot[5]*rot[7] + (rot[1]*rot[3]*rot[8] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
     if (!((t2 - 1.0000000000000001e-60) + (t4 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
+    const double k0_M = (1.0/2.0)*p->m_D*(p->r*p->r);
+    const double k1_M = (1.0/12.0)*(p->R*p->R)*((3*p->m_D*(p->r*p->r) + 3*p->m_w1*(p->R*p->R)) + (3*p->m_w2*(p->R*p->R) + (4*p->m_D*(p->L*p->L) + 18*p->m_w1*(p->L*p->L))))/(p->L*p->L);
+    const double k3_M = (1.0/12.0)*(p->R*p->R)*((2*p->m_D*(p->L*p->L) - 3*p->m_w2*(p->R*p->R)) - (3*p->m_D*(p->r*p->r) + 3*p->m_w1*(p->R*p->R)))/(p->L*p->L);
+    const double k4_M = (1.0/12.0)*(p->R*p->R)*((3*p->m_D*(p->r*p->r) + 3*p->m_w1*(p->R*p->R)) + (3*p->m_w2*(p->R*p->R) + (4*p->m_D*(p->L*p->L) + 18*p->m_w2*(p->L*p->L))))/(p->L*p->L);
+    const double k5_f = (1.0/2.0)*p->R*(((force[0]*p->L*rot[2]*rot[7] - 2*moment[2]*rot[8]) - 2*moment[1]*rot[7]) + (force[1]*p->L*rot[5]*rot[7] - (force[0]*p->L*rot[1]*rot[8] + force[1]*p->L*rot[4]*rot[8])))/(p->L*sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])));
+    const double k6_f = (1.0/2.0)*p->R*((2*moment[1]*rot[7] + (2*moment[2]*rot[8] + force[0]*p->L*rot[2]*rot[7])) + (force[1]*p->L*rot[5]*rot[7] - (force[0]*p->L*rot[1]*rot[8] + force[1]*p->L*rot[4]*rot[8])))/(p->L*sqrt((rot[7]*rot[7]) + (rot[8]*rot[8])));
+    const double k7_L = k3_M/k1_M;
+    const double k8_D = k4_M - k1_M*(k7_L*k7_L);
+    const double k9_y = k6_f - k5_f*k7_L;
+    const double k10_x = k9_y/k8_D;
+    const double k11_x = k5_f/k1_M - k10_x*k7_L;
+    const double k12_x = moment[0]/k0_M;
     if (!(hg_min(k0_M, hg_min(k1_M, k8_D)) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!((9.9999999999999995e+59 - (k10_x*k10_x)) - ((k11_x*k11_x) + (k12_x*k12_x)) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v_dot [rad/s^2, m/s^2], 3: d v/dt, the mode's independent speed rates */
@@ -4316,6 +4316,27 @@ int dumbbell_rolling_both_accel(const dumbbell_params *p, const double rot[9], c
 /* dumbbell_rolling_both_project: Mode rolling_both: impact or projection onto the mode's velocity space, v+ = (C^T M8 C)^-1 C^T M8 u- (perfectly plastic; sticking where the mode rolls); the kinetic energy never increases. For a u that satisfies the mode's constraints it returns the same speeds. impact law (see derivations/dumbbell.py); 915 operations after CSE. */
 int dumbbell_rolling_both_project(const dumbbell_params *p, const double rot[9], const double u[8], double v[3], double u_plus[8])
 {
+    const double t0 = (p->eps*p->eps);
+    const double t1 = (rot[7]*rot[7]);
+    const double t2 = (rot[8]*rot[8]);
+    const double t3 = t1 + t2;
+    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
+    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
+    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
+    const double t7 = rot[4]*rot[8];
+    const double t8 = rot[1]*rot[8];
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
+    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
+    if (!((rot[0]*t7 + (rot[1]*rot[5]*rot[6] - rot[3]*t8)) + (rot[2]*rot[3]*rot[7] - (rot[0]*rot[5]*rot[7] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double j0_M8 = (1.0/2.0)*p->m_D*(p->r*p->r);
     const double j1_M8 = ((1.0/4.0)*p->m_D*(p->r*p->r) + ((1.0/4.0)*p->m_w1*(p->L*p->L) + (1.0/4.0)*p->m_w1*(p->R*p->R))) + ((1.0/4.0)*p->m_w2*(p->L*p->L) + ((1.0/4.0)*p->m_w2*(p->R*p->R) + (1.0/12.0)*p->m_D*(p->L*p->L)));
     const double j2_M8 = (1.0/2.0)*p->L*rot[2]*(p->m_w2 - p->m_w1);
@@ -4354,15 +4375,6 @@ int dumbbell_rolling_both_project(const dumbbell_params *p, const double rot[9],
     const double j39_x = j38_y/j35_D;
     const double j40_x = j37_y/j30_Mr - j34_L*j39_x;
     const double j41_x = j36_y/j0_M8;
-    const double t0 = (p->eps*p->eps);
-    const double t1 = (rot[7]*rot[7]);
-    const double t2 = (rot[8]*rot[8]);
-    const double t3 = t1 + t2;
-    const double t4 = (rot[0]*rot[0]) + (rot[3]*rot[3]) + (rot[6]*rot[6]);
-    const double t5 = (rot[1]*rot[1]) + (rot[4]*rot[4]);
-    const double t6 = (rot[2]*rot[2]) + (rot[5]*rot[5]);
-    const double t7 = rot[4]*rot[8];
-    const double t8 = rot[1]*rot[8];
     const double t9 = (1.0/sqrt(t3));
     const double t10 = p->R*t9;
     const double t11 = t10/p->L;
@@ -4375,18 +4387,6 @@ int dumbbell_rolling_both_project(const dumbbell_params *p, const double rot[9],
     const double t18 = ((1.0/2.0)*j39_x*p->R*rot[2]*rot[7]*t9 + (1.0/2.0)*j40_x*p->R*rot[2]*rot[7]*t9) - (j39_x*t17 + j40_x*t17);
     const double t19 = t16*t7;
     const double t20 = ((1.0/2.0)*j39_x*p->R*rot[5]*rot[7]*t9 + (1.0/2.0)*j40_x*p->R*rot[5]*rot[7]*t9) - (j39_x*t19 + j40_x*t19);
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(p->rot_tol*(1.0 - p->rot_tol) > 0.0)) return DUMBBELL_ROT_TOL_OUT_OF_RANGE;  /* parameter rot_tol (1) must satisfy 0 < rot_tol < 1 */
-    if (!(((9.9999999999999995e+59 - (t3 + t4)) - (t5 + (t6 + (u[0]*u[0])))) - (((u[1]*u[1]) + ((u[2]*u[2]) + (u[3]*u[3]))) + (((u[4]*u[4]) + (u[5]*u[5])) + ((u[6]*u[6]) + (u[7]*u[7])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((p->rot_tol - (((-1 + t4)*(-1 + t4)) + ((-1 + t1 + t5)*(-1 + t1 + t5)))) - ((((-1 + t2 + t6)*(-1 + t2 + t6)) + 2*((rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7])*(rot[0]*rot[1] + rot[3]*rot[4] + rot[6]*rot[7]))) + (2*((rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])*(rot[0]*rot[2] + rot[3]*rot[5] + rot[6]*rot[8])) + 2*((rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])*(rot[1]*rot[2] + rot[4]*rot[5] + rot[7]*rot[8])))) > 0.0)) return DUMBBELL_ROT_NOT_ORTHONORMAL;  /* rot is not a rotation matrix (sum of squares of rot^T rot - I above rot_tol) */
-    if (!((rot[0]*t7 + (rot[1]*rot[5]*rot[6] - rot[3]*t8)) + (rot[2]*rot[3]*rot[7] - (rot[0]*rot[5]*rot[7] + rot[2]*rot[4]*rot[6])) > 0.0)) return DUMBBELL_ROT_IS_A_REFLECTION;  /* rot is a reflection, not a rotation matrix: det rot must be +1 (it is < 0) */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     if (!(hg_min(j0_M8, hg_min(j30_Mr, j35_D)) > 0.0)) return DUMBBELL_MASS_MATRIX_NOT_POSITIVE;  /* the mode mass matrix is not positive definite at this input */
     if (!(((9.9999999999999995e+59 - (t13*t13)) - ((t15*t15) + (t18*t18))) - (((t20*t20) + 2*(j39_x*j39_x)) + (2*(j40_x*j40_x) + 2*(j41_x*j41_x))) > 0.0)) return DUMBBELL_RESULT_NOT_FINITE;  /* the result is not finite in double precision (an output would exceed 1e+30): masses, lengths and inputs too far apart in scale */
     /* v [rad/s, m/s], 3: independent speeds after */
@@ -4413,6 +4413,11 @@ int dumbbell_rolling_both_constraints(const dumbbell_params *p, const double rot
     const double t1 = (rot[7]*rot[7]);
     const double t2 = (rot[8]*rot[8]);
     const double t3 = t1 + t2;
+    if (!(9.9999999999999995e+59 - t0 - (p->z_s*p->z_s) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!((((9.9999999999999995e+59 - t3) - ((pos[0]*pos[0]) + ((pos[1]*pos[1]) + (pos[2]*pos[2])))) - (((rot[0]*rot[0]) + (rot[1]*rot[1])) + ((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))))) - ((((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((u[0]*u[0]) + ((u[1]*u[1]) + (u[2]*u[2])))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     const double t4 = (1.0/2.0)*p->L;
     const double t5 = rot[6]*t4;
     const double t6 = sqrt(t3);
@@ -4464,11 +4469,6 @@ int dumbbell_rolling_both_constraints(const dumbbell_params *p, const double rot
     const double t52 = (t35*t49 + t37*t50) + (t46*t49 + t47*t50);
     const double t53 = t40*t49 + t41*t50;
     const double t54 = t25*u[3] + t32*u[4];
-    if (!(9.9999999999999995e+59 - t0 - (p->z_s*p->z_s) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!((((9.9999999999999995e+59 - t3) - ((pos[0]*pos[0]) + ((pos[1]*pos[1]) + (pos[2]*pos[2])))) - (((rot[0]*rot[0]) + (rot[1]*rot[1])) + ((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))))) - ((((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((u[0]*u[0]) + ((u[1]*u[1]) + (u[2]*u[2])))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!((t1 - 1.0000000000000001e-60) + (t2 - t0) > 0.0)) return DUMBBELL_AXLE_VERTICAL;  /* the axle is vertical (within eps, or 1e-30): the lowest point of a wheel is not unique */
     /* gap [m], 2: heights of the touching wheels' lowest points above the plane */
     gap[0] = (pos[2] + t5) - (p->z_s + t7);
     gap[1] = (pos[2] - p->z_s) - (t5 + t7);
@@ -4534,6 +4534,14 @@ int dumbbell_energy(const dumbbell_params *p, const double rot[9], const double 
     const double t5 = (u[5]*u[5]);
     const double t6 = (u[6]*u[6]);
     const double t7 = (u[7]*u[7]);
+    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
+    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!((((9.9999999999999995e+59 - t0) - (t1 + (t2 + t3))) - ((t4 + t5) + (t6 + (t7 + (pos[0]*pos[0]))))) - ((((pos[1]*pos[1]) + (pos[2]*pos[2])) + ((rot[0]*rot[0]) + ((rot[1]*rot[1]) + (rot[2]*rot[2])))) + (((rot[3]*rot[3]) + ((rot[4]*rot[4]) + (rot[5]*rot[5]))) + ((rot[6]*rot[6]) + ((rot[7]*rot[7]) + (rot[8]*rot[8]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     const double t8 = (1.0/2.0)*p->m_D;
     const double t9 = (1.0/2.0)*p->m_w1;
     const double t10 = (1.0/2.0)*p->m_w2;
@@ -4563,14 +4571,6 @@ int dumbbell_energy(const dumbbell_params *p, const double rot[9], const double 
     const double t34 = (1.0/8.0)*t33;
     const double t35 = p->g*pos[2];
     const double t36 = p->g*rot[6];
-    if (!(9.9999999999999995e+59 - (p->g*p->g) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->r)*(-1.0000000000000001e-9 + p->r) > 0.0)) return DUMBBELL_AXLE_RADIUS_OUT_OF_RANGE;  /* parameter r (m) must satisfy 1e-09 < r < 1e+09 */
-    if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!((((9.9999999999999995e+59 - t0) - (t1 + (t2 + t3))) - ((t4 + t5) + (t6 + (t7 + (pos[0]*pos[0]))))) - ((((pos[1]*pos[1]) + (pos[2]*pos[2])) + ((rot[0]*rot[0]) + ((rot[1]*rot[1]) + (rot[2]*rot[2])))) + (((rot[3]*rot[3]) + ((rot[4]*rot[4]) + (rot[5]*rot[5]))) + ((rot[6]*rot[6]) + ((rot[7]*rot[7]) + (rot[8]*rot[8]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     /* T [J], 1: kinetic energy */
     T[0] = ((((t1*t34 + t10*t3) + (t10*t4 + t10*t5)) + ((t12*t13 + t12*t16) + (t12*t18 + (t14*t22 + t17*t22)))) + (((t19*t22 + t2*t34) + (t23*t27 + t23*t29)) + ((t24*t25 + t24*t26) + (t24*t28 + (t26*t31 + t27*t30))))) + ((((t28*t31 + t29*t30) + (t3*t8 + t3*t9)) + ((t4*t8 + t4*t9) + (t5*t8 + (t5*t9 - t13*t21)))) + ((((1.0/4.0)*t0*t33 - t18*t21) + (p->m_w1*t32*t6 + (p->m_w2*t32*t7 + t2*t23*t25))) - ((t14*t15 + t15*t17) + (t15*t19 + t16*t21))));
     /* V [J], 1: potential energy of gravity, zero at z = 0 */
@@ -4582,6 +4582,11 @@ int dumbbell_energy(const dumbbell_params *p, const double rot[9], const double 
 /* dumbbell_momentum: Linear momentum of the three bodies, F components. (3.29); 94 operations after CSE. */
 int dumbbell_momentum(const dumbbell_params *p, const double rot[9], const double u[8], double P[3])
 {
+    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
+    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
+    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!((((9.9999999999999995e+59 - (rot[0]*rot[0])) - ((rot[1]*rot[1]) + (rot[2]*rot[2]))) - (((rot[3]*rot[3]) + (rot[4]*rot[4])) + ((rot[5]*rot[5]) + ((rot[6]*rot[6]) + (rot[7]*rot[7]))))) - ((((rot[8]*rot[8]) + (u[0]*u[0])) + ((u[1]*u[1]) + (u[2]*u[2]))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     const double t0 = (1.0/2.0)*p->L;
     const double t1 = p->m_w1*t0;
     const double t2 = rot[1]*u[2];
@@ -4591,11 +4596,6 @@ int dumbbell_momentum(const dumbbell_params *p, const double rot[9], const doubl
     const double t6 = rot[5]*u[1];
     const double t7 = rot[7]*u[2];
     const double t8 = rot[8]*u[1];
-    if (!((1000000000.0 - p->m_D)*(-1.0000000000000001e-9 + p->m_D) > 0.0)) return DUMBBELL_AXLE_MASS_OUT_OF_RANGE;  /* parameter m_D (kg) must satisfy 1e-09 < m_D < 1e+09 */
-    if (!((1000000000.0 - p->m_w1)*(-1.0000000000000001e-9 + p->m_w1) > 0.0)) return DUMBBELL_WHEEL1_MASS_OUT_OF_RANGE;  /* parameter m_w1 (kg) must satisfy 1e-09 < m_w1 < 1e+09 */
-    if (!((1000000000.0 - p->m_w2)*(-1.0000000000000001e-9 + p->m_w2) > 0.0)) return DUMBBELL_WHEEL2_MASS_OUT_OF_RANGE;  /* parameter m_w2 (kg) must satisfy 1e-09 < m_w2 < 1e+09 */
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!((((9.9999999999999995e+59 - (rot[0]*rot[0])) - ((rot[1]*rot[1]) + (rot[2]*rot[2]))) - (((rot[3]*rot[3]) + (rot[4]*rot[4])) + ((rot[5]*rot[5]) + ((rot[6]*rot[6]) + (rot[7]*rot[7]))))) - ((((rot[8]*rot[8]) + (u[0]*u[0])) + ((u[1]*u[1]) + (u[2]*u[2]))) + (((u[3]*u[3]) + (u[4]*u[4])) + ((u[5]*u[5]) + ((u[6]*u[6]) + (u[7]*u[7]))))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     /* P [kg m/s], 3: 3 */
     P[0] = (p->m_D*u[3] + (p->m_w1*u[3] + p->m_w2*u[3])) + ((t1*t2 + t3*t4) - (t1*t3 + t2*t4));
     P[1] = (p->m_D*u[4] + (p->m_w1*u[4] + p->m_w2*u[4])) + ((t1*t5 + t4*t6) - (t1*t6 + t4*t5));
@@ -4608,12 +4608,12 @@ int dumbbell_momentum(const dumbbell_params *p, const double rot[9], const doubl
 int dumbbell_contact_heights(const dumbbell_params *p, const double rot[9], const double pos[3], double h[2])
 {
     const double t0 = (rot[7]*rot[7]) + (rot[8]*rot[8]);
-    const double t1 = (1.0/2.0)*p->L*rot[6];
-    const double t2 = p->R*sqrt(t0);
     if (!(9.9999999999999995e+59 - (p->z_s*p->z_s) > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
     if (!((1000000000.0 - p->R)*(-1.0000000000000001e-9 + p->R) > 0.0)) return DUMBBELL_WHEEL_RADIUS_OUT_OF_RANGE;  /* parameter R (m) must satisfy 1e-09 < R < 1e+09 */
     if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
     if (!(((9.9999999999999995e+59 - (t0 + (pos[0]*pos[0]))) - ((pos[1]*pos[1]) + ((pos[2]*pos[2]) + (rot[0]*rot[0])))) - (((rot[1]*rot[1]) + ((rot[2]*rot[2]) + (rot[3]*rot[3]))) + ((rot[4]*rot[4]) + ((rot[5]*rot[5]) + (rot[6]*rot[6])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    const double t1 = (1.0/2.0)*p->L*rot[6];
+    const double t2 = p->R*sqrt(t0);
     /* h [m], 2: [h_1, h_2] */
     h[0] = (pos[2] + t1) - (p->z_s + t2);
     h[1] = (pos[2] - p->z_s) - (t1 + t2);
@@ -4624,12 +4624,12 @@ int dumbbell_contact_heights(const dumbbell_params *p, const double rot[9], cons
 /* dumbbell_wheel_centres: Centres of W1 and W2 in F. (3.50); 37 operations after CSE. */
 int dumbbell_wheel_centres(const dumbbell_params *p, const double rot[9], const double pos[3], double W[6])
 {
+    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
+    if (!(((9.9999999999999995e+59 - ((pos[0]*pos[0]) + (pos[1]*pos[1]))) - ((pos[2]*pos[2]) + ((rot[0]*rot[0]) + (rot[1]*rot[1])))) - (((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))) + (((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((rot[7]*rot[7]) + (rot[8]*rot[8])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     const double t0 = (1.0/2.0)*p->L;
     const double t1 = rot[0]*t0;
     const double t2 = rot[3]*t0;
     const double t3 = rot[6]*t0;
-    if (!((1000000000.0 - p->L)*(-1.0000000000000001e-9 + p->L) > 0.0)) return DUMBBELL_AXLE_LENGTH_OUT_OF_RANGE;  /* parameter L (m) must satisfy 1e-09 < L < 1e+09 */
-    if (!(((9.9999999999999995e+59 - ((pos[0]*pos[0]) + (pos[1]*pos[1]))) - ((pos[2]*pos[2]) + ((rot[0]*rot[0]) + (rot[1]*rot[1])))) - (((rot[2]*rot[2]) + ((rot[3]*rot[3]) + (rot[4]*rot[4]))) + (((rot[5]*rot[5]) + (rot[6]*rot[6])) + ((rot[7]*rot[7]) + (rot[8]*rot[8])))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     /* W [m], 2x3: 2x3, rows W1, W2 */
     W[0] = pos[0] + t1;
     W[1] = pos[1] + t2;
@@ -4644,6 +4644,7 @@ int dumbbell_wheel_centres(const dumbbell_params *p, const double rot[9], const 
 /* dumbbell_rotation_euler: ^F R^D from ZYX Euler angles: Rz(alpha) Ry(beta) Rx(gamma). (3.6)-(3.8); 30 operations after CSE. */
 int dumbbell_rotation_euler(const dumbbell_params *p, const double euler[3], double rot[9])
 {
+    if (!((9.9999999999999995e+59 - (euler[0]*euler[0])) - ((euler[1]*euler[1]) + (euler[2]*euler[2])) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     double s_euler0, c_euler0, s_euler1, c_euler1;
     hg_sincos2(euler[0], euler[1], &s_euler0, &c_euler0, &s_euler1, &c_euler1);
     double s_euler2, c_euler2, s_unused, c_unused;
@@ -4655,7 +4656,6 @@ int dumbbell_rotation_euler(const dumbbell_params *p, const double euler[3], dou
     const double t0 = c_euler0*s_euler2;
     const double t1 = s_euler0*s_euler2;
     const double t2 = c_euler0*c_euler2;
-    if (!((9.9999999999999995e+59 - (euler[0]*euler[0])) - ((euler[1]*euler[1]) + (euler[2]*euler[2])) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     /* rot [1], 3x3: 3x3 */
     rot[0] = c_euler0*c_euler1;
     rot[1] = s_euler1*t0 - c_euler2*s_euler0;
@@ -4673,17 +4673,17 @@ int dumbbell_rotation_euler(const dumbbell_params *p, const double euler[3], dou
 /* dumbbell_euler_rates: ZYX Euler angle rates from the body angular velocity; singular at cos(beta) = 0. (3.43)-(3.44); 32 operations after CSE. */
 int dumbbell_euler_rates(const dumbbell_params *p, const double euler[3], const double omega[3], double euler_dot[3])
 {
+    const double t0 = (p->eps*p->eps);
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!((9.9999999999999995e+59 - ((euler[0]*euler[0]) + (euler[1]*euler[1]))) - (((euler[2]*euler[2]) + (omega[0]*omega[0])) + ((omega[1]*omega[1]) + (omega[2]*omega[2]))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     double s_euler1, c_euler1, s_euler2, c_euler2;
     hg_sincos2(euler[1], euler[2], &s_euler1, &c_euler1, &s_euler2, &c_euler2);
     if (!(fabs(euler[1]) < 1e5 && fabs(euler[2]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
         s_euler1 = sin(euler[1]); c_euler1 = cos(euler[1]); s_euler2 = sin(euler[2]); c_euler2 = cos(euler[2]);
     }
-    const double t0 = (p->eps*p->eps);
     const double t1 = c_euler2*omega[2];
     const double t2 = omega[1]*s_euler2;
     const double t3 = tan(euler[1]);
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!((9.9999999999999995e+59 - ((euler[0]*euler[0]) + (euler[1]*euler[1]))) - (((euler[2]*euler[2]) + (omega[0]*omega[0])) + ((omega[1]*omega[1]) + (omega[2]*omega[2]))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     if (!((c_euler1*c_euler1) - t0 > 0.0)) return DUMBBELL_COS_BETA_ZERO;  /* cos(beta) = 0 (within eps): the ZYX Euler kinematics (3.44) are singular */
     /* euler_dot [rad/s], 3: [alpha', beta', gamma'] */
     euler_dot[0] = (t1 + t2)/c_euler1;
@@ -4725,6 +4725,9 @@ int dumbbell_rotation_quaternion(const dumbbell_params *p, const double quat[4],
     const double t4 = (quat[1]*quat[1]);
     const double t5 = t3 + t4;
     const double t6 = t1 + t2 + t5;
+    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
+    if (!(9.9999999999999995e+59 - t6 > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
+    if (!(t6 - t0 > 0.0)) return DUMBBELL_QUATERNION_ZERO;  /* quat has zero length */
     const double t7 = (1.0/t6);
     const double t8 = -t1;
     const double t9 = -t2;
@@ -4734,9 +4737,6 @@ int dumbbell_rotation_quaternion(const dumbbell_params *p, const double quat[4],
     const double t13 = 2*quat[1];
     const double t14 = t3 - t4;
     const double t15 = quat[1]*t10;
-    if (!(9.9999999999999995e+59 - t0 > 0.0)) return DUMBBELL_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (m_D [kg], m_w1 [kg], m_w2 [kg], r [m], R [m], L [m], g [m/s^2], z_s [m], eps [1], rot_tol [1]) must be finite, with sqrt of their sum of squares below 1e+30 */
-    if (!(9.9999999999999995e+59 - t6 > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
-    if (!(t6 - t0 > 0.0)) return DUMBBELL_QUATERNION_ZERO;  /* quat has zero length */
     /* rot [1], 3x3: 3x3 */
     rot[0] = t7*(t5 + t8 + t9);
     rot[1] = t7*(-t11 + 2*quat[1]*quat[2]);
@@ -4754,12 +4754,12 @@ int dumbbell_rotation_quaternion(const dumbbell_params *p, const double quat[4],
 /* dumbbell_quaternion_rates: dq/dt = q (x) (0, w)/2 for the body angular velocity w = [u1, u2, u3]; no singularity. singularity-free orientation; 40 operations after CSE. */
 int dumbbell_quaternion_rates(const dumbbell_params *p, const double quat[4], const double omega[3], double quat_dot[4])
 {
+    if (!(((9.9999999999999995e+59 - (omega[0]*omega[0])) - ((omega[1]*omega[1]) + (omega[2]*omega[2]))) - (((quat[0]*quat[0]) + (quat[1]*quat[1])) + ((quat[2]*quat[2]) + (quat[3]*quat[3]))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     const double t0 = (1.0/2.0)*omega[0];
     const double t1 = (1.0/2.0)*quat[2];
     const double t2 = (1.0/2.0)*quat[3];
     const double t3 = (1.0/2.0)*omega[1];
     const double t4 = (1.0/2.0)*omega[2];
-    if (!(((9.9999999999999995e+59 - (omega[0]*omega[0])) - ((omega[1]*omega[1]) + (omega[2]*omega[2]))) - (((quat[0]*quat[0]) + (quat[1]*quat[1])) + ((quat[2]*quat[2]) + (quat[3]*quat[3]))) > 0.0)) return DUMBBELL_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: rot, pos, u, v, force, moment, euler, omega and quat must be finite, with sqrt of the sum of squares of a function's inputs below 1e+30 */
     /* quat_dot [1/s], 4: 4 */
     quat_dot[0] = -omega[1]*t1 - omega[2]*t2 - quat[1]*t0;
     quat_dot[1] = omega[2]*t1 + quat[0]*t0 - omega[1]*t2;

@@ -72,6 +72,7 @@ const char *panda_status_message(int status)
 /* panda_fkine: Pose of the flange frame in the base frame, 0_6T. (3.1)-(3.3); 212 operations after CSE. */
 int panda_fkine(const panda_params *p, const double q[7], double T[16])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q2, c_q2;
     hg_sincos2(q[0], q[2], &s_q0, &c_q0, &s_q2, &c_q2);
     double s_q1, c_q1, s_q3, c_q3;
@@ -142,7 +143,6 @@ int panda_fkine(const panda_params *p, const double q[7], double T[16])
     const double t53 = c_q5*t52;
     const double t54 = t51 + t53;
     const double t55 = c_q5*t50;
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = (0.70710678118654757*t13 + s_q6*t22) + (t20*t21 - t11*t12);
     T[1] = (0.70710678118654746*t13 + c_q6*t22) + (t11*t21 - t20*t23);
@@ -167,6 +167,7 @@ int panda_fkine(const panda_params *p, const double q[7], double T[16])
 /* panda_jacobian_base: Geometric Jacobian of the flange origin in the base frame. (3.4); 218 operations after CSE. */
 int panda_jacobian_base(const panda_params *p, const double q[7], double J_0[42])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q2, c_q2;
     hg_sincos2(q[0], q[2], &s_q0, &c_q0, &s_q2, &c_q2);
     double s_q1, c_q1, s_q3, c_q3;
@@ -245,7 +246,6 @@ int panda_jacobian_base(const panda_params *p, const double q[7], double J_0[42]
     const double t64 = s_q4*t58 - c_q4*t57;
     const double t65 = -t55 + 0.2104*s_q5*t59;
     const double t66 = -t54 + s_q5*t59;
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* J_0 [m/rad (rows 1-3), 1], 6x7: 6xn, rows [v; w], base frame */
     J_0[0] = -t23;
     J_0[1] = c_q0*t38;
@@ -296,6 +296,7 @@ int panda_jacobian_base(const panda_params *p, const double q[7], double J_0[42]
 /* panda_jacobian: Jacobian J_r of the flange in the flange frame, as the thesis uses it (^R x_dot_r = J_r qd). (3.4), APPENDIX; 452 operations after CSE. */
 int panda_jacobian(const panda_params *p, const double q[7], double J_r[42])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q1, c_q1;
     hg_sincos2(q[0], q[1], &s_q0, &c_q0, &s_q1, &c_q1);
     double s_q2, c_q2, s_q3, c_q3;
@@ -421,7 +422,6 @@ int panda_jacobian(const panda_params *p, const double q[7], double J_r[42])
     const double w108 = (w42*w53 + w42*w54) + (w46*w52 - w44*w52);
     const double w109 = (w46*w65 + w53*w64) + (w54*w64 - w44*w65);
     const double w110 = (w46*w87 + w53*w86) + (w54*w86 - w44*w87);
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* J_r [m/rad (rows 1-3), 1], 6x7: 6xn, rows [v; w], flange frame */
     J_r[0] = w33*w55 + w63*w66;
     J_r[1] = w55*w84 + w66*w85 + w88*w89;
@@ -472,6 +472,7 @@ int panda_jacobian(const panda_params *p, const double q[7], double J_r[42])
 /* panda_pose: 0_6T and J_r together, sharing the sin and cos of each joint (what a Cartesian controller needs every sample). (3.1)-(3.4); 455 operations after CSE. */
 int panda_pose(const panda_params *p, const double q[7], double T[16], double J_r[42])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q4, c_q4, s_q0, c_q0;
     hg_sincos2(q[4], q[0], &s_q4, &c_q4, &s_q0, &c_q0);
     double s_q2, c_q2, s_q1, c_q1;
@@ -599,7 +600,6 @@ int panda_pose(const panda_params *p, const double q[7], double T[16], double J_
     const double w221 = w151*w178 - w152*w177;
     const double w222 = w152*w199 - w151*w200;
     const double w223 = w177*w200 - w178*w199;
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = w146;
     T[1] = w148;
@@ -667,6 +667,7 @@ int panda_pose(const panda_params *p, const double q[7], double T[16], double J_
 /* panda_jacobian_dot_qd: Jdot_r qd, the velocity-product term of the flange acceleration in the flange frame (d/dt of the components of J_r), by the velocity and acceleration recursion at qdd = 0. (4.4)-(4.5); 359 operations after CSE. */
 int panda_jacobian_dot_qd(const panda_params *p, const double q[7], const double qd[7], double Jdot_qd[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -801,7 +802,6 @@ int panda_jacobian_dot_qd(const panda_params *p, const double q[7], const double
     const double w1604 = ((w1600*(0.70710678118654746*w1419 + 0.70710678118654757*w1420) - w1601*(0.70710678118654757*w1419 - 0.70710678118654746*w1420)) - 0.2104*(w1420*w1420)) - (w1424 + 0.2104*(w1419*w1419));
     const double w1605 = 0.70710678118654757*w1429 - 0.70710678118654746*w1430;
     const double w1606 = 0.70710678118654746*w1429 + 0.70710678118654757*w1430;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* Jdot_qd [m/s^2, rad/s^2], 6: 6 */
     Jdot_qd[0] = w1602;
     Jdot_qd[1] = w1603;
@@ -816,6 +816,8 @@ int panda_jacobian_dot_qd(const panda_params *p, const double q[7], const double
 /* panda_inertia: Joint-space inertia matrix H(q), armature included, by the composite-rigid-body algorithm. (3.5); 684 operations after CSE. */
 int panda_inertia(const panda_params *p, const double q[7], double H[49])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -1115,8 +1117,6 @@ int panda_inertia(const panda_params *p, const double q[7], double H[49])
     const double t3 = -w472;
     const double t4 = -w495;
     const double t5 = -w523;
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w4337_sum) > 0.0)) return PANDA_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* H [kg m^2], 7x7: nxn, symmetric positive definite */
     H[0] = w436;
@@ -1175,6 +1175,8 @@ int panda_inertia(const panda_params *p, const double q[7], double H[49])
 /* panda_coriolis: C(q, qd) from the Christoffel symbols of H. (3.5), (5.41); 2837 operations after CSE. */
 int panda_coriolis(const panda_params *p, const double q[7], const double qd[7], double C[49])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, hg_min(p->m_3, p->m_4)), hg_min(p->m_5, hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -2326,8 +2328,6 @@ int panda_coriolis(const panda_params *p, const double q[7], const double qd[7],
     const double t290 = -t130;
     const double t291 = -t92;
     const double t292 = -t98;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, hg_min(p->m_3, p->m_4)), hg_min(p->m_5, hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(((((1.0000000000000001e+300 - (fabs(t12) + fabs(t217))) - (fabs(t222) + (fabs(t226) + fabs(t229)))) - ((fabs(t231) + (fabs(t235) + fabs(t238))) + (fabs(t240) + (fabs(t241) + fabs(t245))))) - (((fabs(t248) + (fabs(t250) + fabs(t254))) + (fabs(t257) + (fabs(t261) + fabs(t3)))) + ((fabs(t31) + (fabs(t47) + fabs(t5))) + (fabs(t7) + (fabs(t72) + fabs(t84)))))) - ((((fabs(t9) + (fabs(t93) + fabs(t99))) + (fabs(t137 - t139) + (fabs(t136 - t134 + qd[5]*t98) + fabs((t133 - t131) + (qd[4]*t130 + qd[5]*t92))))) + ((fabs((t127 - t125) + (qd[3]*t121 + (qd[4]*t124 + qd[5]*t83))) + (fabs((t148 - t146) + (qd[3]*t142 + (qd[4]*t145 + qd[5]*t62))) + fabs((t161 - t158) + ((qd[4]*t157 + qd[5]*t65) - t159)))) + (fabs((t168 - t165) + ((qd[4]*t164 + qd[5]*t77) - t166)) + (fabs((t173 + t174) + (t175 - (t177 + qd[5]*t68))) + fabs((t178 + t179) + (t180 - (t182 + qd[5]*t80))))))) + (((fabs((t183 + t184) + (t185 - (t187 + qd[5]*t89))) + (fabs((t100 + (qd[1]*t42 - t107)) + (qd[2]*t103 + (qd[3]*t106 + qd[6]*t27))) + fabs((t108 + (qd[2]*t111 - t118)) + (qd[3]*t114 + (qd[4]*t117 + qd[5]*t71))))) + (fabs((t149 - (t153 + t154)) + (qd[1]*t39 + (qd[2]*t152 + qd[6]*t24))) + (fabs((t169 - (t170 + t171)) + ((qd[1]*t36 + qd[6]*t21) - t172)) + fabs((t48 + (qd[1]*t45 + qd[2]*t51)) + (qd[3]*t54 + (qd[4]*t57 + qd[6]*t30)))))) + ((fabs((t15 + (t188 + qd[1]*t189)) + ((qd[2]*t190 + qd[3]*t191) + (qd[4]*t192 + qd[5]*t193))) + (fabs((t194 + (t33 + qd[2]*t195)) + ((qd[3]*t196 + qd[4]*t197) + (qd[5]*t198 + qd[6]*t189))) + fabs((t199 + (t200 + qd[1]*t195)) + ((qd[3]*t201 + qd[4]*t202) + (qd[5]*t203 + qd[6]*t190))))) + ((fabs((t204 + (t205 + qd[1]*t196)) + ((qd[2]*t201 + qd[4]*t206) + (qd[5]*t207 + qd[6]*t191))) + fabs((t208 + (t209 + qd[1]*t197)) + ((qd[2]*t202 + qd[3]*t206) + (qd[5]*t210 + qd[6]*t192)))) + (fabs((t211 + (t212 + qd[1]*t198)) + ((qd[2]*t203 + qd[3]*t207) + (qd[4]*t210 + qd[6]*t193))) + 1.0/2.0*fabs(t0)))))) > 0.0)) return PANDA_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* C [kg m^2/s], 7x7: nxn */
     C[0] = t12;
@@ -2386,6 +2386,8 @@ int panda_coriolis(const panda_params *p, const double q[7], const double qd[7],
 /* panda_coriolis_vector: C(q, qd) qd, by recursive Newton-Euler at qdd = 0 without gravity. (3.5); 893 operations after CSE. */
 int panda_coriolis_vector(const panda_params *p, const double q[7], const double qd[7], double Cqd[7])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -2665,8 +2667,6 @@ int panda_coriolis_vector(const panda_params *p, const double q[7], const double
     const double w4341_sum = w4338_sum + w4339_sum;
     const double w4342_sum = w1457 + w4340_sum;
     const double w4343_sum = w4341_sum + w4342_sum;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w4343_sum) > 0.0)) return PANDA_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* Cqd [N m], 7: n */
     Cqd[0] = w1565;
@@ -2683,6 +2683,8 @@ int panda_coriolis_vector(const panda_params *p, const double q[7], const double
 /* panda_inertia_dot: dH/dt along qd (forward-mode derivative of the composite-rigid-body recursion). (5.41); 1289 operations after CSE. */
 int panda_inertia_dot(const panda_params *p, const double q[7], const double qd[7], double Hdot[49])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, hg_min(p->m_3, p->m_4)), hg_min(p->m_5, hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -3115,8 +3117,6 @@ int panda_inertia_dot(const panda_params *p, const double q[7], const double qd[
     const double t4 = -w1267_dt;
     const double t5 = -w1288_dt;
     const double t6 = -w1231_dt;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, hg_min(p->m_3, p->m_4)), hg_min(p->m_5, hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w4369_sum) > 0.0)) return PANDA_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* Hdot [kg m^2/s], 7x7: nxn */
     Hdot[0] = w1227_dt;
@@ -3175,6 +3175,8 @@ int panda_inertia_dot(const panda_params *p, const double q[7], const double qd[
 /* panda_gravity: g(q) = dP/dq, from the first moments of the composite rigid bodies. (3.5); 161 operations after CSE. */
 int panda_gravity(const panda_params *p, const double q[7], double g[7])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, hg_min(p->m_3, p->m_4)), hg_min(p->m_5, hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -3265,8 +3267,6 @@ int panda_gravity(const panda_params *p, const double q[7], double g[7])
     const double w4372_sum = w1580 + w1583;
     const double w4373_sum = w4370_sum + w4371_sum;
     const double w4374_sum = w4372_sum + w4373_sum;
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, hg_min(p->m_3, p->m_4)), hg_min(p->m_5, hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w4374_sum) > 0.0)) return PANDA_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* g [N m], 7: n */
     g[0] = 0;
@@ -3283,6 +3283,8 @@ int panda_gravity(const panda_params *p, const double q[7], double g[7])
 /* panda_potential_energy: Potential energy P(q) of the links in gravity. (3.5); 132 operations after CSE. */
 int panda_potential_energy(const panda_params *p, const double q[7], double P[1])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_q4, c_q4;
@@ -3313,8 +3315,6 @@ int panda_potential_energy(const panda_params *p, const double q[7], double P[1]
     const double t16 = c_q5*t8 - s_q5*t10;
     const double t17 = -t11;
     const double t18 = (p->g0*p->m_1*(0.33300000000000002 + p->r_1_z) + (p->g0*p->m_2*(0.33300000000000002 - c_q1*p->r_2_y - p->r_2_x*s_q1) + p->g0*p->m_3*((t2 + c_q1*p->r_3_z) + (p->r_3_y*t0 - p->r_3_x*t1)))) + ((p->g0*p->m_4*((t9 + p->r_4_x*t5) + (p->r_4_y*t8 - p->r_4_z*t0)) + p->g0*p->m_5*((t12 + p->r_5_x*t10) + (p->r_5_y*t11 + p->r_5_z*t8))) + (p->g0*p->m_6*((t12 + p->r_6_x*t15) + (p->r_6_y*t16 + p->r_6_z*t17)) + p->g0*p->m_7*((t12 + (0.087999999999999995*t13 + 0.087999999999999995*t14)) + (p->r_7_x*(c_q6*t15 + s_q6*t17) + (p->r_7_y*(c_q6*t17 - s_q6*t15) - p->r_7_z*t16)))));
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(t18) > 0.0)) return PANDA_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* P [J], 1: 1 */
     P[0] = t18;
@@ -3349,6 +3349,8 @@ int panda_friction(const panda_params *p, const double qd[7], double f[7])
 /* panda_inverse_dynamics: tau = H qdd + C qd + f + g + J_r^T F_r, by recursive Newton-Euler. (3.5); 1040 operations after CSE. */
 int panda_inverse_dynamics(const panda_params *p, const double q[7], const double qd[7], const double qdd[7], const double F_r[6], double tau[7])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((qdd[0]*qdd[0]) + ((qdd[1]*qdd[1]) + (qdd[2]*qdd[2]))) + (((qdd[3]*qdd[3]) + (qdd[4]*qdd[4])) + ((qdd[5]*qdd[5]) + (qdd[6]*qdd[6]))))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -3657,8 +3659,6 @@ int panda_inverse_dynamics(const panda_params *p, const double q[7], const doubl
     const double t4 = w1742 + p->B_neg_5*hg_min(0, qd[4]) + p->B_pos_5*hg_max(0, qd[4]);
     const double t5 = w1726 + p->B_neg_6*hg_min(0, qd[5]) + p->B_pos_6*hg_max(0, qd[5]);
     const double t6 = w1710 + p->B_neg_7*hg_min(0, qd[6]) + p->B_pos_7*hg_max(0, qd[6]);
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((qdd[0]*qdd[0]) + ((qdd[1]*qdd[1]) + (qdd[2]*qdd[2]))) + (((qdd[3]*qdd[3]) + (qdd[4]*qdd[4])) + ((qdd[5]*qdd[5]) + (qdd[6]*qdd[6]))))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(((1.0000000000000001e+300 - fabs(t0)) - (fabs(t1) + fabs(t2))) - ((fabs(t3) + fabs(t4)) + (fabs(t5) + fabs(t6))) > 0.0)) return PANDA_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* tau [N m], 7: n */
     tau[0] = t0;
@@ -3675,6 +3675,8 @@ int panda_inverse_dynamics(const panda_params *p, const double q[7], const doubl
 /* panda_forward_dynamics: qdd = H^-1 (tau - C qd - f - g - J_r^T F_r), by an unrolled LDL^T factorisation of the composite-rigid-body H with the Newton-Euler bias. (3.5); 1905 operations after CSE. */
 int panda_forward_dynamics(const panda_params *p, const double q[7], const double qd[7], const double tau[7], const double F_r[6], double qdd[7])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((tau[0]*tau[0]) + ((tau[1]*tau[1]) + (tau[2]*tau[2]))) + (((tau[3]*tau[3]) + (tau[4]*tau[4])) + ((tau[5]*tau[5]) + (tau[6]*tau[6]))))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -4257,8 +4259,6 @@ int panda_forward_dynamics(const panda_params *p, const double q[7], const doubl
     const double w4378_sum = w4375_sum + w4376_sum;
     const double w4379_sum = w1966_x + w4377_sum;
     const double w4380_sum = w4378_sum + w4379_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((tau[0]*tau[0]) + ((tau[1]*tau[1]) + (tau[2]*tau[2]))) + (((tau[3]*tau[3]) + (tau[4]*tau[4])) + ((tau[5]*tau[5]) + (tau[6]*tau[6]))))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(hg_min(hg_min(w1939_D, hg_min(w1945_D, w1950_D)), hg_min(hg_min(w1954_D, w1957_D), hg_min(w1959_D, w436))) > 0.0)) return PANDA_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w4380_sum) > 0.0)) return PANDA_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* qdd [rad/s^2], 7: n */
@@ -4276,6 +4276,8 @@ int panda_forward_dynamics(const panda_params *p, const double q[7], const doubl
 /* panda_dynamics_terms: H(q), C(q, qd) qd and g(q) in one call, what a computed-torque controller takes each sample: one sine and cosine per joint and one copy of the locals the three recursions share. (3.5); 1607 operations after CSE. */
 int panda_dynamics_terms(const panda_params *p, const double q[7], const double qd[7], double H[49], double Cqd[7], double g[7])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -4860,8 +4862,6 @@ int panda_dynamics_terms(const panda_params *p, const double q[7], const double 
     const double t3 = -w472;
     const double t4 = -w495;
     const double t5 = -w523;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w4420_sum) > 0.0)) return PANDA_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* H [kg m^2], 7x7: nxn, symmetric positive definite */
     H[0] = w436;
@@ -4936,6 +4936,8 @@ int panda_dynamics_terms(const panda_params *p, const double q[7], const double 
 /* panda_inverse_dynamics_derivatives: Partial derivatives of the inverse dynamics tau(q, qd, qdd, F_r) by the analytical derivatives of recursive Newton-Euler (Carpentier & Mansard 2018) in joint-local frames (dtau/dqdd = H). (3.5); 4514 operations after CSE. */
 int panda_inverse_dynamics_derivatives(const panda_params *p, const double q[7], const double qd[7], const double qdd[7], const double F_r[6], double dtau_dq[49], double dtau_dqd[49])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((qdd[0]*qdd[0]) + ((qdd[1]*qdd[1]) + (qdd[2]*qdd[2]))) + (((qdd[3]*qdd[3]) + (qdd[4]*qdd[4])) + ((qdd[5]*qdd[5]) + (qdd[6]*qdd[6]))))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, hg_min(p->m_3, p->m_4)), hg_min(p->m_5, hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_q4, c_q4;
@@ -6238,8 +6240,6 @@ int panda_inverse_dynamics_derivatives(const panda_params *p, const double q[7],
     const double t11 = (t10 + w2986) + ((1.0/2.0)*p->B_pos_5 + ((1.0/2.0)*p->B_pos_5 - t10)*(((qd[4]) > 0) - ((qd[4]) < 0)));
     const double t12 = (1.0/2.0)*p->B_neg_6;
     const double t13 = (t12 + w3140) + ((1.0/2.0)*p->B_pos_6 + ((1.0/2.0)*p->B_pos_6 - t12)*(((qd[5]) > 0) - ((qd[5]) < 0)));
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((qdd[0]*qdd[0]) + ((qdd[1]*qdd[1]) + (qdd[2]*qdd[2]))) + (((qdd[3]*qdd[3]) + (qdd[4]*qdd[4])) + ((qdd[5]*qdd[5]) + (qdd[6]*qdd[6]))))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, hg_min(p->m_3, p->m_4)), hg_min(p->m_5, hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!((((((1.0000000000000001e+300 - fabs(t1)) - (fabs(t11) + (fabs(t13) + fabs(t3)))) - ((fabs(t5) + (fabs(t7) + fabs(t9))) + (fabs(w2705) + (fabs(w2722) + fabs(w2726))))) - (((fabs(w2739) + (fabs(w2766) + fabs(w2785))) + (fabs(w2791) + (fabs(w2795) + fabs(w2799)))) + ((fabs(w2817) + (fabs(w2818) + fabs(w2825))) + (fabs(w2856) + (fabs(w2875) + fabs(w2881)))))) - ((((fabs(w2887) + fabs(w2893)) + (fabs(w2897) + (fabs(w2901) + fabs(w2918)))) + ((fabs(w2919) + (fabs(w2935) + fabs(w2936))) + (fabs(w2944) + (fabs(w2975) + fabs(w2995))))) + (((fabs(w3002) + (fabs(w3008) + fabs(w3014))) + (fabs(w3020) + (fabs(w3026) + fabs(w3030)))) + ((fabs(w3034) + (fabs(w3054) + fabs(w3055))) + (fabs(w3071) + (fabs(w3072) + fabs(w3089))))))) - (((((fabs(w3090) + fabs(w3098)) + (fabs(w3129) + (fabs(w3146) + fabs(w3150)))) + ((fabs(w3157) + (fabs(w3164) + fabs(w3170))) + (fabs(w3176) + (fabs(w3182) + fabs(w3188))))) + (((fabs(w3192) + (fabs(w3196) + fabs(w3210))) + (fabs(w3211) + (fabs(w3229) + fabs(w3230)))) + ((fabs(w3247) + (fabs(w3248) + fabs(w3265))) + (fabs(w3266) + (fabs(w3274) + fabs(w3299)))))) + ((((fabs(w3316) + fabs(w3321)) + (fabs(w3325) + (fabs(w3329) + fabs(w3336)))) + ((fabs(w3343) + (fabs(w3349) + fabs(w3355))) + (fabs(w3361) + (fabs(w3367) + fabs(w3371))))) + (((fabs(w3375) + (fabs(w3391) + fabs(w3392))) + (fabs(w3404) + (fabs(w3405) + fabs(w3424)))) + ((fabs(w3425) + (fabs(w3442) + fabs(w3443))) + (fabs(w3460) + (fabs(w3461) + fabs(w3469))))))) > 0.0)) return PANDA_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* dtau_dq [N m/rad], 7x7: nxn, [i, k] = dtau_i/dq_k */
     dtau_dq[0] = 0;
@@ -6348,6 +6348,8 @@ int panda_inverse_dynamics_derivatives(const panda_params *p, const double q[7],
 /* panda_forward_dynamics_derivatives: Partial derivatives of the forward dynamics qdd(q, qd, tau, F_r): -H^-1 dtau/dq and -H^-1 dtau/dqd at qdd = FD (analytical RNEA derivatives), and H^-1 (one LDL^T of the composite-rigid-body H). (3.5); 6731 operations after CSE. */
 int panda_forward_dynamics_derivatives(const panda_params *p, const double q[7], const double qd[7], const double tau[7], const double F_r[6], double dqdd_dq[49], double dqdd_dqd[49], double dqdd_dtau[49])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((tau[0]*tau[0]) + ((tau[1]*tau[1]) + (tau[2]*tau[2]))) + (((tau[3]*tau[3]) + (tau[4]*tau[4])) + ((tau[5]*tau[5]) + (tau[6]*tau[6]))))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_q4, c_q4;
@@ -8209,8 +8211,6 @@ int panda_forward_dynamics_derivatives(const panda_params *p, const double q[7],
     const double w4536_sum = w4532_sum + w4533_sum;
     const double w4537_sum = w4534_sum + w4535_sum;
     const double w4538_sum = w4536_sum + w4537_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((tau[0]*tau[0]) + ((tau[1]*tau[1]) + (tau[2]*tau[2]))) + (((tau[3]*tau[3]) + (tau[4]*tau[4])) + ((tau[5]*tau[5]) + (tau[6]*tau[6]))))) > 0.0)) return PANDA_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(hg_min(p->m_4, p->m_5), hg_min(p->m_6, p->m_7))) > 0.0)) return PANDA_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(hg_min(hg_min(w2573, hg_min(w3487_D_fd, w3499_D_fd)), hg_min(hg_min(w3509_D_fd, w3517_D_fd), hg_min(w3523_D_fd, w3527_D_fd))) > 0.0)) return PANDA_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w4538_sum) > 0.0)) return PANDA_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* dqdd_dq [1/s^2], 7x7: nxn, [i, k] = dqdd_i/dq_k */

@@ -71,6 +71,7 @@ const char *panda_folded_status_message(int status)
 /* panda_folded_fkine: Pose of the flange frame in the base frame, 0_6T. (3.1)-(3.3); 212 operations after CSE. */
 int panda_folded_fkine(const panda_folded_params *p, const double q[7], double T[16])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q2, c_q2;
     hg_sincos2(q[0], q[2], &s_q0, &c_q0, &s_q2, &c_q2);
     double s_q1, c_q1, s_q3, c_q3;
@@ -141,7 +142,6 @@ int panda_folded_fkine(const panda_folded_params *p, const double q[7], double T
     const double t53 = c_q5*t52;
     const double t54 = t51 + t53;
     const double t55 = c_q5*t50;
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = (0.70710678118654757*t13 + s_q6*t22) + (t20*t21 - t11*t12);
     T[1] = (0.70710678118654746*t13 + c_q6*t22) + (t11*t21 - t20*t23);
@@ -166,6 +166,7 @@ int panda_folded_fkine(const panda_folded_params *p, const double q[7], double T
 /* panda_folded_jacobian_base: Geometric Jacobian of the flange origin in the base frame. (3.4); 218 operations after CSE. */
 int panda_folded_jacobian_base(const panda_folded_params *p, const double q[7], double J_0[42])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q2, c_q2;
     hg_sincos2(q[0], q[2], &s_q0, &c_q0, &s_q2, &c_q2);
     double s_q1, c_q1, s_q3, c_q3;
@@ -244,7 +245,6 @@ int panda_folded_jacobian_base(const panda_folded_params *p, const double q[7], 
     const double t64 = s_q4*t58 - c_q4*t57;
     const double t65 = -t55 + 0.2104*s_q5*t59;
     const double t66 = -t54 + s_q5*t59;
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* J_0 [m/rad (rows 1-3), 1], 6x7: 6xn, rows [v; w], base frame */
     J_0[0] = -t23;
     J_0[1] = c_q0*t38;
@@ -295,6 +295,7 @@ int panda_folded_jacobian_base(const panda_folded_params *p, const double q[7], 
 /* panda_folded_jacobian: Jacobian J_r of the flange in the flange frame, as the thesis uses it (^R x_dot_r = J_r qd). (3.4), APPENDIX; 452 operations after CSE. */
 int panda_folded_jacobian(const panda_folded_params *p, const double q[7], double J_r[42])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q1, c_q1;
     hg_sincos2(q[0], q[1], &s_q0, &c_q0, &s_q1, &c_q1);
     double s_q2, c_q2, s_q3, c_q3;
@@ -420,7 +421,6 @@ int panda_folded_jacobian(const panda_folded_params *p, const double q[7], doubl
     const double w108 = (w42*w53 + w42*w54) + (w46*w52 - w44*w52);
     const double w109 = (w46*w65 + w53*w64) + (w54*w64 - w44*w65);
     const double w110 = (w46*w87 + w53*w86) + (w54*w86 - w44*w87);
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* J_r [m/rad (rows 1-3), 1], 6x7: 6xn, rows [v; w], flange frame */
     J_r[0] = w33*w55 + w63*w66;
     J_r[1] = w55*w84 + w66*w85 + w88*w89;
@@ -471,6 +471,7 @@ int panda_folded_jacobian(const panda_folded_params *p, const double q[7], doubl
 /* panda_folded_pose: 0_6T and J_r together, sharing the sin and cos of each joint (what a Cartesian controller needs every sample). (3.1)-(3.4); 455 operations after CSE. */
 int panda_folded_pose(const panda_folded_params *p, const double q[7], double T[16], double J_r[42])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q4, c_q4, s_q0, c_q0;
     hg_sincos2(q[4], q[0], &s_q4, &c_q4, &s_q0, &c_q0);
     double s_q2, c_q2, s_q1, c_q1;
@@ -598,7 +599,6 @@ int panda_folded_pose(const panda_folded_params *p, const double q[7], double T[
     const double w221 = w151*w178 - w152*w177;
     const double w222 = w152*w199 - w151*w200;
     const double w223 = w177*w200 - w178*w199;
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = w146;
     T[1] = w148;
@@ -666,6 +666,7 @@ int panda_folded_pose(const panda_folded_params *p, const double q[7], double T[
 /* panda_folded_jacobian_dot_qd: Jdot_r qd, the velocity-product term of the flange acceleration in the flange frame (d/dt of the components of J_r), by the velocity and acceleration recursion at qdd = 0. (4.4)-(4.5); 359 operations after CSE. */
 int panda_folded_jacobian_dot_qd(const panda_folded_params *p, const double q[7], const double qd[7], double Jdot_qd[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -800,7 +801,6 @@ int panda_folded_jacobian_dot_qd(const panda_folded_params *p, const double q[7]
     const double w1486 = ((w1482*(0.70710678118654746*w1342 + 0.70710678118654757*w1343) - w1483*(0.70710678118654757*w1342 - 0.70710678118654746*w1343)) - 0.2104*(w1343*w1343)) - (w1347 + 0.2104*(w1342*w1342));
     const double w1487 = 0.70710678118654757*w1352 - 0.70710678118654746*w1353;
     const double w1488 = 0.70710678118654746*w1352 + 0.70710678118654757*w1353;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* Jdot_qd [m/s^2, rad/s^2], 6: 6 */
     Jdot_qd[0] = w1484;
     Jdot_qd[1] = w1485;
@@ -815,6 +815,7 @@ int panda_folded_jacobian_dot_qd(const panda_folded_params *p, const double q[7]
 /* panda_folded_inertia: Joint-space inertia matrix H(q), armature included, by the composite-rigid-body algorithm. (3.5); 452 operations after CSE. */
 int panda_folded_inertia(const panda_folded_params *p, const double q[7], double H[49])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -1027,7 +1028,6 @@ int panda_folded_inertia(const panda_folded_params *p, const double q[7], double
     const double t3 = -w399;
     const double t4 = -w422;
     const double t5 = -w450;
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* H [kg m^2], 7x7: nxn, symmetric positive definite */
     H[0] = w363;
     H[1] = t0;
@@ -1085,6 +1085,7 @@ int panda_folded_inertia(const panda_folded_params *p, const double q[7], double
 /* panda_folded_coriolis: C(q, qd) from the Christoffel symbols of H. (3.5), (5.41); 2411 operations after CSE. */
 int panda_folded_coriolis(const panda_folded_params *p, const double q[7], const double qd[7], double C[49])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -2088,7 +2089,6 @@ int panda_folded_coriolis(const panda_folded_params *p, const double q[7], const
     const double t202 = -t189;
     const double t203 = -t175;
     const double t204 = -t190;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* C [kg m^2/s], 7x7: nxn */
     C[0] = (qd[1]*t0 + (qd[2]*t1 + qd[3]*t2)) + (qd[4]*t3 + (qd[5]*t4 + qd[6]*t5));
     C[1] = (t6 + (qd[2]*t9 + qd[3]*t12)) + ((qd[4]*t15 + qd[5]*t18) + (qd[6]*t21 - qd[1]*w459_dq_1));
@@ -2146,6 +2146,7 @@ int panda_folded_coriolis(const panda_folded_params *p, const double q[7], const
 /* panda_folded_coriolis_vector: C(q, qd) qd, by recursive Newton-Euler at qdd = 0 without gravity. (3.5); 843 operations after CSE. */
 int panda_folded_coriolis_vector(const panda_folded_params *p, const double q[7], const double qd[7], double Cqd[7])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -2377,7 +2378,6 @@ int panda_folded_coriolis_vector(const panda_folded_params *p, const double q[7]
     const double w1438 = ((0.010253999999999999*w1236_ww - w1426) + (0.046143*w1232 + 0.0020319945660000001*w1429)) + ((0.0022610063699999999*w1427 - 0.010253999999999999*w1233_ww) - (0.0078499999999999993*w1231 + 0.00070399999999999998*w1234_ww));
     const double w1439 = (w1433 + (0.020147999999999999*w1234_ww + 0.0039249999999999997*w1235_ww)) + ((0.316*w1430 + 0.018579714719999999*w1427) - (0.0039249999999999997*w1233_ww + 0.0020319945660000001*w1428));
     const double w1443 = w1437*w341_s + w1438*w340_c;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* Cqd [N m], 7: n */
     Cqd[0] = -w1443;
     Cqd[1] = w1439;
@@ -2393,6 +2393,7 @@ int panda_folded_coriolis_vector(const panda_folded_params *p, const double q[7]
 /* panda_folded_inertia_dot: dH/dt along qd (forward-mode derivative of the composite-rigid-body recursion). (5.41); 1070 operations after CSE. */
 int panda_folded_inertia_dot(const panda_folded_params *p, const double q[7], const double qd[7], double Hdot[49])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -2739,7 +2740,6 @@ int panda_folded_inertia_dot(const panda_folded_params *p, const double q[7], co
     const double t4 = -w1190_dt;
     const double t5 = -w1211_dt;
     const double t6 = -w1154_dt;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* Hdot [kg m^2/s], 7x7: nxn */
     Hdot[0] = w1150_dt;
     Hdot[1] = t0;
@@ -2797,6 +2797,7 @@ int panda_folded_inertia_dot(const panda_folded_params *p, const double q[7], co
 /* panda_folded_gravity: g(q) = dP/dq, from the first moments of the composite rigid bodies. (3.5); 125 operations after CSE. */
 int panda_folded_gravity(const panda_folded_params *p, const double q[7], double g[7])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -2865,7 +2866,6 @@ int panda_folded_gravity(const panda_folded_params *p, const double q[7], double
     const double w4073_sum = w1462 + w1465;
     const double w4074_sum = w4071_sum + w4072_sum;
     const double w4075_sum = w4073_sum + w4074_sum;
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(1.0000000000000001e+300 - fabs(w4075_sum) > 0.0)) return PANDA_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* g [N m], 7: n */
     g[0] = 0;
@@ -2882,6 +2882,7 @@ int panda_folded_gravity(const panda_folded_params *p, const double q[7], double
 /* panda_folded_potential_energy: Potential energy P(q) of the links in gravity. (3.5); 143 operations after CSE. */
 int panda_folded_potential_energy(const panda_folded_params *p, const double q[7], double P[1])
 {
+    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q1, c_q1, s_q3, c_q3;
     hg_sincos2(q[1], q[3], &s_q1, &c_q1, &s_q3, &c_q3);
     double s_q2, c_q2, s_q4, c_q4;
@@ -2916,7 +2917,6 @@ int panda_folded_potential_energy(const panda_folded_params *p, const double q[7
     const double t20 = -t10 + s_q4*t7;
     const double t21 = t15 + t17;
     const double t22 = (1.4185337999200002*p->g0 + (1.225946*p->g0*((t12 + (0.041064999999999997*t10 + 0.34556300000000001*t2)) + ((0.34556300000000001*t4 - 0.041064999999999997*t8) - (0.011953*t11 + 0.011953*t9))) + 1.4955219999999998*p->g0*(((t19 + 0.087999999999999995*t15) + (0.087999999999999995*t17 + 0.10048528114865581*t14)) + ((0.0013603544171612299*c_q6*t20 - 0.10048528114865581*t18) + (0.0017208742976286557*c_q6*t21 + (0.0017208742976286557*s_q6*t20 - 0.0013603544171612299*s_q6*t21)))))) + ((3.2286039999999998*p->g0*((0.33300000000000002 + 0.249498*c_q1) + (0.039252000000000002*t1 - 0.027518000000000001*t0)) + 0.646926*p->g0*(0.33300000000000002 + 0.0031410000000000001*s_q1 + 0.028719999999999999*c_q1)) + (1.666555*p->g0*((t19 + (0.010517*t10 + 0.014116999999999999*t14)) + ((0.060149000000000001*t15 + 0.060149000000000001*t17) - (0.010517*t8 + 0.014116999999999999*t18))) + 3.5878950000000001*p->g0*((t6 + (0.104419*t2 + 0.104419*t4)) + (0.053170000000000002*t5 - (0.027453999999999999*t1 + 0.053170000000000002*t3)))));
-    if (!(((1.0000000000000001e+300 - (q[0]*q[0])) - ((q[1]*q[1]) + (q[2]*q[2]))) - (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(1.0000000000000001e+300 - fabs(t22) > 0.0)) return PANDA_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* P [J], 1: 1 */
     P[0] = t22;
@@ -2943,6 +2943,7 @@ int panda_folded_friction(const panda_folded_params *p, const double qd[7], doub
 /* panda_folded_inverse_dynamics: tau = H qdd + C qd + f + g + J_r^T F_r, by recursive Newton-Euler. (3.5); 1010 operations after CSE. */
 int panda_folded_inverse_dynamics(const panda_folded_params *p, const double q[7], const double qd[7], const double qdd[7], const double F_r[6], double tau[7])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((qdd[0]*qdd[0]) + ((qdd[1]*qdd[1]) + (qdd[2]*qdd[2]))) + (((qdd[3]*qdd[3]) + (qdd[4]*qdd[4])) + ((qdd[5]*qdd[5]) + (qdd[6]*qdd[6]))))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -3213,7 +3214,6 @@ int panda_folded_inverse_dynamics(const panda_folded_params *p, const double q[7
     const double t4 = w1641 + 0.0030000000000000001*hg_max(0, qd[2]) + 0.0030000000000000001*hg_min(0, qd[2]);
     const double t5 = w1654 + 0.0030000000000000001*hg_max(0, qd[1]) + 0.0030000000000000001*hg_min(0, qd[1]);
     const double t6 = w1666 + 0.0030000000000000001*hg_max(0, qd[0]) + 0.0030000000000000001*hg_min(0, qd[0]);
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((qdd[0]*qdd[0]) + ((qdd[1]*qdd[1]) + (qdd[2]*qdd[2]))) + (((qdd[3]*qdd[3]) + (qdd[4]*qdd[4])) + ((qdd[5]*qdd[5]) + (qdd[6]*qdd[6]))))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(((1.0000000000000001e+300 - fabs(t0)) - (fabs(t1) + fabs(t2))) - ((fabs(t3) + fabs(t4)) + (fabs(t5) + fabs(t6))) > 0.0)) return PANDA_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* tau [N m], 7: n */
     tau[0] = t6;
@@ -3230,6 +3230,7 @@ int panda_folded_inverse_dynamics(const panda_folded_params *p, const double q[7
 /* panda_folded_forward_dynamics: qdd = H^-1 (tau - C qd - f - g - J_r^T F_r), by an unrolled LDL^T factorisation of the composite-rigid-body H with the Newton-Euler bias. (3.5); 1661 operations after CSE. */
 int panda_folded_forward_dynamics(const panda_folded_params *p, const double q[7], const double qd[7], const double tau[7], const double F_r[6], double qdd[7])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((tau[0]*tau[0]) + ((tau[1]*tau[1]) + (tau[2]*tau[2]))) + (((tau[3]*tau[3]) + (tau[4]*tau[4])) + ((tau[5]*tau[5]) + (tau[6]*tau[6]))))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -3710,7 +3711,6 @@ int panda_folded_forward_dynamics(const panda_folded_params *p, const double q[7
     const double w4079_sum = w4076_sum + w4077_sum;
     const double w4080_sum = w1809_x + w4078_sum;
     const double w4081_sum = w4079_sum + w4080_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((tau[0]*tau[0]) + ((tau[1]*tau[1]) + (tau[2]*tau[2]))) + (((tau[3]*tau[3]) + (tau[4]*tau[4])) + ((tau[5]*tau[5]) + (tau[6]*tau[6]))))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(hg_min(hg_min(w1782_D, hg_min(w1788_D, w1793_D)), hg_min(hg_min(w1797_D, w1800_D), hg_min(w1802_D, w363))) > 0.0)) return PANDA_FOLDED_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w4081_sum) > 0.0)) return PANDA_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* qdd [rad/s^2], 7: n */
@@ -3728,6 +3728,7 @@ int panda_folded_forward_dynamics(const panda_folded_params *p, const double q[7
 /* panda_folded_dynamics_terms: H(q), C(q, qd) qd and g(q) in one call, what a computed-torque controller takes each sample: one sine and cosine per joint and one copy of the locals the three recursions share. (3.5); 1364 operations after CSE. */
 int panda_folded_dynamics_terms(const panda_folded_params *p, const double q[7], const double qd[7], double H[49], double Cqd[7], double g[7])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q6, c_q6, s_q5, c_q5;
     hg_sincos2(q[6], q[5], &s_q6, &c_q6, &s_q5, &c_q5);
     double s_q4, c_q4, s_q3, c_q3;
@@ -4207,7 +4208,6 @@ int panda_folded_dynamics_terms(const panda_folded_params *p, const double q[7],
     const double t3 = -w399;
     const double t4 = -w422;
     const double t5 = -w450;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5])))) - ((((q[6]*q[6]) + (qd[0]*qd[0])) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(1.0000000000000001e+300 - fabs(w4120_sum) > 0.0)) return PANDA_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* H [kg m^2], 7x7: nxn, symmetric positive definite */
     H[0] = w363;
@@ -4282,6 +4282,7 @@ int panda_folded_dynamics_terms(const panda_folded_params *p, const double q[7],
 /* panda_folded_inverse_dynamics_derivatives: Partial derivatives of the inverse dynamics tau(q, qd, qdd, F_r) by the analytical derivatives of recursive Newton-Euler (Carpentier & Mansard 2018) in joint-local frames (dtau/dqdd = H). (3.5); 4255 operations after CSE. */
 int panda_folded_inverse_dynamics_derivatives(const panda_folded_params *p, const double q[7], const double qd[7], const double qdd[7], const double F_r[6], double dtau_dq[49], double dtau_dqd[49])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((qdd[0]*qdd[0]) + ((qdd[1]*qdd[1]) + (qdd[2]*qdd[2]))) + (((qdd[3]*qdd[3]) + (qdd[4]*qdd[4])) + ((qdd[5]*qdd[5]) + (qdd[6]*qdd[6]))))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_q4, c_q4;
@@ -5512,7 +5513,6 @@ int panda_folded_inverse_dynamics_derivatives(const panda_folded_params *p, cons
     const double t3 = 0.0030000000000000001 + w2628;
     const double t4 = 0.0030000000000000001 + w2747;
     const double t5 = 0.0030000000000000001 + w2901;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((qdd[0]*qdd[0]) + ((qdd[1]*qdd[1]) + (qdd[2]*qdd[2]))) + (((qdd[3]*qdd[3]) + (qdd[4]*qdd[4])) + ((qdd[5]*qdd[5]) + (qdd[6]*qdd[6]))))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!((((((1.0000000000000001e+300 - fabs(t0)) - (fabs(t1) + (fabs(t2) + fabs(t3)))) - ((fabs(t4) + (fabs(t5) + fabs(w2466))) + (fabs(w2483) + (fabs(w2487) + fabs(w2500))))) - (((fabs(w2527) + fabs(w2546)) + (fabs(w2552) + (fabs(w2556) + fabs(w2560)))) + ((fabs(w2578) + (fabs(w2579) + fabs(w2586))) + (fabs(w2617) + (fabs(w2636) + fabs(w2642)))))) - ((((fabs(w2648) + fabs(w2654)) + (fabs(w2658) + (fabs(w2662) + fabs(w2679)))) + ((fabs(w2680) + (fabs(w2696) + fabs(w2697))) + (fabs(w2705) + (fabs(w2736) + fabs(w2756))))) + (((fabs(w2763) + (fabs(w2769) + fabs(w2775))) + (fabs(w2781) + (fabs(w2787) + fabs(w2791)))) + ((fabs(w2795) + (fabs(w2815) + fabs(w2816))) + (fabs(w2832) + (fabs(w2833) + fabs(w2850))))))) - (((((fabs(w2851) + fabs(w2859)) + (fabs(w2890) + (fabs(w2907) + fabs(w2911)))) + ((fabs(w2918) + (fabs(w2925) + fabs(w2931))) + (fabs(w2937) + (fabs(w2943) + fabs(w2949))))) + (((fabs(w2953) + (fabs(w2957) + fabs(w2971))) + (fabs(w2972) + (fabs(w2990) + fabs(w2991)))) + ((fabs(w3008) + (fabs(w3009) + fabs(w3026))) + (fabs(w3027) + (fabs(w3035) + fabs(w3060)))))) + ((((fabs(w3077) + fabs(w3082)) + (fabs(w3086) + (fabs(w3090) + fabs(w3097)))) + ((fabs(w3104) + (fabs(w3110) + fabs(w3116))) + (fabs(w3122) + (fabs(w3128) + fabs(w3132))))) + (((fabs(w3136) + (fabs(w3152) + fabs(w3153))) + (fabs(w3165) + (fabs(w3166) + fabs(w3185)))) + ((fabs(w3186) + (fabs(w3203) + fabs(w3204))) + (fabs(w3221) + (fabs(w3222) + fabs(w3230))))))) > 0.0)) return PANDA_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* dtau_dq [N m/rad], 7x7: nxn, [i, k] = dtau_i/dq_k */
     dtau_dq[0] = 0;
@@ -5621,6 +5621,7 @@ int panda_folded_inverse_dynamics_derivatives(const panda_folded_params *p, cons
 /* panda_folded_forward_dynamics_derivatives: Partial derivatives of the forward dynamics qdd(q, qd, tau, F_r): -H^-1 dtau/dq and -H^-1 dtau/dqd at qdd = FD (analytical RNEA derivatives), and H^-1 (one LDL^T of the composite-rigid-body H). (3.5); 6461 operations after CSE. */
 int panda_folded_forward_dynamics_derivatives(const panda_folded_params *p, const double q[7], const double qd[7], const double tau[7], const double F_r[6], double dqdd_dq[49], double dqdd_dqd[49], double dqdd_dtau[49])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((tau[0]*tau[0]) + ((tau[1]*tau[1]) + (tau[2]*tau[2]))) + (((tau[3]*tau[3]) + (tau[4]*tau[4])) + ((tau[5]*tau[5]) + (tau[6]*tau[6]))))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_q4, c_q4;
@@ -7417,7 +7418,6 @@ int panda_folded_forward_dynamics_derivatives(const panda_folded_params *p, cons
     const double w4236_sum = w4232_sum + w4233_sum;
     const double w4237_sum = w4234_sum + w4235_sum;
     const double w4238_sum = w4236_sum + w4237_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - (((F_r[2]*F_r[2]) + (F_r[3]*F_r[3])) + ((F_r[4]*F_r[4]) + (F_r[5]*F_r[5])))) - (((q[0]*q[0]) + ((q[1]*q[1]) + (q[2]*q[2]))) + (((q[3]*q[3]) + (q[4]*q[4])) + ((q[5]*q[5]) + (q[6]*q[6]))))) - ((((qd[0]*qd[0]) + ((qd[1]*qd[1]) + (qd[2]*qd[2]))) + (((qd[3]*qd[3]) + (qd[4]*qd[4])) + ((qd[5]*qd[5]) + (qd[6]*qd[6])))) + (((tau[0]*tau[0]) + ((tau[1]*tau[1]) + (tau[2]*tau[2]))) + (((tau[3]*tau[3]) + (tau[4]*tau[4])) + ((tau[5]*tau[5]) + (tau[6]*tau[6]))))) > 0.0)) return PANDA_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(hg_min(hg_min(w2336, hg_min(w3248_D_fd, w3260_D_fd)), hg_min(hg_min(w3270_D_fd, w3278_D_fd), hg_min(w3284_D_fd, w3288_D_fd))) > 0.0)) return PANDA_FOLDED_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w4238_sum) > 0.0)) return PANDA_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* dqdd_dq [1/s^2], 7x7: nxn, [i, k] = dqdd_i/dq_k */

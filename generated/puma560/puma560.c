@@ -73,6 +73,7 @@ const char *puma560_status_message(int status)
 /* puma560_fkine: Pose of the flange frame in the base frame, 0_6T. (3.1)-(3.3); 170 operations after CSE. */
 int puma560_fkine(const puma560_params *p, const double q[6], double T[16])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q1, c_q1;
     hg_sincos2(q[0], q[1], &s_q0, &c_q0, &s_q1, &c_q1);
     double s_q2, c_q2, s_q3, c_q3;
@@ -127,7 +128,6 @@ int puma560_fkine(const puma560_params *p, const double q[6], double T[16])
     const double t40 = c_q5*t35 - s_q5*t39;
     const double t41 = -t32;
     const double t42 = t33 + s_q4*t26;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(((1.0000000000000001e+300 - (fabs(t27) + fabs(t30))) - (fabs(t31) + (fabs(t40) + fabs(t7)))) - ((fabs(t14 + c_q4*t8) + (fabs(t20 + c_q4*t15) + fabs(-t36 + c_q5*(-t37 + s_q4*t8)))) + ((fabs(-t6 + c_q4*t1) + fabs(c_q5*t32 + s_q5*t34)) + (fabs(c_q5*t34 - s_q5*t32) + fabs((t21 + t24) + ((p->d_4*t8 - t25) - t23))))) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = c_q5*t42 + s_q5*t41;
@@ -153,6 +153,7 @@ int puma560_fkine(const puma560_params *p, const double q[6], double T[16])
 /* puma560_jacobian_base: Geometric Jacobian of the flange origin in the base frame. (3.4); 170 operations after CSE. */
 int puma560_jacobian_base(const puma560_params *p, const double q[6], double J_0[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_q0, c_q0;
@@ -207,7 +208,6 @@ int puma560_jacobian_base(const puma560_params *p, const double q[6], double J_0
     const double t40 = t31 + t34 - t33;
     const double t41 = t40 + p->d_4*t8;
     const double t42 = -c_q0;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!((((1.0000000000000001e+300 - fabs(c_q0)) - (fabs(s_q0) + (fabs(t15) + fabs(t17)))) - ((fabs(t18) + fabs(t2)) + (fabs(t21) + (fabs(t22) + fabs(t30))))) - (((fabs(t38) + fabs(t6)) + (fabs(t7) + (fabs(t8) + fabs(t23 + c_q4*t8)))) + ((fabs(t24 + c_q4*t7) + fabs(-t19 + c_q4*t2)) + (fabs(-t9 + s_q3*t11) + (fabs(c_q0*t39 - s_q0*t41) + fabs(c_q0*(t26 + t39) - s_q0*(t41 - t32)))))) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* J_0 [m/rad (rows 1-3), 1], 6x6: 6xn, rows [v; w], base frame */
     J_0[0] = t38;
@@ -253,6 +253,7 @@ int puma560_jacobian_base(const puma560_params *p, const double q[6], double J_0
 /* puma560_jacobian: Jacobian J_r of the flange in the flange frame, as the thesis uses it (^R x_dot_r = J_r qd). (3.4), APPENDIX; 290 operations after CSE. */
 int puma560_jacobian(const puma560_params *p, const double q[6], double J_r[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q1, c_q1;
     hg_sincos2(q[0], q[1], &s_q0, &c_q0, &s_q1, &c_q1);
     double s_q2, c_q2, s_q5, c_q5;
@@ -348,7 +349,6 @@ int puma560_jacobian(const puma560_params *p, const double q[6], double J_r[36])
     const double t15 = w43*w60 + w43*w61 - w51*w62;
     const double t16 = w53*w58 + w54*w59 + w57*w62;
     const double t17 = (w58*w58) + (w59*w59) + (w62*w62);
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!((((1.0000000000000001e+300 - (t17 + fabs(t0))) - (fabs(t1) + (fabs(t10) + fabs(t11)))) - ((fabs(t12) + (fabs(t13) + fabs(t14))) + (fabs(t15) + (fabs(t16) + fabs(t2))))) - (((fabs(t3) + (fabs(t4) + fabs(t5))) + (fabs(t6) + (fabs(t7) + fabs(t8)))) + ((fabs(t9) + (fabs(w50) + fabs(w57))) + ((fabs(w62) + fabs(w63)) + (fabs(w64) + fabs(w65))))) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* J_r [m/rad (rows 1-3), 1], 6x6: 6xn, rows [v; w], flange frame */
     J_r[0] = t0;
@@ -394,6 +394,7 @@ int puma560_jacobian(const puma560_params *p, const double q[6], double J_r[36])
 /* puma560_pose: 0_6T and J_r together, sharing the sin and cos of each joint (what a Cartesian controller needs every sample). (3.1)-(3.4); 308 operations after CSE. */
 int puma560_pose(const puma560_params *p, const double q[6], double T[16], double J_r[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q0, c_q0;
     hg_sincos2(q[5], q[0], &s_q5, &c_q5, &s_q0, &c_q0);
     double s_q3, c_q3, s_q1, c_q1;
@@ -489,7 +490,6 @@ int puma560_pose(const puma560_params *p, const double q[6], double T[16], doubl
     const double t15 = w119*w125 + w119*w126 - w116*w123;
     const double t16 = w119*w127 + w119*w128 - w117*w123;
     const double t17 = (w104*w104) + (w117*w117) + (w90*w90);
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(((((1.0000000000000001e+300 - t17) - (fabs(t0) + fabs(t1))) - ((fabs(t10) + fabs(t11)) + (fabs(t12) + fabs(t13)))) - (((fabs(t14) + fabs(t15)) + (fabs(t16) + fabs(t2))) + ((fabs(t3) + fabs(t4)) + (fabs(t5) + (fabs(t6) + fabs(t7)))))) - ((((fabs(t8) + fabs(t9)) + (fabs(w102) + fabs(w103))) + ((fabs(w104) + fabs(w109)) + (fabs(w115) + fabs(w116)))) + (((fabs(w117) + fabs(w119)) + (fabs(w129) + fabs(w130))) + ((fabs(w131) + fabs(w88)) + (fabs(w89) + (fabs(w90) + fabs(w94)))))) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = w88;
@@ -552,6 +552,7 @@ int puma560_pose(const puma560_params *p, const double q[6], double T[16], doubl
 /* puma560_jacobian_dot_qd: Jdot_r qd, the velocity-product term of the flange acceleration in the flange frame (d/dt of the components of J_r), by the velocity and acceleration recursion at qdd = 0. (4.4)-(4.5); 235 operations after CSE. */
 int puma560_jacobian_dot_qd(const puma560_params *p, const double q[6], const double qd[6], double Jdot_qd[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -667,7 +668,6 @@ int puma560_jacobian_dot_qd(const puma560_params *p, const double q[6], const do
     const double w1216_sum = w780 + w804;
     const double w1217_sum = w1214_sum + w1215_sum;
     const double w1218_sum = w1216_sum + w1217_sum;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(1.0000000000000001e+300 - fabs(w1218_sum) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* Jdot_qd [m/s^2, rad/s^2], 6: 6 */
     Jdot_qd[0] = w938;
@@ -683,6 +683,8 @@ int puma560_jacobian_dot_qd(const puma560_params *p, const double q[6], const do
 /* puma560_inertia: Joint-space inertia matrix H(q), armature included, by the composite-rigid-body algorithm. (3.5); 396 operations after CSE. */
 int puma560_inertia(const puma560_params *p, const double q[6], double H[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(hg_min(p->Ja_1, p->Ja_2), hg_min(p->Ja_3, hg_min(p->Ja_4, p->Ja_5))), hg_min(hg_min(p->Ja_6, hg_min(p->m_2, p->m_3)), hg_min(p->m_4, hg_min(p->m_5, p->m_6)))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -859,8 +861,6 @@ int puma560_inertia(const puma560_params *p, const double q[6], double H[36])
     const double w1236_sum = w1232_sum + w1235_sum;
     const double t0 = -w297;
     const double t1 = -w202;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(hg_min(p->Ja_1, p->Ja_2), hg_min(p->Ja_3, hg_min(p->Ja_4, p->Ja_5))), hg_min(hg_min(p->Ja_6, hg_min(p->m_2, p->m_3)), hg_min(p->m_4, hg_min(p->m_5, p->m_6)))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w1236_sum) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* H [kg m^2], 6x6: nxn, symmetric positive definite */
     H[0] = w254;
@@ -906,6 +906,8 @@ int puma560_inertia(const puma560_params *p, const double q[6], double H[36])
 /* puma560_coriolis: C(q, qd) from the Christoffel symbols of H. (3.5), (5.41); 1359 operations after CSE. */
 int puma560_coriolis(const puma560_params *p, const double q[6], const double qd[6], double C[36])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -1502,8 +1504,6 @@ int puma560_coriolis(const puma560_params *p, const double q[6], const double qd
     const double t161 = -t47;
     const double t162 = -t49;
     const double t163 = -t50;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(((((1.0000000000000001e+300 - fabs(t100)) - (fabs(t103) + fabs(t109))) - ((fabs(t114) + fabs(t117)) + (fabs(t130) + (fabs(t133) + fabs(t135))))) - (((fabs(t136) + fabs(t140)) + (fabs(t143) + fabs(t3))) + ((fabs(t5) + fabs(t55)) + (fabs(t7) + (fabs(t74) + fabs(t78)))))) - ((((fabs(t83) + fabs(t88)) + (fabs(t9) + fabs(t90))) + ((fabs(t123 + t124 - t113) + fabs(t125 + t126 - t116)) + (fabs(t149 + t150 - t108) + (fabs(t22 + qd[3]*t12 + qd[4]*t15) + fabs(t33 + qd[3]*t24 + qd[4]*t26))))) + (((fabs((t102 - t147) + (qd[5]*t26 - t148)) + fabs((t144 + t99) + (qd[5]*t24 - t146))) + (fabs((t48 - t19) + (qd[3]*t46 + qd[4]*t47)) + fabs((t51 - t30) + (qd[3]*t49 + qd[4]*t50)))) + ((fabs((t118 - t119) + (qd[3]*t97 + (qd[4]*t67 + qd[5]*t29))) + fabs((t120 - t121) + ((qd[4]*t70 + qd[5]*t77) - t122))) + (fabs((t34 - t35) + ((qd[3]*t38 + qd[4]*t41) - t45)) + (fabs((t57 + qd[2]*t44) + (qd[3]*t60 + (qd[4]*t63 + qd[5]*t18))) + 1.0/2.0*fabs(t0)))))) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* C [kg m^2/s], 6x6: nxn */
     C[0] = t9;
@@ -1549,6 +1549,8 @@ int puma560_coriolis(const puma560_params *p, const double q[6], const double qd
 /* puma560_coriolis_vector: C(q, qd) qd, by recursive Newton-Euler at qdd = 0 without gravity. (3.5); 464 operations after CSE. */
 int puma560_coriolis_vector(const puma560_params *p, const double q[6], const double qd[6], double Cqd[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -1745,8 +1747,6 @@ int puma560_coriolis_vector(const puma560_params *p, const double q[6], const do
     const double w1239_sum = w831 + w847;
     const double w1240_sum = w1237_sum + w1238_sum;
     const double w1241_sum = w1239_sum + w1240_sum;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w1241_sum) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* Cqd [N m], 6: n */
     Cqd[0] = w908;
@@ -1762,6 +1762,8 @@ int puma560_coriolis_vector(const puma560_params *p, const double q[6], const do
 /* puma560_inertia_dot: dH/dt along qd (forward-mode derivative of the composite-rigid-body recursion). (5.41); 674 operations after CSE. */
 int puma560_inertia_dot(const puma560_params *p, const double q[6], const double qd[6], double Hdot[36])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -2006,8 +2008,6 @@ int puma560_inertia_dot(const puma560_params *p, const double q[6], const double
     const double w1258_sum = w1250_sum + w1257_sum;
     const double t0 = -w702_dt;
     const double t1 = -w664_dt;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w1258_sum) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* Hdot [kg m^2/s], 6x6: nxn */
     Hdot[0] = w661_dt;
@@ -2053,6 +2053,8 @@ int puma560_inertia_dot(const puma560_params *p, const double q[6], const double
 /* puma560_gravity: g(q) = dP/dq, from the first moments of the composite rigid bodies. (3.5); 85 operations after CSE. */
 int puma560_gravity(const puma560_params *p, const double q[6], double g[6])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
@@ -2102,8 +2104,6 @@ int puma560_gravity(const puma560_params *p, const double q[6], double g[6])
     const double w1259_sum = w911 + w914;
     const double w1260_sum = w917 + w920;
     const double w1261_sum = w1259_sum + w1260_sum;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w1261_sum) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* g [N m], 6: n */
     g[0] = 0;
@@ -2119,6 +2119,8 @@ int puma560_gravity(const puma560_params *p, const double q[6], double g[6])
 /* puma560_potential_energy: Potential energy P(q) of the links in gravity. (3.5); 69 operations after CSE. */
 int puma560_potential_energy(const puma560_params *p, const double q[6], double P[1])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q4, c_q4, s_q3, c_q3;
@@ -2135,8 +2137,6 @@ int puma560_potential_energy(const puma560_params *p, const double q[6], double 
     const double t5 = t4 + p->d_4*t1;
     const double t6 = t2 + t3;
     const double t7 = (p->g0*p->m_2*(t0 + c_q1*p->r_2_y + p->r_2_x*s_q1) + p->g0*p->m_3*(t4 + p->r_3_x*t6 + p->r_3_z*t1)) + (p->g0*p->m_4*(t5 + p->r_4_y*t1) + (p->g0*p->m_5*t5 + p->g0*p->m_6*(t5 + p->r_6_z*(c_q4*t1 - c_q3*s_q4*t6))));
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(t7) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* P [J], 1: 1 */
     P[0] = t7;
@@ -2177,6 +2177,9 @@ int puma560_friction(const puma560_params *p, const double qd[6], double f[6])
 /* puma560_inverse_dynamics: tau = H qdd + C qd + f + g + J_r^T F_r, by recursive Newton-Euler. (3.5); 638 operations after CSE. */
 int puma560_inverse_dynamics(const puma560_params *p, const double q[6], const double qd[6], const double qdd[6], const double F_r[6], double tau[6])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(hg_min(p->Ja_1, p->Ja_2), hg_min(p->Ja_3, hg_min(p->Ja_4, p->Ja_5))), hg_min(hg_min(p->Ja_6, hg_min(p->m_2, p->m_3)), hg_min(p->m_4, hg_min(p->m_5, p->m_6)))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
+    if (!(p->v_s > 0.0)) return PUMA560_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -2403,9 +2406,6 @@ int puma560_inverse_dynamics(const puma560_params *p, const double q[6], const d
     const double t10 = (w1036 + (p->B_neg_5*hg_min(0, qd[4]) + p->B_pos_5*hg_max(0, qd[4]))) + (p->Ja_5*qdd[4] + (p->Tc_pos_5*hg_max(0, t9) - p->Tc_neg_5*hg_min(0, t9)));
     const double t11 = tanh(qd[5]*t0);
     const double t12 = (w1023 + (p->B_neg_6*hg_min(0, qd[5]) + p->B_pos_6*hg_max(0, qd[5]))) + (p->Ja_6*qdd[5] + (p->Tc_pos_6*hg_max(0, t11) - p->Tc_neg_6*hg_min(0, t11)));
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(hg_min(p->Ja_1, p->Ja_2), hg_min(p->Ja_3, hg_min(p->Ja_4, p->Ja_5))), hg_min(hg_min(p->Ja_6, hg_min(p->m_2, p->m_3)), hg_min(p->m_4, hg_min(p->m_5, p->m_6)))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
-    if (!(p->v_s > 0.0)) return PUMA560_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     if (!((1.0000000000000001e+300 - (fabs(t10) + fabs(t12))) - ((fabs(t2) + fabs(t4)) + (fabs(t6) + fabs(t8))) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* tau [N m], 6: n */
     tau[0] = t2;
@@ -2421,6 +2421,9 @@ int puma560_inverse_dynamics(const puma560_params *p, const double q[6], const d
 /* puma560_forward_dynamics: qdd = H^-1 (tau - C qd - f - g - J_r^T F_r), by an unrolled LDL^T factorisation of the composite-rigid-body H with the Newton-Euler bias. (3.5); 1144 operations after CSE. */
 int puma560_forward_dynamics(const puma560_params *p, const double q[6], const double qd[6], const double tau[6], const double F_r[6], double qdd[6])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(hg_min(p->Ja_1, p->Ja_2), hg_min(p->Ja_3, hg_min(p->Ja_4, p->Ja_5))), hg_min(hg_min(p->Ja_6, hg_min(p->m_2, p->m_3)), hg_min(p->m_4, hg_min(p->m_5, p->m_6)))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
+    if (!(p->v_s > 0.0)) return PUMA560_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -2794,9 +2797,6 @@ int puma560_forward_dynamics(const puma560_params *p, const double q[6], const d
     const double w1264_sum = w1208_x + w1209_x;
     const double w1265_sum = w1262_sum + w1263_sum;
     const double w1266_sum = w1264_sum + w1265_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(hg_min(p->Ja_1, p->Ja_2), hg_min(p->Ja_3, hg_min(p->Ja_4, p->Ja_5))), hg_min(hg_min(p->Ja_6, hg_min(p->m_2, p->m_3)), hg_min(p->m_4, hg_min(p->m_5, p->m_6)))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
-    if (!(p->v_s > 0.0)) return PUMA560_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     if (!(hg_min(hg_min(w1188_D, hg_min(w1193_D, w1197_D)), hg_min(w1200_D, hg_min(w1202_D, w254))) > 0.0)) return PUMA560_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w1266_sum) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* qdd [rad/s^2], 6: n */
@@ -2813,6 +2813,8 @@ int puma560_forward_dynamics(const puma560_params *p, const double q[6], const d
 /* puma560_dynamics_terms: H(q), C(q, qd) qd and g(q) in one call, what a computed-torque controller takes each sample: one sine and cosine per joint and one copy of the locals the three recursions share. (3.5); 867 operations after CSE. */
 int puma560_dynamics_terms(const puma560_params *p, const double q[6], const double qd[6], double H[36], double Cqd[6], double g[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(hg_min(p->Ja_1, p->Ja_2), hg_min(p->Ja_3, hg_min(p->Ja_4, p->Ja_5))), hg_min(hg_min(p->Ja_6, hg_min(p->m_2, p->m_3)), hg_min(p->m_4, hg_min(p->m_5, p->m_6)))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -3184,8 +3186,6 @@ int puma560_dynamics_terms(const puma560_params *p, const double q[6], const dou
     const double w1294_sum = w1292_sum + w1293_sum;
     const double t0 = -w297;
     const double t1 = -w202;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(hg_min(p->Ja_1, p->Ja_2), hg_min(p->Ja_3, hg_min(p->Ja_4, p->Ja_5))), hg_min(hg_min(p->Ja_6, hg_min(p->m_2, p->m_3)), hg_min(p->m_4, hg_min(p->m_5, p->m_6)))) > 0.0)) return PUMA560_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w1294_sum) > 0.0)) return PUMA560_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* H [kg m^2], 6x6: nxn, symmetric positive definite */
     H[0] = w254;

@@ -72,6 +72,7 @@ const char *puma560_folded_status_message(int status)
 /* puma560_folded_fkine: Pose of the flange frame in the base frame, 0_6T. (3.1)-(3.3); 131 operations after CSE. */
 int puma560_folded_fkine(const puma560_folded_params *p, const double q[6], double T[16])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q1, c_q1;
     hg_sincos2(q[0], q[1], &s_q0, &c_q0, &s_q1, &c_q1);
     double s_q2, c_q2, s_q3, c_q3;
@@ -109,7 +110,6 @@ int puma560_folded_fkine(const puma560_folded_params *p, const double q[6], doub
     const double t23 = t0 - t2;
     const double t24 = c_q3*t21;
     const double t25 = c_q4*t24 + s_q4*t23;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = c_q5*t12 + s_q5*t5;
     T[1] = c_q5*t5 - s_q5*t12;
@@ -134,6 +134,7 @@ int puma560_folded_fkine(const puma560_folded_params *p, const double q[6], doub
 /* puma560_folded_jacobian_base: Geometric Jacobian of the flange origin in the base frame. (3.4); 132 operations after CSE. */
 int puma560_folded_jacobian_base(const puma560_folded_params *p, const double q[6], double J_0[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q1, c_q1;
     hg_sincos2(q[0], q[1], &s_q0, &c_q0, &s_q1, &c_q1);
     double s_q2, c_q2, s_q3, c_q3;
@@ -178,7 +179,6 @@ int puma560_folded_jacobian_base(const puma560_folded_params *p, const double q[
     const double t30 = -c_q0;
     const double t31 = t4 - t2;
     const double t32 = t12 + t5;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* J_0 [m/rad (rows 1-3), 1], 6x6: 6xn, rows [v; w], base frame */
     J_0[0] = t11;
     J_0[1] = -c_q0*t15;
@@ -223,6 +223,7 @@ int puma560_folded_jacobian_base(const puma560_folded_params *p, const double q[
 /* puma560_folded_jacobian: Jacobian J_r of the flange in the flange frame, as the thesis uses it (^R x_dot_r = J_r qd). (3.4), APPENDIX; 276 operations after CSE. */
 int puma560_folded_jacobian(const puma560_folded_params *p, const double q[6], double J_r[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q1, c_q1;
     hg_sincos2(q[0], q[1], &s_q0, &c_q0, &s_q1, &c_q1);
     double s_q2, c_q2, s_q5, c_q5;
@@ -311,7 +312,6 @@ int puma560_folded_jacobian(const puma560_folded_params *p, const double q[6], d
     const double w74 = w0*w43 - w1*w33;
     const double w75 = w0*w65 - w1*w64;
     const double w76 = w0*w70 - w1*w69;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* J_r [m/rad (rows 1-3), 1], 6x6: 6xn, rows [v; w], flange frame */
     J_r[0] = w17*w33 + w36*w43;
     J_r[1] = w54*w55 - w46*w47 - w46*w48;
@@ -356,6 +356,7 @@ int puma560_folded_jacobian(const puma560_folded_params *p, const double q[6], d
 /* puma560_folded_pose: 0_6T and J_r together, sharing the sin and cos of each joint (what a Cartesian controller needs every sample). (3.1)-(3.4); 279 operations after CSE. */
 int puma560_folded_pose(const puma560_folded_params *p, const double q[6], double T[16], double J_r[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q0, c_q0;
     hg_sincos2(q[5], q[0], &s_q5, &c_q5, &s_q0, &c_q0);
     double s_q3, c_q3, s_q1, c_q1;
@@ -444,7 +445,6 @@ int puma560_folded_pose(const puma560_folded_params *p, const double q[6], doubl
     const double w151 = w101*w78 - w118*w81;
     const double w152 = w102*w78 - w119*w81;
     const double w153 = w103*w78 - w120*w81;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = w101;
     T[1] = w102;
@@ -506,6 +506,7 @@ int puma560_folded_pose(const puma560_folded_params *p, const double q[6], doubl
 /* puma560_folded_jacobian_dot_qd: Jdot_r qd, the velocity-product term of the flange acceleration in the flange frame (d/dt of the components of J_r), by the velocity and acceleration recursion at qdd = 0. (4.4)-(4.5); 229 operations after CSE. */
 int puma560_folded_jacobian_dot_qd(const puma560_folded_params *p, const double q[6], const double qd[6], double Jdot_qd[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
@@ -611,7 +612,6 @@ int puma560_folded_jacobian_dot_qd(const puma560_folded_params *p, const double 
     const double w772 = w754 + w654*w749 - w747*w751;
     const double w773 = w755 + w747*w750 - w654*w748;
     const double w774 = w635 + w748*w751 - w749*w750;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* Jdot_qd [m/s^2, rad/s^2], 6: 6 */
     Jdot_qd[0] = w772;
     Jdot_qd[1] = w773;
@@ -626,6 +626,7 @@ int puma560_folded_jacobian_dot_qd(const puma560_folded_params *p, const double 
 /* puma560_folded_inertia: Joint-space inertia matrix H(q), armature included, by the composite-rigid-body algorithm. (3.5); 215 operations after CSE. */
 int puma560_folded_inertia(const puma560_folded_params *p, const double q[6], double H[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
@@ -733,7 +734,6 @@ int puma560_folded_inertia(const puma560_folded_params *p, const double q[6], do
     const double t0 = -w266;
     const double t1 = -w177;
     const double t2 = 4.0000000000000003e-5*w154_c;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* H [kg m^2], 6x6: nxn, symmetric positive definite */
     H[0] = w227;
     H[1] = w225;
@@ -778,6 +778,7 @@ int puma560_folded_inertia(const puma560_folded_params *p, const double q[6], do
 /* puma560_folded_coriolis: C(q, qd) from the Christoffel symbols of H. (3.5), (5.41); 870 operations after CSE. */
 int puma560_folded_coriolis(const puma560_folded_params *p, const double q[6], const double qd[6], double C[36])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
@@ -1152,7 +1153,6 @@ int puma560_folded_coriolis(const puma560_folded_params *p, const double q[6], c
     const double t77 = t25*w400_dq_3;
     const double t78 = t26*w400_dq_3;
     const double t79 = (qd[3]*t72 + t49*w470_dq_4) - (1.0/2.0*qd[1]*w482_dq_4 + 1.0/2.0*qd[2]*w482_dq_4);
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* C [kg m^2/s], 6x6: nxn */
     C[0] = (qd[1]*t0 + qd[2]*t1) + (qd[3]*t2 + qd[4]*t3);
     C[1] = (t4 + (t6 + qd[1]*w280_dq_1)) + (qd[2]*t8 + (qd[3]*t10 + qd[4]*t12));
@@ -1197,6 +1197,7 @@ int puma560_folded_coriolis(const puma560_folded_params *p, const double q[6], c
 /* puma560_folded_coriolis_vector: C(q, qd) qd, by recursive Newton-Euler at qdd = 0 without gravity. (3.5); 359 operations after CSE. */
 int puma560_folded_coriolis_vector(const puma560_folded_params *p, const double q[6], const double qd[6], double Cqd[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
@@ -1336,7 +1337,6 @@ int puma560_folded_coriolis_vector(const puma560_folded_params *p, const double 
     const double w714 = (w709 + 0.93300000000000005*w570) + (3.9584999999999998*w703 - (0.43180000000000002*w699 + 1.1832*w705));
     const double w715 = (w702 + 0.39400000000000002*w572_ww) + (0.43180000000000002*w707 + (1.1832*w704 - 0.10439999999999999*w703));
     const double w719 = w211_c*w714 + w212_s*w713;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* Cqd [N m], 6: n */
     Cqd[0] = w719;
     Cqd[1] = w715;
@@ -1351,6 +1351,7 @@ int puma560_folded_coriolis_vector(const puma560_folded_params *p, const double 
 /* puma560_folded_inertia_dot: dH/dt along qd (forward-mode derivative of the composite-rigid-body recursion). (5.41); 482 operations after CSE. */
 int puma560_folded_inertia_dot(const puma560_folded_params *p, const double q[6], const double qd[6], double Hdot[36])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
@@ -1513,7 +1514,6 @@ int puma560_folded_inertia_dot(const puma560_folded_params *p, const double q[6]
     const double t0 = -w563_dt;
     const double t1 = -w528_dt;
     const double t2 = 4.0000000000000003e-5*w485_dt;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* Hdot [kg m^2/s], 6x6: nxn */
     Hdot[0] = w524_dt;
     Hdot[1] = w533_dt;
@@ -1558,6 +1558,7 @@ int puma560_folded_inertia_dot(const puma560_folded_params *p, const double q[6]
 /* puma560_folded_gravity: g(q) = dP/dq, from the first moments of the composite rigid bodies. (3.5); 69 operations after CSE. */
 int puma560_folded_gravity(const puma560_folded_params *p, const double q[6], double g[6])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
@@ -1592,7 +1593,6 @@ int puma560_folded_gravity(const puma560_folded_params *p, const double q[6], do
     const double w731 = -w166_s*w727;
     const double w732 = -0.00288*w155_s*w731;
     const double w733 = w154_c*w730 + w155_s*w728;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!((1.0000000000000001e+300 - fabs(w726)) - (fabs(w729) + (fabs(w732) + 0.00288*fabs(w733))) > 0.0)) return PUMA560_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* g [N m], 6: n */
     g[0] = 0;
@@ -1608,6 +1608,7 @@ int puma560_folded_gravity(const puma560_folded_params *p, const double q[6], do
 /* puma560_folded_potential_energy: Potential energy P(q) of the links in gravity. (3.5); 69 operations after CSE. */
 int puma560_folded_potential_energy(const puma560_folded_params *p, const double q[6], double P[1])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q4, c_q4, s_q3, c_q3;
@@ -1624,7 +1625,6 @@ int puma560_folded_potential_energy(const puma560_folded_params *p, const double
     const double t5 = t0 + 0.020299999999999999*t3 + 0.020299999999999999*t4;
     const double t6 = t5 + 0.43180000000000002*t1 - s_q2*t0;
     const double t7 = (17.399999999999999*p->g0*(0.068000000000000005*s_q1 + 0.0060000000000000001*c_q1) + 0.089999999999999997*p->g0*(t6 + 0.032000000000000001*c_q4*(t1 - t2) - 0.032000000000000001*c_q3*s_q4*(t3 + t4))) + (4.7999999999999998*p->g0*(t0 + 0.070000000000000007*t1 - 0.070000000000000007*t2) + (0.34000000000000002*p->g0*t6 + 0.81999999999999995*p->g0*(t5 + 0.45080000000000002*t1 - 0.45080000000000002*t2)));
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(1.0000000000000001e+300 - fabs(t7) > 0.0)) return PUMA560_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* P [J], 1: 1 */
     P[0] = t7;
@@ -1665,6 +1665,8 @@ int puma560_folded_friction(const puma560_folded_params *p, const double qd[6], 
 /* puma560_folded_inverse_dynamics: tau = H qdd + C qd + f + g + J_r^T F_r, by recursive Newton-Euler. (3.5); 554 operations after CSE. */
 int puma560_folded_inverse_dynamics(const puma560_folded_params *p, const double q[6], const double qd[6], const double qdd[6], const double F_r[6], double tau[6])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(p->v_s > 0.0)) return PUMA560_FOLDED_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
@@ -1851,8 +1853,6 @@ int puma560_folded_inverse_dynamics(const puma560_folded_params *p, const double
     const double t10 = (w859 + (1.04*hg_min(0, t9) + 0.17070629165700002*qdd[4])) + (0.67000000000000004*hg_max(0, t9) + (0.42999999999999999*hg_max(0, qd[4]) + 0.42999999999999999*hg_min(0, qd[4])));
     const double t11 = tanh(qd[5]*t0);
     const double t12 = (w853 + (0.19406450566800004*qdd[5] + 0.81000000000000005*hg_min(0, t11))) + (0.29999999999999999*hg_max(0, t11) + (0.22*hg_max(0, qd[5]) + 0.22*hg_min(0, qd[5])));
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(p->v_s > 0.0)) return PUMA560_FOLDED_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     if (!((1.0000000000000001e+300 - (fabs(t10) + fabs(t12))) - ((fabs(t2) + fabs(t4)) + (fabs(t6) + fabs(t8))) > 0.0)) return PUMA560_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* tau [N m], 6: n */
     tau[0] = t2;
@@ -1868,6 +1868,8 @@ int puma560_folded_inverse_dynamics(const puma560_folded_params *p, const double
 /* puma560_folded_forward_dynamics: qdd = H^-1 (tau - C qd - f - g - J_r^T F_r), by an unrolled LDL^T factorisation of the composite-rigid-body H with the Newton-Euler bias. (3.5); 904 operations after CSE. */
 int puma560_folded_forward_dynamics(const puma560_folded_params *p, const double q[6], const double qd[6], const double tau[6], const double F_r[6], double qdd[6])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(p->v_s > 0.0)) return PUMA560_FOLDED_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
@@ -2154,8 +2156,6 @@ int puma560_folded_forward_dynamics(const puma560_folded_params *p, const double
     const double w1011_sum = w1003_x + w1004_x;
     const double w1012_sum = w1009_sum + w1010_sum;
     const double w1013_sum = w1011_sum + w1012_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(p->v_s > 0.0)) return PUMA560_FOLDED_V_S_NOT_POSITIVE;  /* parameter v_s (rad/s) must be > 0 */
     if (!(hg_min(hg_min(w227, hg_min(w983_D, w988_D)), hg_min(w992_D, hg_min(w995_D, w997_D))) > 0.0)) return PUMA560_FOLDED_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w1013_sum) > 0.0)) return PUMA560_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* qdd [rad/s^2], 6: n */
@@ -2172,6 +2172,7 @@ int puma560_folded_forward_dynamics(const puma560_folded_params *p, const double
 /* puma560_folded_dynamics_terms: H(q), C(q, qd) qd and g(q) in one call, what a computed-torque controller takes each sample: one sine and cosine per joint and one copy of the locals the three recursions share. (3.5); 636 operations after CSE. */
 int puma560_folded_dynamics_terms(const puma560_folded_params *p, const double q[6], const double qd[6], double H[36], double Cqd[6], double g[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q4, c_q4, s_q3, c_q3;
     hg_sincos2(q[4], q[3], &s_q4, &c_q4, &s_q3, &c_q3);
     double s_q2, c_q2, s_q1, c_q1;
@@ -2414,7 +2415,6 @@ int puma560_folded_dynamics_terms(const puma560_folded_params *p, const double q
     const double t0 = -w266;
     const double t1 = -w177;
     const double t2 = 4.0000000000000003e-5*w154_c;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return PUMA560_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!((((1.0000000000000001e+300 - (fabs(w177) + fabs(w225))) - (fabs(w227) + (fabs(w228) + fabs(w229)))) - ((fabs(w230) + (fabs(w234) + fabs(w235))) + ((fabs(w242) + fabs(w246)) + (fabs(w254) + fabs(w260))))) - (((fabs(w264) + (fabs(w266) + fabs(w270))) + ((fabs(w676) + fabs(w689)) + (fabs(w702) + fabs(w715)))) + ((fabs(w719) + (fabs(w726) + fabs(w729))) + ((fabs(w732) + 4.0000000000000003e-5*fabs(w154_c)) + (4.0000000000000003e-5*fabs(w638) + 0.00288*fabs(w733))))) > 0.0)) return PUMA560_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* H [kg m^2], 6x6: nxn, symmetric positive definite */
     H[0] = w227;

@@ -74,16 +74,16 @@ const char *torus_status_message(int status)
 /* torus_position: End point E of the virtual manipulator in frame F. (3.115); 30 operations after CSE. */
 int torus_position(const torus_params *p, const double theta[2], double E[3])
 {
+    if (!((1.0e+100 - ((p->L1*p->L1) + (p->L2*p->L2))) - ((p->x_C*p->x_C) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
+    if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
+    if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
+    if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     double s_theta0, c_theta0, s_theta1, c_theta1;
     hg_sincos2(theta[0], theta[1], &s_theta0, &c_theta0, &s_theta1, &c_theta1);
     if (!(fabs(theta[0]) < 1e5 && fabs(theta[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
         s_theta0 = sin(theta[0]); c_theta0 = cos(theta[0]); s_theta1 = sin(theta[1]); c_theta1 = cos(theta[1]);
     }
     const double t0 = c_theta1*p->L2;
-    if (!((1.0e+100 - ((p->L1*p->L1) + (p->L2*p->L2))) - ((p->x_C*p->x_C) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
-    if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
-    if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
-    if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     /* E [m], 3: E in frame F */
     E[0] = p->x_C + p->L1*s_theta0 + s_theta0*t0;
     E[1] = p->y_C - p->L2*s_theta1;
@@ -95,12 +95,12 @@ int torus_position(const torus_params *p, const double theta[2], double E[3])
 /* torus_frame: Orientation of the end-point frame D: F-coordinates = R_v D-coordinates. (3.118)-(3.121); 14 operations after CSE. */
 int torus_frame(const torus_params *p, const double theta[2], double R_v[9])
 {
+    if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     double s_theta0, c_theta0, s_theta1, c_theta1;
     hg_sincos2(theta[0], theta[1], &s_theta0, &c_theta0, &s_theta1, &c_theta1);
     if (!(fabs(theta[0]) < 1e5 && fabs(theta[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
         s_theta0 = sin(theta[0]); c_theta0 = cos(theta[0]); s_theta1 = sin(theta[1]); c_theta1 = cos(theta[1]);
     }
-    if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     /* R_v [1], 3x3: rotation F<-D, columns i2 j2 k2 */
     R_v[0] = c_theta0;
     R_v[1] = s_theta0*s_theta1;
@@ -118,16 +118,16 @@ int torus_frame(const torus_params *p, const double theta[2], double R_v[9])
 /* torus_jacobian: Jacobian J_v: D-frame twist of the end point = J_v theta_dot. (3.122)-(3.129); 15 operations after CSE. */
 int torus_jacobian(const torus_params *p, const double theta[2], double J_v[12])
 {
-    double s_theta1, c_theta1, s_unused, c_unused;
-    hg_sincos2(theta[1], theta[1], &s_theta1, &c_theta1, &s_unused, &c_unused);
-    if (!(fabs(theta[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
-        s_theta1 = sin(theta[1]); c_theta1 = cos(theta[1]); s_unused = sin(theta[1]); c_unused = cos(theta[1]);
-    }
     const double t0 = -p->L2;
     if (!(1.0e+100 - (p->L1*p->L1) - (p->L2*p->L2) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
     if (!(p->L1 + t0 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
     if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
+    double s_theta1, c_theta1, s_unused, c_unused;
+    hg_sincos2(theta[1], theta[1], &s_theta1, &c_theta1, &s_unused, &c_unused);
+    if (!(fabs(theta[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
+        s_theta1 = sin(theta[1]); c_theta1 = cos(theta[1]); s_unused = sin(theta[1]); c_unused = cos(theta[1]);
+    }
     /* J_v [m/rad (rows 1-3), 1 (rows 4-6)], 6x2: 6x2, rows [v_x v_y v_z w_x w_y w_z] in frame D */
     J_v[0] = p->L1 + c_theta1*p->L2;
     J_v[1] = 0;
@@ -148,13 +148,17 @@ int torus_jacobian(const torus_params *p, const double theta[2], double J_v[12])
 /* torus_null_space_filter: Null-space filter S = I - J_v (J_v^T J_v)^-1 J_v^T. (5.6); 39 operations after CSE. */
 int torus_null_space_filter(const torus_params *p, const double theta[2], double S[36])
 {
+    const double t0 = (p->L1*p->L1);
+    const double t1 = (p->L2*p->L2);
+    if (!(1.0e+100 - t0 - t1 > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
+    if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
+    if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
+    if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     double s_theta1, c_theta1, s_unused, c_unused;
     hg_sincos2(theta[1], theta[1], &s_theta1, &c_theta1, &s_unused, &c_unused);
     if (!(fabs(theta[1]) < 1e5)) {  /* an angle of 1e5 rad or more, NaN or Inf: libm's */
         s_theta1 = sin(theta[1]); c_theta1 = cos(theta[1]); s_unused = sin(theta[1]); c_unused = cos(theta[1]);
     }
-    const double t0 = (p->L1*p->L1);
-    const double t1 = (p->L2*p->L2);
     const double t2 = c_theta1*p->L1;
     const double t3 = (c_theta1*c_theta1);
     const double t4 = (1 + t0) + (t1*t3 + 2*p->L2*t2);
@@ -165,10 +169,6 @@ int torus_null_space_filter(const torus_params *p, const double theta[2], double
     const double t9 = (1.0/(1 + t1));
     const double t10 = p->L2*t9;
     const double t11 = t5*t7;
-    if (!(1.0e+100 - t0 - t1 > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
-    if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
-    if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
-    if (!(1.0e+100 - (theta[0]*theta[0]) - (theta[1]*theta[1]) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     /* S [1], 6x6: 6x6 orthogonal projector onto null(J_v^T) */
     S[0] = t5;
     S[1] = 0;
@@ -245,18 +245,18 @@ int torus_closest_point_jacobian(const torus_params *p, const double x_r[3], dou
     const double t5 = 1.0e-100 + t0;
     const double t6 = x_r[1] - p->y_C;
     const double t7 = (t6*t6);
-    const double t8 = t4 + (t1*t1);
-    const double t9 = (1.0/t8);
-    const double t10 = sqrt(t8);
-    const double t11 = p->L1 - t10;
-    const double t12 = (1.0/(t7 + (t11*t11)));
-    const double t13 = t12*t6/t10;
     if (!((1.0e+100 - (t0 + (p->L1*p->L1))) - (((p->L2*p->L2) + (p->x_C*p->x_C)) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
     if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
     if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
     if (!((1.0e+100 - (x_r[0]*x_r[0])) - ((x_r[1]*x_r[1]) + (x_r[2]*x_r[2])) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
     if (!(t2 + t4 - t5 > 0.0)) return TORUS_ON_TORUS_AXIS;  /* x_r is on the torus axis (within eps, or 1e-50 m): every theta1 is a nearest point */
     if (!(t7 + ((sqrt(t2 + t4) - p->L1)*(sqrt(t2 + t4) - p->L1)) - t5 > 0.0)) return TORUS_ON_CENTRE_CIRCLE;  /* x_r is on the centre circle of the tube (within eps, or 1e-50 m): every theta2 is a nearest point */
+    const double t8 = t4 + (t1*t1);
+    const double t9 = (1.0/t8);
+    const double t10 = sqrt(t8);
+    const double t11 = p->L1 - t10;
+    const double t12 = (1.0/(t7 + (t11*t11)));
+    const double t13 = t12*t6/t10;
     /* J_vr [rad/m], 2x3: 2x3, d theta_i / d x_r_j */
     J_vr[0] = t3*t9;
     J_vr[1] = 0;
@@ -284,6 +284,12 @@ int torus_error_jacobian(const torus_params *p, const double x_r[3], double J_e[
     const double t10 = sqrt(t3 + t5);
     const double t11 = t10 - p->L1;
     const double t12 = (t11*t11);
+    if (!((1.0e+100 - (t0 + (p->L1*p->L1))) - (((p->L2*p->L2) + (p->x_C*p->x_C)) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
+    if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
+    if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
+    if (!((1.0e+100 - (x_r[0]*x_r[0])) - ((x_r[1]*x_r[1]) + (x_r[2]*x_r[2])) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
+    if (!(t3 + t5 - t6 > 0.0)) return TORUS_ON_TORUS_AXIS;  /* x_r is on the torus axis (within eps, or 1e-50 m): every theta1 is a nearest point */
+    if (!(t12 + t9 - t6 > 0.0)) return TORUS_ON_CENTRE_CIRCLE;  /* x_r is on the centre circle of the tube (within eps, or 1e-50 m): every theta2 is a nearest point */
     const double t13 = (1.0/t10);
     const double t14 = t5 + (t1*t1);
     const double t15 = (1.0/t14);
@@ -318,12 +324,6 @@ int torus_error_jacobian(const torus_params *p, const double x_r[3], double J_e[
     const double t44 = t24*t43 + t27*t43;
     const double t45 = t12*t42;
     const double t46 = t42*(t7*t7);
-    if (!((1.0e+100 - (t0 + (p->L1*p->L1))) - (((p->L2*p->L2) + (p->x_C*p->x_C)) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
-    if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
-    if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
-    if (!((1.0e+100 - (x_r[0]*x_r[0])) - ((x_r[1]*x_r[1]) + (x_r[2]*x_r[2])) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
-    if (!(t3 + t5 - t6 > 0.0)) return TORUS_ON_TORUS_AXIS;  /* x_r is on the torus axis (within eps, or 1e-50 m): every theta1 is a nearest point */
-    if (!(t12 + t9 - t6 > 0.0)) return TORUS_ON_CENTRE_CIRCLE;  /* x_r is on the centre circle of the tube (within eps, or 1e-50 m): every theta2 is a nearest point */
     /* J_e [1], 6x6: 6x6, D-frame velocity error per D-frame twist of R */
     J_e[0] = -1 - t22*t23 + t13*t15*t20*t5;
     J_e[1] = t24*t26 + t26*t27;
@@ -383,6 +383,12 @@ int torus_impedance_terms(const torus_params *p, const double x_r[3], double the
     const double t12 = sqrt(t5 + t7);
     const double t13 = t12 - p->L1;
     const double t14 = (t13*t13);
+    if (!((1.0e+100 - (t0 + t1)) - ((t2 + (p->x_C*p->x_C)) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
+    if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
+    if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
+    if (!((1.0e+100 - (x_r[0]*x_r[0])) - ((x_r[1]*x_r[1]) + (x_r[2]*x_r[2])) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
+    if (!(t5 + t7 - t8 > 0.0)) return TORUS_ON_TORUS_AXIS;  /* x_r is on the torus axis (within eps, or 1e-50 m): every theta1 is a nearest point */
+    if (!(t11 + t14 - t8 > 0.0)) return TORUS_ON_CENTRE_CIRCLE;  /* x_r is on the centre circle of the tube (within eps, or 1e-50 m): every theta2 is a nearest point */
     const double t15 = (1.0/t12);
     const double t16 = t15*t4;
     const double t17 = t11 + t14;
@@ -433,12 +439,6 @@ int torus_impedance_terms(const torus_params *p, const double x_r[3], double the
     const double t62 = t52*t61 + t54*t61;
     const double t63 = t31*t42;
     const double t64 = t40*t42;
-    if (!((1.0e+100 - (t0 + t1)) - ((t2 + (p->x_C*p->x_C)) + ((p->y_C*p->y_C) + (p->z_C*p->z_C))) > 0.0)) return TORUS_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or too large: the parameters (L1 [m], L2 [m], x_C [m], y_C [m], z_C [m], eps [m]) must be finite, with sqrt of their sum of squares below 1e+50 */
-    if (!(p->L2 > 0.0)) return TORUS_L2_NOT_POSITIVE;  /* parameter L2 (tube radius, m) must satisfy 0 < L2 < L1 */
-    if (!(p->L1 - p->L2 > 0.0)) return TORUS_NOT_A_RING_TORUS;  /* parameters L1, L2 (m) must satisfy 0 < L2 < L1 (a ring torus); otherwise the nearest point is not the one of the closest-point map */
-    if (!((1.0e+100 - (x_r[0]*x_r[0])) - ((x_r[1]*x_r[1]) + (x_r[2]*x_r[2])) > 0.0)) return TORUS_INPUT_NOT_FINITE;  /* an input is NaN or infinite or too large: theta [rad] and x_r [m] must be finite, with sqrt of the sum of squares below 1e+50 */
-    if (!(t5 + t7 - t8 > 0.0)) return TORUS_ON_TORUS_AXIS;  /* x_r is on the torus axis (within eps, or 1e-50 m): every theta1 is a nearest point */
-    if (!(t11 + t14 - t8 > 0.0)) return TORUS_ON_CENTRE_CIRCLE;  /* x_r is on the centre circle of the tube (within eps, or 1e-50 m): every theta2 is a nearest point */
     /* theta [rad], 2: closest-point joint angles */
     theta[0] = atan2(t4, t6);
     theta[1] = atan2(t9, t13);

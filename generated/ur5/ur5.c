@@ -72,6 +72,7 @@ const char *ur5_status_message(int status)
 /* ur5_fkine: Pose of the flange frame in the base frame, 0_6T. (3.1)-(3.3); 149 operations after CSE. */
 int ur5_fkine(const ur5_params *p, const double q[6], double T[16])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q1, c_q1;
     hg_sincos2(q[0], q[1], &s_q0, &c_q0, &s_q1, &c_q1);
     double s_q2, c_q2, s_q3, c_q3;
@@ -112,7 +113,6 @@ int ur5_fkine(const ur5_params *p, const double q[6], double T[16])
     const double t26 = c_q3*t23;
     const double t27 = t26 - s_q3*t22;
     const double t28 = c_q4*t24;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = -t0 - t7;
     T[1] = -c_q5*t10 - s_q5*t9;
@@ -137,6 +137,7 @@ int ur5_fkine(const ur5_params *p, const double q[6], double T[16])
 /* ur5_jacobian_base: Geometric Jacobian of the flange origin in the base frame. (3.4); 182 operations after CSE. */
 int ur5_jacobian_base(const ur5_params *p, const double q[6], double J_0[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q1, c_q1;
     hg_sincos2(q[0], q[1], &s_q0, &c_q0, &s_q1, &c_q1);
     double s_q2, c_q2, s_q3, c_q3;
@@ -196,7 +197,6 @@ int ur5_jacobian_base(const ur5_params *p, const double q[6], double J_0[36])
     const double t45 = t38 + 0.092999999999999999*s_q0;
     const double t46 = t11 + 0.092999999999999999*c_q0;
     const double t47 = -s_q0;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* J_0 [m/rad (rows 1-3), 1], 6x6: 6xn, rows [v; w], base frame */
     J_0[0] = -t14 - 0.10915*c_q0;
     J_0[1] = c_q0*t22;
@@ -241,6 +241,7 @@ int ur5_jacobian_base(const ur5_params *p, const double q[6], double J_0[36])
 /* ur5_jacobian: Jacobian J_r of the flange in the flange frame, as the thesis uses it (^R x_dot_r = J_r qd). (3.4), APPENDIX; 336 operations after CSE. */
 int ur5_jacobian(const ur5_params *p, const double q[6], double J_r[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q4, c_q4;
     hg_sincos2(q[0], q[4], &s_q0, &c_q0, &s_q4, &c_q4);
     double s_q3, c_q3, s_q1, c_q1;
@@ -352,7 +353,6 @@ int ur5_jacobian(const ur5_params *p, const double q[6], double J_r[36])
     const double w97 = w0*w20 - w33*w4;
     const double w98 = w0*w84 - w4*w87;
     const double w99 = w0*w92 - w4*w93;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* J_r [m/rad (rows 1-3), 1], 6x6: 6xn, rows [v; w], flange frame */
     J_r[0] = w20*w32 + w33*w45;
     J_r[1] = w54*w55 + w54*w56 - w50*w59;
@@ -397,6 +397,7 @@ int ur5_jacobian(const ur5_params *p, const double q[6], double J_r[36])
 /* ur5_pose: 0_6T and J_r together, sharing the sin and cos of each joint (what a Cartesian controller needs every sample). (3.1)-(3.4); 339 operations after CSE. */
 int ur5_pose(const ur5_params *p, const double q[6], double T[16], double J_r[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q4, c_q4;
     hg_sincos2(q[0], q[4], &s_q0, &c_q0, &s_q4, &c_q4);
     double s_q3, c_q3, s_q1, c_q1;
@@ -509,7 +510,6 @@ int ur5_pose(const ur5_params *p, const double q[6], double T[16], double J_r[36
     const double w198 = w105*w139 - w100*w120;
     const double w199 = w105*w144 - w100*w126;
     const double w200 = w105*w145 - w100*w127;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = w120;
     T[1] = w126;
@@ -571,6 +571,7 @@ int ur5_pose(const ur5_params *p, const double q[6], double T[16], double J_r[36
 /* ur5_jacobian_dot_qd: Jdot_r qd, the velocity-product term of the flange acceleration in the flange frame (d/dt of the components of J_r), by the velocity and acceleration recursion at qdd = 0. (4.4)-(4.5); 279 operations after CSE. */
 int ur5_jacobian_dot_qd(const ur5_params *p, const double q[6], const double qd[6], double Jdot_qd[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -692,7 +693,6 @@ int ur5_jacobian_dot_qd(const ur5_params *p, const double q[6], const double qd[
     const double w945 = (w806 - 0.082299999999999998*(w801*w801)) + ((w801*w944 - w802*w943) - 0.082299999999999998*(w802*w802));
     const double w946 = (w802*w940 + (w810*w944 - 0.082299999999999998*w801*w810)) - (w808 + 0.082299999999999998*w812);
     const double w947 = (0.082299999999999998*w811 - w809) - (w801*w940 + (w810*w943 + 0.082299999999999998*w802*w810));
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* Jdot_qd [m/s^2, rad/s^2], 6: 6 */
     Jdot_qd[0] = w945;
     Jdot_qd[1] = w946;
@@ -707,6 +707,8 @@ int ur5_jacobian_dot_qd(const ur5_params *p, const double q[6], const double qd[
 /* ur5_inertia: Joint-space inertia matrix H(q), armature included, by the composite-rigid-body algorithm. (3.5); 299 operations after CSE. */
 int ur5_inertia(const ur5_params *p, const double q[6], double H[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -856,8 +858,6 @@ int ur5_inertia(const ur5_params *p, const double q[6], double H[36])
     const double w2878_sum = w2876_sum + w2877_sum;
     const double t0 = -w330;
     const double t1 = -w338;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w2878_sum) > 0.0)) return UR5_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* H [kg m^2], 6x6: nxn, symmetric positive definite */
     H[0] = w303;
@@ -903,6 +903,8 @@ int ur5_inertia(const ur5_params *p, const double q[6], double H[36])
 /* ur5_coriolis: C(q, qd) from the Christoffel symbols of H. (3.5), (5.41); 1176 operations after CSE. */
 int ur5_coriolis(const ur5_params *p, const double q[6], const double qd[6], double C[36])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -1424,8 +1426,6 @@ int ur5_coriolis(const ur5_params *p, const double q[6], const double qd[6], dou
     const double t130 = -t39;
     const double t131 = -t56;
     const double t132 = -t67;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(((((1.0000000000000001e+300 - fabs(t10)) - (fabs(t100) + fabs(t112))) - ((fabs(t117) + fabs(t121)) + (fabs(t19) + (fabs(t25) + fabs(t3))))) - (((fabs(t42) + fabs(t48)) + (fabs(t5) + fabs(t59))) + ((fabs(t7) + fabs(t70)) + (fabs(t74) + (fabs(t76) + fabs(t78)))))) - ((((fabs(t80) + fabs(t81)) + (fabs(t82) + fabs(t85))) + ((fabs(t87) + fabs(t103 - t99)) + (fabs(t29 + t34) + (fabs(t29 + t53) + fabs(t29 + t64))))) + (((fabs(t41 + t71) + fabs(t58 + t71)) + (fabs(t69 + t71) + fabs((t101 - t102) + (qd[1]*t32 + (qd[2]*t51 + qd[3]*t62))))) + ((fabs((t104 - t105) + ((qd[2]*t13 + qd[3]*t22) - t106)) + fabs((t88 + qd[1]*t39) + (qd[2]*t56 + (qd[3]*t67 + qd[4]*t96)))) + (fabs((t89 + qd[1]*t90) + (qd[2]*t91 + (qd[3]*t92 + qd[4]*t95))) + (fabs((t122 + (t123 + qd[1]*t109)) + (qd[2]*t114 + (qd[3]*t118 + qd[5]*t95))) + 1.0/2.0*fabs(t0)))))) > 0.0)) return UR5_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* C [kg m^2/s], 6x6: nxn */
     C[0] = t10;
@@ -1471,6 +1471,8 @@ int ur5_coriolis(const ur5_params *p, const double q[6], const double qd[6], dou
 /* ur5_coriolis_vector: C(q, qd) qd, by recursive Newton-Euler at qdd = 0 without gravity. (3.5); 401 operations after CSE. */
 int ur5_coriolis_vector(const ur5_params *p, const double q[6], const double qd[6], double Cqd[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -1661,8 +1663,6 @@ int ur5_coriolis_vector(const ur5_params *p, const double q[6], const double qd[
     const double w2881_sum = w835 + w851;
     const double w2882_sum = w2879_sum + w2880_sum;
     const double w2883_sum = w2881_sum + w2882_sum;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w2883_sum) > 0.0)) return UR5_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* Cqd [N m], 6: n */
     Cqd[0] = w911;
@@ -1678,6 +1678,8 @@ int ur5_coriolis_vector(const ur5_params *p, const double q[6], const double qd[
 /* ur5_inertia_dot: dH/dt along qd (forward-mode derivative of the composite-rigid-body recursion). (5.41); 574 operations after CSE. */
 int ur5_inertia_dot(const ur5_params *p, const double q[6], const double qd[6], double Hdot[36])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -1888,8 +1890,6 @@ int ur5_inertia_dot(const ur5_params *p, const double q[6], const double qd[6], 
     const double w2897_sum = w2895_sum + w2896_sum;
     const double t0 = -w698_dt;
     const double t1 = -w704_dt;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w2897_sum) > 0.0)) return UR5_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* Hdot [kg m^2/s], 6x6: nxn */
     Hdot[0] = w668_dt;
@@ -1935,6 +1935,8 @@ int ur5_inertia_dot(const ur5_params *p, const double q[6], const double qd[6], 
 /* ur5_gravity: g(q) = dP/dq, from the first moments of the composite rigid bodies. (3.5); 70 operations after CSE. */
 int ur5_gravity(const ur5_params *p, const double q[6], double g[6])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q3, c_q3, s_q2, c_q2;
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
@@ -1970,8 +1972,6 @@ int ur5_gravity(const ur5_params *p, const double q[6], double g[6])
     const double w920 = 0.094649999999999998*p->m_6*w918;
     const double w2898_sum = w914 + w917;
     const double w2899_sum = w2898_sum + w920;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w2899_sum) > 0.0)) return UR5_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* g [N m], 6: n */
     g[0] = 0;
@@ -1987,6 +1987,8 @@ int ur5_gravity(const ur5_params *p, const double q[6], double g[6])
 /* ur5_potential_energy: Potential energy P(q) of the links in gravity. (3.5); 65 operations after CSE. */
 int ur5_potential_energy(const ur5_params *p, const double q[6], double P[1])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_unused, c_unused;
@@ -2002,8 +2004,6 @@ int ur5_potential_energy(const ur5_params *p, const double q[6], double P[1])
     const double t4 = -p->g0*t3;
     const double t5 = t1 + t2;
     const double t6 = (p->m_4*t4 + (p->m_5*t4 + 0.089159000000000002*p->g0*p->m_1)) + (p->g0*p->m_2*(0.089159000000000002 + p->r_2_y*s_q1) + (p->g0*p->m_3*(0.089159000000000002 - t0 + p->r_3_y*t5) + p->g0*p->m_6*(-t3 + 0.094649999999999998*s_q3*t5 - 0.094649999999999998*c_q3*(c_q1*c_q2 - s_q1*s_q2))));
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_1, hg_min(p->m_2, p->m_3)), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(t6) > 0.0)) return UR5_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* P [J], 1: 1 */
     P[0] = t6;
@@ -2029,6 +2029,8 @@ int ur5_friction(const ur5_params *p, const double qd[6], double f[6])
 /* ur5_inverse_dynamics: tau = H qdd + C qd + f + g + J_r^T F_r, by recursive Newton-Euler. (3.5); 476 operations after CSE. */
 int ur5_inverse_dynamics(const ur5_params *p, const double q[6], const double qd[6], const double qdd[6], const double F_r[6], double tau[6])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -2241,8 +2243,6 @@ int ur5_inverse_dynamics(const ur5_params *p, const double q[6], const double qd
     const double w2902_sum = w1034 + w1047;
     const double w2903_sum = w2900_sum + w2901_sum;
     const double w2904_sum = w2902_sum + w2903_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w2904_sum) > 0.0)) return UR5_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* tau [N m], 6: n */
     tau[0] = w1100;
@@ -2258,6 +2258,8 @@ int ur5_inverse_dynamics(const ur5_params *p, const double q[6], const double qd
 /* ur5_forward_dynamics: qdd = H^-1 (tau - C qd - f - g - J_r^T F_r), by an unrolled LDL^T factorisation of the composite-rigid-body H with the Newton-Euler bias. (3.5); 892 operations after CSE. */
 int ur5_forward_dynamics(const ur5_params *p, const double q[6], const double qd[6], const double tau[6], const double F_r[6], double qdd[6])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -2604,8 +2606,6 @@ int ur5_forward_dynamics(const ur5_params *p, const double q[6], const double qd
     const double w2907_sum = w1218_x + w1219_x;
     const double w2908_sum = w2905_sum + w2906_sum;
     const double w2909_sum = w2907_sum + w2908_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(hg_min(hg_min(w1198_D, hg_min(w1203_D, w1207_D)), hg_min(w1210_D, hg_min(w1212_D, w303))) > 0.0)) return UR5_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w2909_sum) > 0.0)) return UR5_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* qdd [rad/s^2], 6: n */
@@ -2622,6 +2622,8 @@ int ur5_forward_dynamics(const ur5_params *p, const double q[6], const double qd
 /* ur5_dynamics_terms: H(q), C(q, qd) qd and g(q) in one call, what a computed-torque controller takes each sample: one sine and cosine per joint and one copy of the locals the three recursions share. (3.5); 696 operations after CSE. */
 int ur5_dynamics_terms(const ur5_params *p, const double q[6], const double qd[6], double H[36], double Cqd[6], double g[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -2951,8 +2953,6 @@ int ur5_dynamics_terms(const ur5_params *p, const double q[6], const double qd[6
     const double w2933_sum = w2931_sum + w2932_sum;
     const double t0 = -w330;
     const double t1 = -w338;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w2933_sum) > 0.0)) return UR5_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* H [kg m^2], 6x6: nxn, symmetric positive definite */
     H[0] = w303;
@@ -3012,6 +3012,8 @@ int ur5_dynamics_terms(const ur5_params *p, const double q[6], const double qd[6
 /* ur5_inverse_dynamics_derivatives: Partial derivatives of the inverse dynamics tau(q, qd, qdd, F_r) by the analytical derivatives of recursive Newton-Euler (Carpentier & Mansard 2018) in joint-local frames (dtau/dqdd = H). (3.5); 2580 operations after CSE. */
 int ur5_inverse_dynamics_derivatives(const ur5_params *p, const double q[6], const double qd[6], const double qdd[6], const double F_r[6], double dtau_dq[36], double dtau_dqd[36])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_q4, c_q4;
@@ -3950,8 +3952,6 @@ int ur5_inverse_dynamics_derivatives(const ur5_params *p, const double q[6], con
     const double w2993_sum = w2989_sum + w2990_sum;
     const double w2994_sum = w2991_sum + w2992_sum;
     const double w2995_sum = w2993_sum + w2994_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(1.0000000000000001e+300 - fabs(w2995_sum) > 0.0)) return UR5_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* dtau_dq [N m/rad], 6x6: nxn, [i, k] = dtau_i/dq_k */
     dtau_dq[0] = 0;
@@ -4034,6 +4034,8 @@ int ur5_inverse_dynamics_derivatives(const ur5_params *p, const double q[6], con
 /* ur5_forward_dynamics_derivatives: Partial derivatives of the forward dynamics qdd(q, qd, tau, F_r): -H^-1 dtau/dq and -H^-1 dtau/dqd at qdd = FD (analytical RNEA derivatives), and H^-1 (one LDL^T of the composite-rigid-body H). (3.5); 4016 operations after CSE. */
 int ur5_forward_dynamics_derivatives(const ur5_params *p, const double q[6], const double qd[6], const double tau[6], const double F_r[6], double dqdd_dq[36], double dqdd_dqd[36], double dqdd_dtau[36])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
+    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_q4, c_q4;
@@ -5352,8 +5354,6 @@ int ur5_forward_dynamics_derivatives(const ur5_params *p, const double q[6], con
     const double w3079_sum = w3071_sum + w3076_sum;
     const double w3080_sum = w3077_sum + w3078_sum;
     const double w3081_sum = w3079_sum + w3080_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return UR5_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
-    if (!(hg_min(hg_min(p->m_2, p->m_3), hg_min(p->m_4, hg_min(p->m_5, p->m_6))) > 0.0)) return UR5_MASS_NOT_POSITIVE;  /* parameters m_i (kg) and Ja_i (kg m^2) must be > 0 */
     if (!(hg_min(hg_min(w1646, hg_min(w2229_D_fd, w2239_D_fd)), hg_min(w2247_D_fd, hg_min(w2253_D_fd, w2257_D_fd))) > 0.0)) return UR5_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w3081_sum) > 0.0)) return UR5_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* dqdd_dq [1/s^2], 6x6: nxn, [i, k] = dqdd_i/dq_k */

@@ -71,6 +71,7 @@ const char *ur5_folded_status_message(int status)
 /* ur5_folded_fkine: Pose of the flange frame in the base frame, 0_6T. (3.1)-(3.3); 149 operations after CSE. */
 int ur5_folded_fkine(const ur5_folded_params *p, const double q[6], double T[16])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q1, c_q1;
     hg_sincos2(q[0], q[1], &s_q0, &c_q0, &s_q1, &c_q1);
     double s_q2, c_q2, s_q3, c_q3;
@@ -111,7 +112,6 @@ int ur5_folded_fkine(const ur5_folded_params *p, const double q[6], double T[16]
     const double t26 = c_q3*t23;
     const double t27 = t26 - s_q3*t22;
     const double t28 = c_q4*t24;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = -t0 - t7;
     T[1] = -c_q5*t10 - s_q5*t9;
@@ -136,6 +136,7 @@ int ur5_folded_fkine(const ur5_folded_params *p, const double q[6], double T[16]
 /* ur5_folded_jacobian_base: Geometric Jacobian of the flange origin in the base frame. (3.4); 182 operations after CSE. */
 int ur5_folded_jacobian_base(const ur5_folded_params *p, const double q[6], double J_0[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q1, c_q1;
     hg_sincos2(q[0], q[1], &s_q0, &c_q0, &s_q1, &c_q1);
     double s_q2, c_q2, s_q3, c_q3;
@@ -195,7 +196,6 @@ int ur5_folded_jacobian_base(const ur5_folded_params *p, const double q[6], doub
     const double t45 = t38 + 0.092999999999999999*s_q0;
     const double t46 = t11 + 0.092999999999999999*c_q0;
     const double t47 = -s_q0;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* J_0 [m/rad (rows 1-3), 1], 6x6: 6xn, rows [v; w], base frame */
     J_0[0] = -t14 - 0.10915*c_q0;
     J_0[1] = c_q0*t22;
@@ -240,6 +240,7 @@ int ur5_folded_jacobian_base(const ur5_folded_params *p, const double q[6], doub
 /* ur5_folded_jacobian: Jacobian J_r of the flange in the flange frame, as the thesis uses it (^R x_dot_r = J_r qd). (3.4), APPENDIX; 336 operations after CSE. */
 int ur5_folded_jacobian(const ur5_folded_params *p, const double q[6], double J_r[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q4, c_q4;
     hg_sincos2(q[0], q[4], &s_q0, &c_q0, &s_q4, &c_q4);
     double s_q3, c_q3, s_q1, c_q1;
@@ -351,7 +352,6 @@ int ur5_folded_jacobian(const ur5_folded_params *p, const double q[6], double J_
     const double w97 = w0*w20 - w33*w4;
     const double w98 = w0*w84 - w4*w87;
     const double w99 = w0*w92 - w4*w93;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* J_r [m/rad (rows 1-3), 1], 6x6: 6xn, rows [v; w], flange frame */
     J_r[0] = w20*w32 + w33*w45;
     J_r[1] = w54*w55 + w54*w56 - w50*w59;
@@ -396,6 +396,7 @@ int ur5_folded_jacobian(const ur5_folded_params *p, const double q[6], double J_
 /* ur5_folded_pose: 0_6T and J_r together, sharing the sin and cos of each joint (what a Cartesian controller needs every sample). (3.1)-(3.4); 339 operations after CSE. */
 int ur5_folded_pose(const ur5_folded_params *p, const double q[6], double T[16], double J_r[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q0, c_q0, s_q4, c_q4;
     hg_sincos2(q[0], q[4], &s_q0, &c_q0, &s_q4, &c_q4);
     double s_q3, c_q3, s_q1, c_q1;
@@ -508,7 +509,6 @@ int ur5_folded_pose(const ur5_folded_params *p, const double q[6], double T[16],
     const double w198 = w105*w139 - w100*w120;
     const double w199 = w105*w144 - w100*w126;
     const double w200 = w105*w145 - w100*w127;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* T [m (column 4), 1], 4x4: 4x4 homogeneous transform base <- flange */
     T[0] = w120;
     T[1] = w126;
@@ -570,6 +570,7 @@ int ur5_folded_pose(const ur5_folded_params *p, const double q[6], double T[16],
 /* ur5_folded_jacobian_dot_qd: Jdot_r qd, the velocity-product term of the flange acceleration in the flange frame (d/dt of the components of J_r), by the velocity and acceleration recursion at qdd = 0. (4.4)-(4.5); 279 operations after CSE. */
 int ur5_folded_jacobian_dot_qd(const ur5_folded_params *p, const double q[6], const double qd[6], double Jdot_qd[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -691,7 +692,6 @@ int ur5_folded_jacobian_dot_qd(const ur5_folded_params *p, const double q[6], co
     const double w879 = (w773 - 0.082299999999999998*(w768*w768)) + ((w768*w878 - w769*w877) - 0.082299999999999998*(w769*w769));
     const double w880 = (w769*w874 + (w777*w878 - 0.082299999999999998*w768*w777)) - (w775 + 0.082299999999999998*w779);
     const double w881 = (0.082299999999999998*w778 - w776) - (w768*w874 + (w777*w877 + 0.082299999999999998*w769*w777));
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* Jdot_qd [m/s^2, rad/s^2], 6: 6 */
     Jdot_qd[0] = w879;
     Jdot_qd[1] = w880;
@@ -706,6 +706,7 @@ int ur5_folded_jacobian_dot_qd(const ur5_folded_params *p, const double q[6], co
 /* ur5_folded_inertia: Joint-space inertia matrix H(q), armature included, by the composite-rigid-body algorithm. (3.5); 222 operations after CSE. */
 int ur5_folded_inertia(const ur5_folded_params *p, const double q[6], double H[36])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -822,7 +823,6 @@ int ur5_folded_inertia(const ur5_folded_params *p, const double q[6], double H[3
     const double t0 = -w311;
     const double t1 = -w317;
     const double t2 = 0.0171364731454*w209_c;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* H [kg m^2], 6x6: nxn, symmetric positive definite */
     H[0] = w284;
     H[1] = w283;
@@ -867,6 +867,7 @@ int ur5_folded_inertia(const ur5_folded_params *p, const double q[6], double H[3
 /* ur5_folded_coriolis: C(q, qd) from the Christoffel symbols of H. (3.5), (5.41); 1027 operations after CSE. */
 int ur5_folded_coriolis(const ur5_folded_params *p, const double q[6], const double qd[6], double C[36])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -1324,7 +1325,6 @@ int ur5_folded_coriolis(const ur5_folded_params *p, const double q[6], const dou
     const double t86 = -t73;
     const double t87 = -t79;
     const double t88 = -qd[4]*t80;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* C [kg m^2/s], 6x6: nxn */
     C[0] = (qd[1]*t0 + qd[2]*t1) + (qd[3]*t2 + (qd[4]*t3 + qd[5]*t4));
     C[1] = (t5 + (qd[1]*w329_dq_1 + qd[2]*t7)) + (qd[3]*t9 + (qd[4]*t12 + qd[5]*t15));
@@ -1369,6 +1369,7 @@ int ur5_folded_coriolis(const ur5_folded_params *p, const double q[6], const dou
 /* ur5_folded_coriolis_vector: C(q, qd) qd, by recursive Newton-Euler at qdd = 0 without gravity. (3.5); 359 operations after CSE. */
 int ur5_folded_coriolis_vector(const ur5_folded_params *p, const double q[6], const double qd[6], double Cqd[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -1518,7 +1519,6 @@ int ur5_folded_coriolis_vector(const ur5_folded_params *p, const double q[6], co
     const double w842 = w265_c*w836 + w266_s*w835;
     const double w843 = w265_c*w838 - w266_s*w839;
     const double w846 = -w843 + 0.13585*w842;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* Cqd [N m], 6: n */
     Cqd[0] = w846;
     Cqd[1] = w840;
@@ -1533,6 +1533,7 @@ int ur5_folded_coriolis_vector(const ur5_folded_params *p, const double q[6], co
 /* ur5_folded_inertia_dot: dH/dt along qd (forward-mode derivative of the composite-rigid-body recursion). (5.41); 535 operations after CSE. */
 int ur5_folded_inertia_dot(const ur5_folded_params *p, const double q[6], const double qd[6], double Hdot[36])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -1710,7 +1711,6 @@ int ur5_folded_inertia_dot(const ur5_folded_params *p, const double q[6], const 
     const double t0 = -w667_dt;
     const double t1 = -w672_dt;
     const double t2 = 0.0171364731454*w597_dt;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     /* Hdot [kg m^2/s], 6x6: nxn */
     Hdot[0] = w637_dt;
     Hdot[1] = w650_dt;
@@ -1755,6 +1755,7 @@ int ur5_folded_inertia_dot(const ur5_folded_params *p, const double q[6], const 
 /* ur5_folded_gravity: g(q) = dP/dq, from the first moments of the composite rigid bodies. (3.5); 56 operations after CSE. */
 int ur5_folded_gravity(const ur5_folded_params *p, const double q[6], double g[6])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q3, c_q3, s_q2, c_q2;
     hg_sincos2(q[3], q[2], &s_q3, &c_q3, &s_q2, &c_q2);
     double s_q1, c_q1, s_unused, c_unused;
@@ -1780,7 +1781,6 @@ int ur5_folded_gravity(const ur5_folded_params *p, const double q[6], double g[6
     const double w851 = w243_c*w848 - w244_s*w847;
     const double w852 = -w237*w850 + 0.017784735000000001*w224_c*w851;
     const double w853 = w224_c*w851 - w225_s*w850;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!((1.0000000000000001e+300 - fabs(w849)) - (fabs(w852) + 0.017784735000000001*fabs(w853)) > 0.0)) return UR5_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* g [N m], 6: n */
     g[0] = 0;
@@ -1796,6 +1796,7 @@ int ur5_folded_gravity(const ur5_folded_params *p, const double q[6], double g[6
 /* ur5_folded_potential_energy: Potential energy P(q) of the links in gravity. (3.5); 70 operations after CSE. */
 int ur5_folded_potential_energy(const ur5_folded_params *p, const double q[6], double P[1])
 {
+    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_unused, c_unused;
@@ -1817,7 +1818,6 @@ int ur5_folded_potential_energy(const ur5_folded_params *p, const double q[6], d
     const double t10 = c_q1*c_q2 - s_q1*s_q2;
     const double t11 = t8 - 0.094649999999999998*s_q3*(t3 + t4);
     const double t12 = 0.18790000000000001*p->g0;
-    if (!((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - (((q[2]*q[2]) + (q[3]*q[3])) + ((q[4]*q[4]) + (q[5]*q[5]))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(1.0000000000000001e+300 - fabs((t1*t2 - t0) + (t6*t7 + (t8*t9 - t12*(-t11 - 0.094649999999999998*c_q3*t10)))) > 0.0)) return UR5_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* P [J], 1: 1 */
     P[0] = (t0 + t12*(-t11 - 0.094649999999999998*c_q3*t10)) - (t1*t2 + (t6*t7 + t8*t9));
@@ -1843,6 +1843,7 @@ int ur5_folded_friction(const ur5_folded_params *p, const double qd[6], double f
 /* ur5_folded_inverse_dynamics: tau = H qdd + C qd + f + g + J_r^T F_r, by recursive Newton-Euler. (3.5); 444 operations after CSE. */
 int ur5_folded_inverse_dynamics(const ur5_folded_params *p, const double q[6], const double qd[6], const double qdd[6], const double F_r[6], double tau[6])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -2022,7 +2023,6 @@ int ur5_folded_inverse_dynamics(const ur5_folded_params *p, const double q[6], c
     const double w2687_sum = w965 + w975;
     const double w2688_sum = w2685_sum + w2686_sum;
     const double w2689_sum = w2687_sum + w2688_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(1.0000000000000001e+300 - fabs(w2689_sum) > 0.0)) return UR5_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* tau [N m], 6: n */
     tau[0] = w1018;
@@ -2038,6 +2038,7 @@ int ur5_folded_inverse_dynamics(const ur5_folded_params *p, const double q[6], c
 /* ur5_folded_forward_dynamics: qdd = H^-1 (tau - C qd - f - g - J_r^T F_r), by an unrolled LDL^T factorisation of the composite-rigid-body H with the Newton-Euler bias. (3.5); 805 operations after CSE. */
 int ur5_folded_forward_dynamics(const ur5_folded_params *p, const double q[6], const double qd[6], const double tau[6], const double F_r[6], double qdd[6])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -2333,7 +2334,6 @@ int ur5_folded_forward_dynamics(const ur5_folded_params *p, const double q[6], c
     const double w2692_sum = w1124_x + w1125_x;
     const double w2693_sum = w2690_sum + w2691_sum;
     const double w2694_sum = w2692_sum + w2693_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(hg_min(hg_min(w1104_D, hg_min(w1109_D, w1113_D)), hg_min(w1116_D, hg_min(w1118_D, w284))) > 0.0)) return UR5_FOLDED_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w2694_sum) > 0.0)) return UR5_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* qdd [rad/s^2], 6: n */
@@ -2350,6 +2350,7 @@ int ur5_folded_forward_dynamics(const ur5_folded_params *p, const double q[6], c
 /* ur5_folded_dynamics_terms: H(q), C(q, qd) qd and g(q) in one call, what a computed-torque controller takes each sample: one sine and cosine per joint and one copy of the locals the three recursions share. (3.5); 629 operations after CSE. */
 int ur5_folded_dynamics_terms(const ur5_folded_params *p, const double q[6], const double qd[6], double H[36], double Cqd[6], double g[6])
 {
+    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q5, c_q5, s_q4, c_q4;
     hg_sincos2(q[5], q[4], &s_q5, &c_q5, &s_q4, &c_q4);
     double s_q3, c_q3, s_q2, c_q2;
@@ -2601,7 +2602,6 @@ int ur5_folded_dynamics_terms(const ur5_folded_params *p, const double q[6], con
     const double t0 = -w311;
     const double t1 = -w317;
     const double t2 = 0.0171364731454*w209_c;
-    if (!(((1.0000000000000001e+300 - ((q[0]*q[0]) + (q[1]*q[1]))) - ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4])))) - (((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + (((qd[2]*qd[2]) + (qd[3]*qd[3])) + ((qd[4]*qd[4]) + (qd[5]*qd[5])))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!((((1.0000000000000001e+300 - (fabs(w208) + fabs(w219))) - (fabs(w223) + (fabs(w242) + fabs(w264)))) - ((fabs(w283) + (fabs(w284) + fabs(w286))) + (fabs(w292) + (fabs(w293) + fabs(w300))))) - (((fabs(w306) + (fabs(w311) + fabs(w317))) + (fabs(w796) + (fabs(w806) + fabs(w816)))) + ((fabs(w829) + (fabs(w840) + fabs(w846))) + ((fabs(w849) + fabs(w852)) + (0.0171364731454*fabs(w209_c) + 0.017784735000000001*fabs(w853))))) > 0.0)) return UR5_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* H [kg m^2], 6x6: nxn, symmetric positive definite */
     H[0] = w284;
@@ -2661,6 +2661,7 @@ int ur5_folded_dynamics_terms(const ur5_folded_params *p, const double q[6], con
 /* ur5_folded_inverse_dynamics_derivatives: Partial derivatives of the inverse dynamics tau(q, qd, qdd, F_r) by the analytical derivatives of recursive Newton-Euler (Carpentier & Mansard 2018) in joint-local frames (dtau/dqdd = H). (3.5); 2499 operations after CSE. */
 int ur5_folded_inverse_dynamics_derivatives(const ur5_folded_params *p, const double q[6], const double qd[6], const double qdd[6], const double F_r[6], double dtau_dq[36], double dtau_dqd[36])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_q4, c_q4;
@@ -3532,7 +3533,6 @@ int ur5_folded_inverse_dynamics_derivatives(const ur5_folded_params *p, const do
     const double w2754_sum = w2750_sum + w2751_sum;
     const double w2755_sum = w2752_sum + w2753_sum;
     const double w2756_sum = w2754_sum + w2755_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((qdd[0]*qdd[0]) + (qdd[1]*qdd[1]))) + (((qdd[2]*qdd[2]) + (qdd[3]*qdd[3])) + ((qdd[4]*qdd[4]) + (qdd[5]*qdd[5]))))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(1.0000000000000001e+300 - fabs(w2756_sum) > 0.0)) return UR5_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* dtau_dq [N m/rad], 6x6: nxn, [i, k] = dtau_i/dq_k */
     dtau_dq[0] = 0;
@@ -3615,6 +3615,7 @@ int ur5_folded_inverse_dynamics_derivatives(const ur5_folded_params *p, const do
 /* ur5_folded_forward_dynamics_derivatives: Partial derivatives of the forward dynamics qdd(q, qd, tau, F_r): -H^-1 dtau/dq and -H^-1 dtau/dqd at qdd = FD (analytical RNEA derivatives), and H^-1 (one LDL^T of the composite-rigid-body H). (3.5); 3927 operations after CSE. */
 int ur5_folded_forward_dynamics_derivatives(const ur5_folded_params *p, const double q[6], const double qd[6], const double tau[6], const double F_r[6], double dqdd_dq[36], double dqdd_dqd[36], double dqdd_dtau[36])
 {
+    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     double s_q1, c_q1, s_q2, c_q2;
     hg_sincos2(q[1], q[2], &s_q1, &c_q1, &s_q2, &c_q2);
     double s_q3, c_q3, s_q4, c_q4;
@@ -4863,7 +4864,6 @@ int ur5_folded_forward_dynamics_derivatives(const ur5_folded_params *p, const do
     const double w2840_sum = w2832_sum + w2837_sum;
     const double w2841_sum = w2838_sum + w2839_sum;
     const double w2842_sum = w2840_sum + w2841_sum;
-    if (!((((1.0000000000000001e+300 - ((F_r[0]*F_r[0]) + (F_r[1]*F_r[1]))) - ((F_r[2]*F_r[2]) + ((F_r[3]*F_r[3]) + (F_r[4]*F_r[4])))) - (((F_r[5]*F_r[5]) + ((q[0]*q[0]) + (q[1]*q[1]))) + ((q[2]*q[2]) + ((q[3]*q[3]) + (q[4]*q[4]))))) - ((((q[5]*q[5]) + ((qd[0]*qd[0]) + (qd[1]*qd[1]))) + ((qd[2]*qd[2]) + ((qd[3]*qd[3]) + (qd[4]*qd[4])))) + (((qd[5]*qd[5]) + ((tau[0]*tau[0]) + (tau[1]*tau[1]))) + (((tau[2]*tau[2]) + (tau[3]*tau[3])) + ((tau[4]*tau[4]) + (tau[5]*tau[5]))))) > 0.0)) return UR5_FOLDED_INPUT_NOT_FINITE;  /* an input is NaN or infinite (or absurdly large) */
     if (!(hg_min(hg_min(w1500, hg_min(w2062_D_fd, w2072_D_fd)), hg_min(w2080_D_fd, hg_min(w2086_D_fd, w2090_D_fd))) > 0.0)) return UR5_FOLDED_H_NOT_POSITIVE_DEFINITE;  /* H(q) is not positive definite (inertia parameters that are not a physical robot) */
     if (!(1.0000000000000001e+300 - fabs(w2842_sum) > 0.0)) return UR5_FOLDED_PARAMS_NOT_FINITE;  /* a parameter is NaN, infinite or so large that the result is not finite */
     /* dqdd_dq [1/s^2], 6x6: nxn, [i, k] = dqdd_i/dq_k */
