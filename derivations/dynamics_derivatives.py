@@ -135,13 +135,17 @@ def derivatives(gr: Graph, ch: rec.Chain, q, qd, qdd, tau, f_r, fr, dfr, g0):
     along = [b.scalar(t - f - jt.armature * a) for t, f, jt, a in zip(tau, fr, ch.joints, acc)]
     d_q, d_qd = rnea_derivatives.partials(b, ch, q, qd, acc, g0, f_r, along=along)
     d_qd = d_qd + friction
-    cols_q = [solve(gr, low, inv, list(d_q[:, k]), "_dq") for k in range(n)]
-    cols_qd = [solve(gr, low, inv, list(d_qd[:, k]), "_dqd") for k in range(n)]
+    # -H^-1 M by solves whose back substitution multiplies by -1/D: L D L^T x = -m gives
+    # x_i = y_i (-1/D_i) - sum_k L_ki x_k, bit for bit the negation of the solve for m
+    # (negation is exact), with 7 negations in all instead of one per output
+    ninv = [gr.new(-i, "_niD_fd") for i in inv]
+    cols_q = [solve(gr, low, ninv, list(d_q[:, k]), "_dq") for k in range(n)]
+    cols_qd = [solve(gr, low, ninv, list(d_qd[:, k]), "_dqd") for k in range(n)]
 
-    def mat(cols, sign=1):
-        return sp.Matrix(n, n, lambda i, k: sign * cols[k][i])
+    def mat(cols):
+        return sp.Matrix(n, n, lambda i, k: cols[k][i])
 
-    return dtau_dq, dtau_dqd, mat(cols_q, -1), mat(cols_qd, -1), inverse(gr, low, inv), piv
+    return dtau_dq, dtau_dqd, mat(cols_q), mat(cols_qd), inverse(gr, low, inv), piv
 
 
 def function_specs(gr: Graph, ch: rec.Chain, args, fr, values: dict):
