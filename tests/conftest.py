@@ -50,10 +50,14 @@ def rel_err(a, b):
 # exclusive holder of the gate lets the tests already running finish and keeps new ones out.
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item, nextitem):
-    run = getattr(item.config, "workerinput", {}).get("testrunuid")
-    if run is None:                             # one process: nothing runs beside the test
+    worker = getattr(item.config, "workerinput", None)
+    if worker is None:                          # one process: nothing runs beside the test
         return (yield)
-    stem = Path(tempfile.gettempdir()) / f"hapgen-tests-{run}"
+    # the run's temporary root (the workers' basetemps are popen-gwN in it; pytest keeps
+    # the last three), else a name of this run's own in the system's temporary folder
+    basetemp = item.config.option.basetemp
+    stem = (Path(basetemp).parent / "machine" if basetemp else
+            Path(tempfile.gettempdir()) / f"hapgen-tests-{worker['testrunuid']}")
     alone = item.get_closest_marker("real_clock") is not None
     with open(f"{stem}.gate", "a") as gate, open(f"{stem}.machine", "a") as machine:
         fcntl.flock(gate, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
